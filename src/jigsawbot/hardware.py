@@ -1,0 +1,153 @@
+"""The interfaces the controller talks to. The simulator (`jigsawbot.sim`) implements
+them; a driver for a real IBM 7565-like cell would implement the same.
+
+Conventions (SI, right-handed, world z up, origin at a table corner on its surface):
+
+* **Arm pose** (`ArmPose`): the six axes of the Cartesian robot. `x, y, z` are the world
+  position of the wrist link point (the paper's "robot arm X, Y, Z link"); `yaw, pitch,
+  roll` rotate the gripper about that point, applied in that order (yaw about world z,
+  then pitch about the gripper's own x axis, then roll about its own y axis). At
+  yaw = pitch = roll = 0 the fingers point straight down and close along world x.
+  The paper's "jaw" rotation is `yaw`.
+* **Gripper frame**: x is the closing direction (finger 0 on the -x side, finger 1 on
+  the +x side), z points up along the fingers, y = z × x.
+* **Finger force** (`FingerForces`): for each finger the force the environment exerts on
+  it, in the gripper frame, as three channels `tip` (along +z: the tip pushed up),
+  `side` (along y) and `pitch` (along x). Readings are raw: offset, gain, cross-coupling
+  and noise included; the controller compensates the offset itself.
+* **Camera**: grayscale images, row 0 at the top; pixel column x to the right, row y
+  down, as OpenCV reads them. It rides on the arm at a fixed height, so it moves with
+  x and y only. Image right is world -x and image down is world +y, which is the
+  orientation the paper's eq. (2)-(3) assume; its projection factor, XSCALE and offset
+  are found by calibration, not read from the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+AXES = ("x", "y", "z", "yaw", "pitch", "roll")
+"""Axis names in the order of `ArmPose.as_array()`."""
+
+CHANNELS = ("tip", "side", "pitch")
+"""Force channels per finger, in the order of `FingerForces.values` columns."""
+
+
+@dataclass(frozen=True)
+class ArmPose:
+    """Six-axis Cartesian robot pose: metres for x, y, z and radians for yaw, pitch, roll."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    yaw: float = 0.0
+    pitch: float = 0.0
+    roll: float = 0.0
+
+    def as_array(self) -> np.ndarray:
+        return np.array([getattr(self, f.name) for f in fields(self)], dtype=float)
+
+    @staticmethod
+    def from_array(values) -> "ArmPose":
+        v = [float(a) for a in values]
+        if len(v) != 6:
+            raise ValueError(f"an arm pose has 6 axes {AXES}, got {len(v)} values")
+        return ArmPose(*v)
+
+
+@dataclass(frozen=True)
+class FingerForces:
+    """One reading of both fingers' sensors.
+
+    `values[i, j]` is finger i (0 on the gripper's -x side, 1 on +x) and channel
+    `CHANNELS[j]` (tip, side, pitch), in newtons, raw; `time_s` is when it was taken.
+    """
+
+    time_s: float
+    values: np.ndarray  # shape (2, 3), N
+
+    def channel(self, name: str) -> np.ndarray:
+        return self.values[:, CHANNELS.index(name)]
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """A position-controlled six-axis Cartesian arm with finite stiffness: a commanded
+    pose that is blocked by contact leaves a position error that shows up as a reaction
+    force (the paper's eq. 12)."""
+
+    def time_s(self) -> float:
+        """The cell's clock, in seconds."""
+        ...
+
+    def wait(self, duration_s: float) -> None:
+        """Let `duration_s` seconds pass while the servos hold the current command."""
+        ...
+
+    def command(self, target: ArmPose) -> None:
+        """Set the servo set-point. The controller is responsible for streaming small
+        steps (speed and acceleration limits); a large jump is clamped by the robot's
+        own axis speed limits."""
+        ...
+
+    def commanded(self) -> ArmPose:
+        """The current set-point."""
+        ...
+
+    def measured(self) -> ArmPose:
+        """The axes' encoder readings (actual position, which lags or is blocked)."""
+        ...
+
+    def limits(self) -> tuple[ArmPose, ArmPose]:
+        """Lower and upper limits of each axis (the work envelope)."""
+        ...
+
+
+@runtime_checkable
+class Gripper(Protocol):
+    """Two parallel fingers closing along the gripper's x axis."""
+
+    def open(self) -> None:
+        """Open the fingers fully (returns once they are open)."""
+        ...
+
+    def close(self, force_n: float) -> None:
+        """Close with at most `force_n` newtons of grasp force (returns once settled)."""
+        ...
+
+    def opening_m(self) -> float:
+        """Distance between the finger pads, in metres."""
+        ...
+
+    def max_opening_m(self) -> float:
+        ...
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """The arm camera: a fixed-height, downward-looking grayscale camera."""
+
+    def capture(self) -> np.ndarray:
+        """One grayscale frame, uint8, shape (rows, cols)."""
+        ...
+
+    def resolution(self) -> tuple[int, int]:
+        """(cols, rows) in pixels."""
+        ...
+
+
+@runtime_checkable
+class ForceSensors(Protocol):
+    """The 3-D strain-gauge sensors of both fingers."""
+
+    def read(self) -> FingerForces:
+        """One raw reading (offset, cross-coupling and noise included)."""
+        ...
+
+    def noise_std_n(self) -> float:
+        """The sensor's specified noise standard deviation, in newtons (the paper: 0.30 N
+        after the x2 look-up-table amplification)."""
+        ...
