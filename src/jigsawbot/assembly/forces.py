@@ -1,0 +1,123 @@
+"""Force feedback as the controller sees it: offset compensation, the nails' known gain,
+filtering, and the resultant force on the gripper.
+
+The paper's readings "have been compensated for sensor offset and calibration"
+(Section 5); this module does the same with nothing but the sensor's own readings and
+its datasheet figures. Thresholds are expressed in multiples of the sensor noise, never
+tuned per seed.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from jigsawbot.hardware import ArmPose, FingerForces, ForceSensors
+
+
+@dataclass(frozen=True)
+class SensorCalibration:
+    """What the controller knows of the finger sensors (their datasheet).
+
+    The gripper nails amplify pitch and side force by 50 % (Section 2.3); tip force is
+    not amplified. Cross-coupling (5-10 %) is not modelled here: it stays as a residual,
+    as on the paper's robot.
+    """
+
+    tip_gain: float = 1.0
+    side_gain: float = 1.5
+    pitch_gain: float = 1.5
+    window: int = 8
+    """Samples in the moving average (at the controller's 200 Hz, 40 ms): cuts the 0.30 N
+    noise to about 0.11 N per channel while keeping contact detection prompt."""
+
+    def gains(self) -> np.ndarray:
+        return np.array([self.tip_gain, self.side_gain, self.pitch_gain])
+
+
+@dataclass(frozen=True)
+class GripperForce:
+    """Offset-compensated, filtered forces, in newtons.
+
+    fingers: (2, 3) per finger (tip, side, pitch), the force on each finger in the
+    gripper frame. force_gripper: the resultant force the environment exerts on the
+    gripper, in the gripper frame (x = closing, y = side, z = up along the fingers).
+    """
+
+    time_s: float
+    fingers: np.ndarray
+    force_gripper: np.ndarray
+
+    def in_world(self, pose: ArmPose) -> np.ndarray:
+        """The resultant force in world axes, given the wrist pose it was read at."""
+        return gripper_to_world(pose) @ self.force_gripper
+
+    @property
+    def tip_difference_n(self) -> float:
+        """Finger 1 minus finger 0 tip force. The fingers hold the handle at -x and +x,
+        so a torque about the gripper's y axis loads one tip up and the other down: an
+        upward push on the piece on the +x side (the paper's right elbow hit, with the
+        gripper perpendicular to P1G1) makes this positive, on the -x side negative."""
+        return float(self.fingers[1, 0] - self.fingers[0, 0])
+
+    @property
+    def side_difference_n(self) -> float:
+        """Finger 1 minus finger 0 side force: a torque about the gripper's z axis (the
+        piece twisted in the table plane) pushes the two fingers sideways in opposite
+        directions, the mirror pattern of the paper's Fig. 8 (EFG against EHI)."""
+        return float(self.fingers[1, 1] - self.fingers[0, 1])
+
+
+def gripper_to_world(pose: ArmPose) -> np.ndarray:
+    """Rotation matrix gripper frame -> world for the wrist angles (yaw about z, then
+    pitch about the gripper's x, then roll about its y; `jigsawbot.hardware`)."""
+    cy, sy = np.cos(pose.yaw), np.sin(pose.yaw)
+    cp, sp = np.cos(pose.pitch), np.sin(pose.pitch)
+    cr, sr = np.cos(pose.roll), np.sin(pose.roll)
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    rx = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
+    ry = np.array([[cr, 0, sr], [0, 1, 0], [-sr, 0, cr]])
+    return rz @ rx @ ry
+
+
+class ForceMonitor:
+    """Reads the finger sensors, removes the offset found by `tare`, undoes the known
+    gains and keeps a moving average."""
+
+    def __init__(self, sensors: ForceSensors, calibration: SensorCalibration = SensorCalibration()):
+        self.sensors = sensors
+        self.calibration = calibration
+        self.offset = np.zeros((2, 3))
+        self._window: deque[np.ndarray] = deque(maxlen=calibration.window)
+        self.last_raw: FingerForces | None = None
+
+    @property
+    def noise_n(self) -> float:
+        """Standard deviation of one filtered, compensated channel, in newtons."""
+        worst_gain = float(self.calibration.gains().min())
+        return self.sensors.noise_std_n() / worst_gain / np.sqrt(self.calibration.window)
+
+    def tare(self, readings: list[FingerForces]) -> None:
+        """Take the mean of readings made with no external load as the new offset
+        (after a grasp this also removes the steady pinch and the piece's weight)."""
+        if not readings:
+            raise ValueError("tare needs at least one reading")
+        self.offset = np.mean([r.values for r in readings], axis=0)
+        self._window.clear()
+
+    def sample(self) -> GripperForce:
+        """Take one reading and return the filtered, compensated forces."""
+        raw = self.sensors.read()
+        self.last_raw = raw
+        compensated = (raw.values - self.offset) / self.calibration.gains()
+        self._window.append(compensated)
+        fingers = np.mean(self._window, axis=0)
+        # Columns are (tip, side, pitch) = gripper (z, y, x); reorder to (x, y, z).
+        resultant = fingers.sum(axis=0)[[2, 1, 0]]
+        return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=resultant)
+
+    def compensated(self, raw: FingerForces) -> np.ndarray:
+        """One unfiltered reading with offset and gains removed (for the force history)."""
+        return (raw.values - self.offset) / self.calibration.gains()

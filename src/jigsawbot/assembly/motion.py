@@ -1,0 +1,230 @@
+"""Motion primitives: free-space moves, guarded moves that end on a force condition
+(contact made or contact lost), and the protective stop.
+
+The controller streams set-points to the position servos at a fixed control rate and
+reads the finger forces every tick, as the paper's SERIES 1 controller did. A guarded
+move (Will and Grossman, Section 4.1.3) ends when its condition holds; every move is
+watched by the protective stop, which halts, backs off and raises `SafetyStop` when a
+force passes a safety limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from jigsawbot import paper
+from jigsawbot.assembly.forces import ForceMonitor, GripperForce
+from jigsawbot.errors import SafetyStop
+from jigsawbot.hardware import ArmPose, Robot
+from jigsawbot.units import deg, inch
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Speeds, control rate and safety limits (SI)."""
+
+    control_period_s: float = 0.005
+    """200 Hz set-point stream."""
+    contact_speed_m_s: float = inch(0.2)
+    """Fine-motion speed for every move that may touch: the paper's 0.2 in/s."""
+    contact_angular_speed_rad_s: float = deg(4.0)
+    """Wrist speed during contact moves: at 25 mm from the wrist it is about 0.07 in/s."""
+    free_speed_m_s: float = 0.08
+    free_angular_speed_rad_s: float = deg(45.0)
+    max_force_n: float = 15.0
+    """Protective stop on the magnitude of the resultant force."""
+    max_horizontal_force_n: float = 3.0
+    """Protective stop on horizontal force: the magnets hold a piece to about 3 N (Section 2.3)."""
+    backoff_m: float = 0.002
+    """How far a protective stop retreats along the reverse of the motion."""
+    arm_stiffness_n_per_m: float = 2000.0
+    """Servo stiffness of the linear axes (the robot's datasheet), for eq. (12)."""
+
+    def __post_init__(self):
+        for name in ("control_period_s", "contact_speed_m_s", "free_speed_m_s", "max_force_n", "max_horizontal_force_n"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MotionConfig.{name} must be positive, got {getattr(self, name)}")
+
+
+Condition = Callable[[GripperForce, ArmPose, ArmPose], bool]
+"""A guarded move's stop condition: (filtered force, measured pose, commanded pose) -> stop?"""
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    stopped_by_condition: bool
+    measured: ArmPose
+    commanded: ArmPose
+    force: GripperForce
+    time_s: float
+
+
+@dataclass
+class ForceHistory:
+    """Every compensated (unfiltered) reading of a run, with its phase, and the measured
+    arm pose at the time: the data of the paper's Fig. 7 and 8."""
+
+    rows: list[tuple] = field(default_factory=list)
+
+    def append(self, time_s: float, phase: str, fingers: np.ndarray, pose: ArmPose) -> None:
+        self.rows.append((time_s, phase, *np.asarray(fingers, float).ravel(), *pose.as_array()))
+
+    COLUMNS = (
+        "time_s",
+        "phase",
+        "f0_tip_n",
+        "f0_side_n",
+        "f0_pitch_n",
+        "f1_tip_n",
+        "f1_side_n",
+        "f1_pitch_n",
+        "x_m",
+        "y_m",
+        "z_m",
+        "yaw_rad",
+        "pitch_rad",
+        "roll_rad",
+    )
+
+
+def pose_lerp(a: ArmPose, b: ArmPose, s: float) -> ArmPose:
+    va, vb = a.as_array(), b.as_array()
+    return ArmPose.from_array(va + (vb - va) * s)
+
+
+def pose_offset(p: ArmPose, dx=0.0, dy=0.0, dz=0.0, dyaw=0.0, dpitch=0.0, droll=0.0) -> ArmPose:
+    return ArmPose(p.x + dx, p.y + dy, p.z + dz, p.yaw + dyaw, p.pitch + dpitch, p.roll + droll)
+
+
+class Motion:
+    """The primitives, bound to one robot and one force monitor."""
+
+    def __init__(self, robot: Robot, monitor: ForceMonitor, config: MotionConfig = MotionConfig()):
+        self.robot = robot
+        self.monitor = monitor
+        self.config = config
+        self.history = ForceHistory()
+        self.phase = "start"
+        self.peak_force_n = 0.0
+        self.peak_horizontal_force_n = 0.0
+        self.protect = True
+        self._last_force: GripperForce | None = None
+
+    # -- sensing -------------------------------------------------------------------------
+
+    def _tick(self) -> GripperForce:
+        self.robot.wait(self.config.control_period_s)
+        force = self.monitor.sample()
+        measured = self.robot.measured()
+        self.history.append(force.time_s, self.phase, self.monitor.compensated(self.monitor.last_raw), measured)
+        self._last_force = force
+        return force
+
+    def hold(self, duration_s: float) -> list:
+        """Hold the current set-point; return the raw readings taken meanwhile."""
+        raws = []
+        for _ in range(max(1, round(duration_s / self.config.control_period_s))):
+            self._tick()
+            raws.append(self.monitor.last_raw)
+        return raws
+
+    def tare(self, duration_s: float = 0.15) -> None:
+        """Offset compensation: settle, then take the mean reading as zero."""
+        self.hold(0.05)
+        self.monitor.tare(self.hold(duration_s))
+        for _ in range(self.monitor.calibration.window):
+            self._tick()
+
+    def reaction_force_z_n(self) -> float:
+        """Eq. (12) on the z axis: the arm's position error as a force (positive when the
+        arm is held above its set-point, i.e. something pushes up)."""
+        m, c = self.robot.measured(), self.robot.commanded()
+        return paper.reaction_force(m.z, c.z, 1.0 / self.config.arm_stiffness_n_per_m)
+
+    # -- moves -----------------------------------------------------------------------------
+
+    def move(
+        self,
+        target: ArmPose,
+        *,
+        speed_m_s: float | None = None,
+        angular_speed_rad_s: float | None = None,
+        until: Condition | None = None,
+        settle: bool = True,
+    ) -> MoveResult:
+        """Stream set-points from the current set-point to `target` at constant speed.
+
+        With `until`, the move is guarded: it ends as soon as the condition holds and the
+        set-point stays where it was then. Without it, it is a free-space move. Speeds
+        default to the contact speeds for guarded moves and the free speeds otherwise.
+        """
+        cfg = self.config
+        guarded = until is not None
+        v = speed_m_s or (cfg.contact_speed_m_s if guarded else cfg.free_speed_m_s)
+        w = angular_speed_rad_s or (cfg.contact_angular_speed_rad_s if guarded else cfg.free_angular_speed_rad_s)
+        start = self.robot.commanded()
+        delta = target.as_array() - start.as_array()
+        duration = max(np.linalg.norm(delta[:3]) / v, np.abs(delta[3:]).max() / w, cfg.control_period_s)
+        n = math.ceil(duration / cfg.control_period_s)
+        for i in range(1, n + 1):
+            s = i / n
+            if not guarded:
+                s = s * s * (3 - 2 * s)  # smoothstep: no velocity jumps on free moves
+            setpoint = pose_lerp(start, target, s)
+            self.robot.command(setpoint)
+            force = self._tick()
+            self._watch(force, start)
+            if guarded and until(force, self.robot.measured(), setpoint):
+                return MoveResult(True, self.robot.measured(), setpoint, force, self.robot.time_s())
+        if settle:
+            for _ in range(round(0.05 / cfg.control_period_s)):
+                force = self._tick()
+                self._watch(force, start)
+                if guarded and until(force, self.robot.measured(), target):
+                    return MoveResult(True, self.robot.measured(), target, force, self.robot.time_s())
+        force = self._last_force if self._last_force is not None else self.monitor.sample()
+        return MoveResult(False, self.robot.measured(), target, force, self.robot.time_s())
+
+    def _watch(self, force: GripperForce, move_start: ArmPose) -> None:
+        """The protective stop: over a limit, halt, retreat towards where the move
+        started by `backoff_m`, and raise."""
+        world = force.in_world(self.robot.measured())
+        total = float(np.linalg.norm(world))
+        horizontal = float(np.hypot(world[0], world[1]))
+        self.peak_force_n = max(self.peak_force_n, total)
+        self.peak_horizontal_force_n = max(self.peak_horizontal_force_n, horizontal)
+        if not self.protect:
+            return
+        cfg = self.config
+        if total > cfg.max_force_n:
+            reason, what = "force_limit", f"force {total:.2f} N over the {cfg.max_force_n:.1f} N limit"
+        elif horizontal > cfg.max_horizontal_force_n:
+            reason, what = (
+                "horizontal_force_limit",
+                f"horizontal force {horizontal:.2f} N over the {cfg.max_horizontal_force_n:.1f} N magnet envelope",
+            )
+        else:
+            return
+        self._back_off(move_start)
+        raise SafetyStop(reason, f"protective stop in phase '{self.phase}': {what}; backed off {cfg.backoff_m * 1e3:.1f} mm")
+
+    def _back_off(self, towards: ArmPose) -> None:
+        here = self.robot.measured()
+        back = towards.as_array()[:3] - here.as_array()[:3]
+        dist = float(np.linalg.norm(back))
+        step = back / dist * min(dist, self.config.backoff_m) if dist > 1e-9 else np.array([0.0, 0.0, self.config.backoff_m])
+        retreat = ArmPose.from_array(np.r_[here.as_array()[:3] + step, self.robot.commanded().as_array()[3:]])
+        self.protect = False
+        try:
+            self.robot.command(here)
+            self.hold(0.02)
+            n = max(1, math.ceil(np.linalg.norm(step) / self.config.contact_speed_m_s / self.config.control_period_s))
+            for i in range(1, n + 1):
+                self.robot.command(pose_lerp(here, retreat, i / n))
+                self._tick()
+        finally:
+            self.protect = True
