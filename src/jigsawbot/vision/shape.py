@@ -1,0 +1,379 @@
+"""SHAPE (Section 3.3) and the table scan's blob finder (Section 3.2).
+
+Image conventions (DESIGN.md): pixel column `u` to the right, row `v` down, as OpenCV
+reads an image; the centre of pixel (row i, column j) is the point (u, v) = (j, i).
+Every curve this module returns is an (n, 2) float array of (u, v) pixel coordinates.
+
+Orientation: closed curves run **counter-clockwise as seen on the screen**. The arm
+camera's image is a top view of the table turned by 180 degrees (not mirrored, see
+`jigsawbot.hardware`), so that is counter-clockwise on the table too. Because rows grow
+downwards, a screen-counter-clockwise curve has a *negative* shoelace sum in (u, v);
+`signed_area_px` below returns the screen-oriented (positive for counter-clockwise) area.
+
+Both polarities are handled: the image is flattened (a low-order fit of the background
+light divides it out) and normalised so that the piece is 1 and the background 0,
+whichever was brighter; the background is whatever dominates the image border.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from jigsawbot.errors import AmbiguousImage, NoPieceFound, VisionError
+
+MIN_IMAGE_SIDE_PX = 16
+"""Smaller images cannot hold a piece with a measurable outline."""
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One connected region of piece-coloured pixels (table scan).
+
+    centroid_px: (u, v) centre of gravity of the region, in full-resolution pixels.
+    area_px: area in full-resolution pixels squared.
+    bbox_px: (u0, v0, width, height) in full-resolution pixels.
+    touches_border: True if the region is cut by the image border (a partial piece).
+    """
+
+    centroid_px: tuple[float, float]
+    area_px: float
+    bbox_px: tuple[int, int, int, int]
+    touches_border: bool
+
+
+@dataclass(frozen=True)
+class PieceShape:
+    """SHAPE output: the boundary of the one whole piece in an image.
+
+    contour_px: (n, 2) sub-pixel boundary points (u, v), uniformly spaced by arc length
+        (`spacing_px` apart), closed (the last point connects to the first, not repeated),
+        counter-clockwise on the screen.
+    area_px: enclosed area, pixels squared.
+    centroid_px: (u, v) area centroid of the enclosed region (the piece's centre of gravity
+        in the image), pixels.
+    polarity: "dark" (dark piece on a light table) or "light" (light piece on dark cloth).
+    image_shape: (rows, cols) of the image it came from.
+    """
+
+    contour_px: np.ndarray
+    area_px: float
+    centroid_px: tuple[float, float]
+    spacing_px: float
+    polarity: str
+    image_shape: tuple[int, int]
+
+    @property
+    def perimeter_px(self) -> float:
+        return float(self.spacing_px * len(self.contour_px))
+
+
+# --- input ------------------------------------------------------------------------------
+
+
+def load_image(path) -> np.ndarray:
+    """Read an image file (any format OpenCV reads) as it is stored (gray or colour)."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise VisionError(f"cannot read image file {path!s}: missing, not an image, or an unsupported format")
+    return image
+
+
+def to_gray_float(image) -> np.ndarray:
+    """Validate an image and return it as float64 grayscale in [0, 1].
+
+    Accepts (rows, cols) or (rows, cols, 1|3|4) arrays (colour as OpenCV's BGR/BGRA) of
+    dtype bool, uint8, uint16 or float (float in [0, 1]). Raises `VisionError` otherwise.
+    """
+    if not isinstance(image, np.ndarray):
+        raise VisionError(f"expected a numpy image array, got {type(image).__name__}")
+    if image.size == 0 or image.ndim not in (2, 3):
+        raise VisionError(f"expected a 2-D gray or 3-D colour image, got shape {image.shape}")
+    if image.ndim == 3 and image.shape[2] not in (1, 3, 4):
+        raise VisionError(f"expected 1, 3 or 4 colour channels, got shape {image.shape}")
+    if min(image.shape[:2]) < MIN_IMAGE_SIDE_PX:
+        raise VisionError(f"image {image.shape[1]}x{image.shape[0]} is too small (at least {MIN_IMAGE_SIDE_PX} px a side)")
+    if image.dtype == np.bool_:
+        img = image.astype(np.float64)
+    elif image.dtype == np.uint8:
+        img = image.astype(np.float64) / 255.0
+    elif image.dtype == np.uint16:
+        img = image.astype(np.float64) / 65535.0
+    elif image.dtype in (np.float32, np.float64):
+        img = image.astype(np.float64)
+        if not np.all(np.isfinite(img)):
+            raise VisionError("float image contains NaN or infinite values")
+    else:
+        raise VisionError(f"unsupported image dtype {image.dtype} (use uint8, uint16, float or bool)")
+    if img.ndim == 3:
+        if img.shape[2] == 1:
+            img = img[:, :, 0]
+        else:
+            img = cv2.cvtColor(img[:, :, :3].astype(np.float32), cv2.COLOR_BGR2GRAY).astype(np.float64)
+    return img
+
+
+# --- normalisation: polarity and uneven light --------------------------------------------
+
+
+def _border_ring(shape: tuple[int, int]) -> np.ndarray:
+    ring = np.zeros(shape, bool)
+    w = max(1, min(shape) // 50)
+    ring[:w, :] = ring[-w:, :] = ring[:, :w] = ring[:, -w:] = True
+    return ring
+
+
+def _otsu_threshold(values: np.ndarray) -> float:
+    """Otsu's threshold of values in [0, 1] (cv2's implementation on 8-bit values)."""
+    v8 = np.clip(values * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(-1, 1)
+    t, _ = cv2.threshold(v8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    return float(t) / 255.0
+
+
+def _fit_surface(gray: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> np.ndarray:
+    """Least-squares quadratic surface a + bu + cv + du^2 + euv + fv^2 through the pixels
+    of `mask`, evaluated over the whole image: a smooth model of uneven light. A quadratic
+    is enough for a linear gradient plus lens vignetting and, unlike a large morphological
+    filter, it costs the same at any resolution and any piece size."""
+    rows, cols = gray.shape
+    vv, uu = np.nonzero(mask)
+    if len(uu) > max_samples:
+        step = len(uu) // max_samples + 1
+        vv, uu = vv[::step], uu[::step]
+    un, vn = uu / cols - 0.5, vv / rows - 0.5
+    design = np.stack([np.ones_like(un), un, vn, un * un, un * vn, vn * vn], axis=1)
+    coef, *_ = np.linalg.lstsq(design, gray[vv, uu], rcond=None)
+    gu = (np.arange(cols) / cols - 0.5)[None, :]
+    gv = (np.arange(rows) / rows - 0.5)[:, None]
+    return coef[0] + coef[1] * gu + coef[2] * gv + coef[3] * gu * gu + coef[4] * gu * gv + coef[5] * gv * gv
+
+
+def normalise(image) -> tuple[np.ndarray, str]:
+    """Flatten the light and fix the polarity: returns (f, polarity) where f is a float
+    image with the background near 0 and pieces near 1, and polarity is "dark" or
+    "light" (the pieces' brightness relative to the background).
+
+    Background = the class that dominates the image border (pieces cut by the border
+    occupy only part of it). Uneven light is modelled as a multiplicative quadratic
+    surface fitted to background pixels (two rounds, so a strong gradient that fools the
+    first global Otsu threshold is corrected by the second).
+    """
+    gray = to_gray_float(image)
+    span = float(gray.max() - gray.min())
+    if span < 0.02:
+        raise NoPieceFound("the image is uniform (no contrast): no piece in view; check exposure and camera position")
+    smooth = cv2.GaussianBlur(gray, (0, 0), 1.0)
+    ring = _border_ring(gray.shape)
+    threshold = _otsu_threshold((smooth - gray.min()) / span) * span + gray.min()
+    dark_pieces = float(np.median(smooth[ring])) > threshold
+    piece = smooth < threshold if dark_pieces else smooth > threshold
+    f = smooth
+    for _ in range(2):
+        background = cv2.erode((~piece).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        if background.sum() < 64:
+            background = ~piece
+        if background.sum() < 16 or piece.sum() < 16:
+            raise NoPieceFound("no piece-coloured region stands out of the background")
+        light = _fit_surface(smooth, background)
+        light = np.maximum(light, 1e-3 * max(float(np.abs(light).max()), 1e-6))
+        ratio = gray / light  # background ~ 1 everywhere
+        inside = cv2.erode(piece.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        if inside.sum() < 16:
+            inside = piece
+        piece_level = float(np.median(ratio[inside]))
+        if abs(piece_level - 1.0) < 0.05:
+            raise NoPieceFound("the pieces barely differ from the table (less than 5 % contrast after flattening)")
+        f = (ratio - 1.0) / (piece_level - 1.0)
+        piece = cv2.GaussianBlur(f, (0, 0), 1.0) > 0.5
+    return f, ("dark" if dark_pieces else "light")
+
+
+def _piece_mask(f: np.ndarray) -> np.ndarray:
+    """Binary piece mask from a normalised image: threshold at the midpoint, then a small
+    opening so isolated noise pixels do not form blobs or bridges."""
+    mask = (cv2.GaussianBlur(f, (0, 0), 1.0) > 0.5).astype(np.uint8)
+    return cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+
+
+def _components(mask: np.ndarray):
+    """Connected components with stats; yields (label, area, bbox, centroid, touches)."""
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    rows, cols = mask.shape
+    out = []
+    for k in range(1, n):
+        x, y, w, h, area = (int(s) for s in stats[k])
+        touches = x == 0 or y == 0 or x + w >= cols or y + h >= rows
+        out.append((k, area, (x, y, w, h), (float(centroids[k][0]), float(centroids[k][1])), touches))
+    return labels, out
+
+
+# --- table scan --------------------------------------------------------------------------
+
+
+def find_blobs(image, downsample: int = 4, min_area_px: float = 200.0) -> list[Blob]:
+    """Table scan (Section 3.2): every piece-coloured region in a *compressed* image.
+
+    The image is shrunk by `downsample` (area averaging, cv2.INTER_AREA) before the
+    analysis, which is the paper's speed-up; centroids, areas and boxes are reported in
+    full-resolution pixels. Regions smaller than `min_area_px` (full-resolution px^2)
+    are dust and are dropped. Sorted by area, largest first. Returns [] if no region.
+    """
+    gray = to_gray_float(image)
+    if downsample < 1:
+        raise VisionError(f"downsample must be >= 1, got {downsample}")
+    small = gray
+    if downsample > 1:
+        size = (max(MIN_IMAGE_SIDE_PX, gray.shape[1] // downsample), max(MIN_IMAGE_SIDE_PX, gray.shape[0] // downsample))
+        small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+    sx, sy = gray.shape[1] / small.shape[1], gray.shape[0] / small.shape[0]
+    try:
+        f, _ = normalise(small)
+    except NoPieceFound:
+        return []
+    _, comps = _components(_piece_mask(f))
+    blobs = []
+    for _, area, (x, y, w, h), (cu, cv_), touches in comps:
+        full_area = area * sx * sy
+        if full_area < min_area_px:
+            continue
+        # Pixel centres scale about the -0.5 pixel edge, not about 0.
+        centroid = ((cu + 0.5) * sx - 0.5, (cv_ + 0.5) * sy - 0.5)
+        bbox = (int(x * sx), int(y * sy), int(round(w * sx)), int(round(h * sy)))
+        blobs.append(Blob(centroid, float(full_area), bbox, bool(touches)))
+    return sorted(blobs, key=lambda b: -b.area_px)
+
+
+# --- SHAPE ------------------------------------------------------------------------------
+
+
+def signed_area_px(curve: np.ndarray) -> float:
+    """Area enclosed by a closed (u, v) curve, positive when it runs counter-clockwise on
+    the screen (rows grow downwards, hence the minus sign on the shoelace sum)."""
+    u, v = curve[:, 0], curve[:, 1]
+    return float(-0.5 * np.sum(u * np.roll(v, -1) - np.roll(u, -1) * v))
+
+
+def polygon_centroid(curve: np.ndarray) -> np.ndarray:
+    """Area centroid of the region a closed curve encloses (any orientation, any units)."""
+    x, y = curve[:, 0], curve[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    a = cross.sum() / 2.0
+    return np.array([((x + xn) * cross).sum() / (6 * a), ((y + yn) * cross).sum() / (6 * a)])
+
+
+def resample_closed(curve: np.ndarray, spacing: float) -> np.ndarray:
+    """Resample a closed polyline at uniform arc-length `spacing` (linear interpolation)."""
+    closed = np.vstack([curve, curve[:1]])
+    seg = np.hypot(*np.diff(closed, axis=0).T)
+    keep = np.concatenate([[True], seg > 1e-9])
+    closed = closed[keep]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(closed, axis=0).T))])
+    n = max(8, int(round(s[-1] / spacing)))
+    t = np.arange(n) * (s[-1] / n)
+    return np.stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])], axis=1)
+
+
+def _outward_normals(curve: np.ndarray, smooth_samples: float) -> np.ndarray:
+    """Unit outward normals of a screen-counter-clockwise closed (u, v) curve. The tangent is
+    taken from a Gaussian-smoothed copy so pixel staircase steps do not tilt it."""
+    smooth = ndimage.gaussian_filter1d(curve, smooth_samples, axis=0, mode="wrap")
+    tangent = np.roll(smooth, -1, axis=0) - np.roll(smooth, 1, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    # Screen-ccw in (u, v) with v down: the interior is on the screen-left of the direction
+    # of travel, so outward is (-t_v, t_u) in (u, v) numbers.
+    return np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+
+
+def _refine_along_normals(f: np.ndarray, curve: np.ndarray, reach_px: float = 3.0, step_px: float = 0.125) -> np.ndarray:
+    """Move each boundary point to where the normalised image crosses 0.5 along the
+    outward normal (the edge of a symmetric blur of a step sits at its midpoint).
+
+    Hand-written because OpenCV has no iso-contour (marching squares) extraction; this is
+    its equivalent restricted to a band around the pixel contour, vectorised with
+    scipy's `map_coordinates`.
+    """
+    normals = _outward_normals(curve, 2.0)
+    t = np.arange(-reach_px, reach_px + 1e-9, step_px)
+    pts = curve[:, None, :] + t[None, :, None] * normals[:, None, :]
+    prof = ndimage.map_coordinates(f, [pts[..., 1].ravel(), pts[..., 0].ravel()], order=1, mode="nearest")
+    prof = prof.reshape(len(curve), len(t)) - 0.5
+    # Crossings from inside (>0) to outside (<=0) going outward.
+    cross = (prof[:, :-1] > 0) & (prof[:, 1:] <= 0)
+    # The crossing nearest the expected edge, half a pixel outside the boundary pixels.
+    dist = np.abs(t[:-1] + 0.5 * step_px - 0.5)
+    cost = np.where(cross, dist[None, :], np.inf)
+    j = np.argmin(cost, axis=1)
+    found = np.isfinite(cost[np.arange(len(curve)), j])
+    p0, p1 = prof[np.arange(len(curve)), j], prof[np.arange(len(curve)), j + 1]
+    frac = np.where(found, p0 / np.where(p0 - p1 == 0, 1.0, p0 - p1), 0.0)
+    offset = np.where(found, t[j] + frac * step_px, 0.5)
+    return curve + offset[:, None] * normals
+
+
+def extract_shape(
+    image,
+    spacing_px: float = 0.5,
+    min_piece_fraction: float = 0.1,
+    min_area_px: float = 100.0,
+) -> PieceShape:
+    """SHAPE: the boundary of the one whole piece in `image`, sub-pixel.
+
+    image: gray or colour array (see `to_gray_float`), any resolution, either polarity.
+    spacing_px: arc-length spacing of the returned curve, pixels.
+    min_piece_fraction: regions smaller than this fraction of the largest region are
+        dust, not pieces. min_area_px: absolute floor for a piece, pixels squared.
+
+    Regions cut by the image border are partial pieces and are ignored. Raises
+    `NoPieceFound` if no whole piece remains, `AmbiguousImage` if several do,
+    `VisionError` for input that is not an image.
+    """
+    f, polarity = normalise(image)
+    labels, comps = _components(_piece_mask(f))
+    if not comps:
+        raise NoPieceFound("no piece found in the image: nothing stands out of the background")
+    largest = max(c[1] for c in comps)
+    floor = max(min_area_px, min_piece_fraction * largest)
+    sizable = [c for c in comps if c[1] >= floor]
+    whole = [c for c in sizable if not c[4]]
+    if not whole:
+        raise NoPieceFound(
+            f"no whole piece in the image: {len(sizable)} piece-sized region(s) all touch the image border; "
+            "centre the camera over a piece"
+        )
+    whole_largest = max(c[1] for c in whole)
+    rivals = [c for c in whole if c[1] >= 0.25 * whole_largest]
+    if len(rivals) > 1:
+        raise AmbiguousImage(
+            f"{len(rivals)} whole pieces in the image (centroids "
+            + ", ".join(f"({c[3][0]:.0f}, {c[3][1]:.0f})" for c in rivals)
+            + "); SHAPE needs exactly one: crop the image or centre the camera on one piece"
+        )
+    label = rivals[0][0]
+    mask = (labels == label).astype(np.uint8)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    pixel_contour = max(contours, key=cv2.contourArea)[:, 0, :].astype(np.float64)
+    if signed_area_px(pixel_contour) < 0:
+        pixel_contour = pixel_contour[::-1]
+    # Resample the staircase to ~1 px before refining so normals are evenly spaced.
+    start = resample_closed(pixel_contour, 1.0)
+    refined = _refine_along_normals(cv2.GaussianBlur(f, (0, 0), 0.7), start)
+    # A light smoothing (sigma = 1 sample, about 1 px) averages noise on the crossings
+    # without rounding corners measurably.
+    refined = ndimage.gaussian_filter1d(refined, 1.0, axis=0, mode="wrap")
+    curve = resample_closed(refined, spacing_px)
+    if signed_area_px(curve) < 0:  # refinement cannot flip it, but keep the promise
+        curve = curve[::-1]
+    spacing = float(np.sum(np.hypot(*np.diff(np.vstack([curve, curve[:1]]), axis=0).T)) / len(curve))
+    centroid = polygon_centroid(curve)
+    return PieceShape(
+        contour_px=curve,
+        area_px=abs(signed_area_px(curve)),
+        centroid_px=(float(centroid[0]), float(centroid[1])),
+        spacing_px=spacing,
+        polarity=polarity,
+        image_shape=(int(f.shape[0]), int(f.shape[1])),
+    )
