@@ -151,3 +151,33 @@ class ForceSensors(Protocol):
         """The sensor's specified noise standard deviation, in newtons (the paper: 0.30 N
         after the x2 look-up-table amplification)."""
         ...
+
+
+@dataclass(frozen=True)
+class ToolGeometry:
+    """The gripper's and the handle's drawings: what a controller may know about its own
+    tool (a real cell's datasheet, not a measurement of where anything is). Metres.
+
+    `gripper_length_m` is the paper's l_gripper: wrist link point down to the finger
+    tips along the fingers. `handle_length_m` is the paper's b: the handle's height above
+    the piece's top face. `grasp_height_m` is where the finger tips stop above the
+    piece's top face when grasping, so the paper's f (handle top to link point) is
+    gripper_length - (handle_length - grasp_height).
+    """
+
+    gripper_length_m: float
+    handle_length_m: float
+    handle_radius_m: float
+    grasp_height_m: float
+    piece_thickness_m: float
+    max_opening_m: float
+
+    @property
+    def f_m(self) -> float:
+        """The paper's f: distance from the handle top to the arm link point when grasped."""
+        return self.gripper_length_m - (self.handle_length_m - self.grasp_height_m)
+
+    @property
+    def link_above_piece_top_m(self) -> float:
+        """The paper's b + f: the link point's height above the held piece's top face."""
+        return self.handle_length_m + self.f_m

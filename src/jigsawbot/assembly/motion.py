@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from jigsawbot import paper
-from jigsawbot.assembly.forces import ForceMonitor, GripperForce
+from jigsawbot.assembly.forces import ForceMonitor, GripperForce, gripper_to_world
 from jigsawbot.errors import SafetyStop
 from jigsawbot.hardware import ArmPose, Robot
 from jigsawbot.units import deg, inch
@@ -189,6 +189,40 @@ class Motion:
         force = self._last_force if self._last_force is not None else self.monitor.sample()
         return MoveResult(False, self.robot.measured(), target, force, self.robot.time_s())
 
+    def rotate_about(
+        self,
+        point_in_gripper: np.ndarray,
+        *,
+        yaw: float | None = None,
+        pitch: float | None = None,
+        angular_speed_rad_s: float | None = None,
+        until: Condition | None = None,
+    ) -> MoveResult:
+        """Turn the wrist to (`yaw`, `pitch`) while the link point moves so that a point
+        fixed to the tool (e.g. the contact point J, in the gripper frame) stays where it
+        is: the rigid rotations of eq. (8)-(11), (17)-(20) and (21)-(24), streamed along
+        their arc rather than the chord. Guarded when `until` is given."""
+        cfg = self.config
+        start = self.robot.commanded()
+        pivot = tool_point_in_world(start, point_in_gripper)
+        yaw_end = start.yaw if yaw is None else yaw
+        pitch_end = start.pitch if pitch is None else pitch
+        w = angular_speed_rad_s or (cfg.contact_angular_speed_rad_s if until else cfg.free_angular_speed_rad_s)
+        span = max(abs(yaw_end - start.yaw), abs(pitch_end - start.pitch))
+        n = max(1, math.ceil(span / w / cfg.control_period_s))
+        for i in range(1, n + 1):
+            s = i / n
+            angles = ArmPose(yaw=start.yaw + (yaw_end - start.yaw) * s, pitch=start.pitch + (pitch_end - start.pitch) * s, roll=start.roll)
+            link = link_for_tool_point(pivot, point_in_gripper, angles)
+            setpoint = ArmPose(*link, angles.yaw, angles.pitch, angles.roll)
+            self.robot.command(setpoint)
+            force = self._tick()
+            self._watch(force, start)
+            if until is not None and until(force, self.robot.measured(), setpoint):
+                return MoveResult(True, self.robot.measured(), setpoint, force, self.robot.time_s())
+        force = self._last_force if self._last_force is not None else self.monitor.sample()
+        return MoveResult(False, self.robot.measured(), self.robot.commanded(), force, self.robot.time_s())
+
     def _watch(self, force: GripperForce, move_start: ArmPose) -> None:
         """The protective stop: over a limit, halt, retreat towards where the move
         started by `backoff_m`, and raise."""
@@ -228,3 +262,14 @@ class Motion:
                 self._tick()
         finally:
             self.protect = True
+
+
+def link_for_tool_point(point_world: np.ndarray, point_in_gripper: np.ndarray, pose: ArmPose) -> np.ndarray:
+    """Where the wrist link point must be for a point fixed to the gripper (given in the
+    gripper frame) to sit at `point_world`, at the wrist angles of `pose`."""
+    return np.asarray(point_world, float) - gripper_to_world(pose) @ np.asarray(point_in_gripper, float)
+
+
+def tool_point_in_world(pose: ArmPose, point_in_gripper: np.ndarray) -> np.ndarray:
+    """A point fixed to the gripper (gripper frame) in world coordinates at `pose`."""
+    return np.array([pose.x, pose.y, pose.z]) + gripper_to_world(pose) @ np.asarray(point_in_gripper, float)

@@ -1,0 +1,548 @@
+"""The two-piece assembly of Section 4: pick-up, raw positioning, transition moves and
+fine assembly, with the recovery the paper proposes.
+
+The controller holds only hardware interfaces and the vision solution (`MatePlan`). Every
+decision comes from the finger forces (offset-compensated and filtered, thresholds in
+multiples of their noise) and the arm's own encoders.
+
+Frames: the object frame of Fig. 4 has its origin at P1, Y_obj from P1 towards G1, and
+X_obj = (cos beta, sin beta) along the pitch axis. The gripper is yawed to beta, so its
+x axis is X_obj (closing perpendicular to P1G1, Section 5) and its y axis is Y_obj. In
+the gripper frame the held piece's top face is b + f below the link point and P1 is at
+(0, -a, -(b + f)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from jigsawbot import paper
+from jigsawbot.assembly.forces import ForceMonitor, GripperForce, SensorCalibration
+from jigsawbot.assembly.motion import Motion, MotionConfig, MoveResult, pose_offset, tool_point_in_world
+from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.errors import AssemblyFailed, SafetyStop
+from jigsawbot.frames import wrap_angle
+from jigsawbot.hardware import ArmPose, ForceSensors, Gripper, Robot, ToolGeometry
+from jigsawbot.units import SQ_INCH_M2, deg, mm
+
+
+@dataclass(frozen=True)
+class AssemblyConfig:
+    """The strategy's parameters. Force thresholds are multiples of the filtered sensor
+    noise (`ForceMonitor.noise_n`), so they follow the sensor, not the seed."""
+
+    motion: MotionConfig = MotionConfig()
+    sensors: SensorCalibration = SensorCalibration()
+    tilt_rad: float = deg(15.0)
+    """The paper's theta of eq. (8)-(11). Enough to widen the tolerance to the concavity's
+    size; more lifts the elbows further and lengthens every move."""
+    overshoot_m: float = mm(4.0)
+    """Raw positioning aims this far beyond the mated pose along -Y_obj, so the convexity
+    lands on Piece 1's top rather than anywhere near the concavity (Section 4)."""
+    safe_height_m: float = mm(20.0)
+    """Clearance of the held piece's lowest point above the table for free moves."""
+    contact_sigmas: float = 6.0
+    """Contact when a force rises this many noise standard deviations above zero."""
+    loss_sigmas: float = 2.5
+    """Contact lost when it falls below this many."""
+    preload_n: float = 0.8
+    """Downward force kept while sliding on Piece 1 (set through eq. 12's compliance)."""
+    transition_depth_m: float = mm(1.5)
+    """How far the convexity is lowered into the concavity after edge 1."""
+    max_slide_m: float = mm(25.0)
+    max_edge_search_m: float = mm(12.0)
+    max_alpha_rad: float = deg(6.0)
+    hover_m: float = mm(0.8)
+    """Height of the piece above the table for the final centring: below the
+    convexity's full depth, above the magnets' reach."""
+    grasp_force_n: float = 6.0
+    """Wanted grasp force; the pick-up uses min(this, eq. 1)."""
+    k_mag_n_per_m2: float = 1.4 / SQ_INCH_M2
+    """The magnetic strip's specific pull, from its datasheet (the paper: 1.4 N/sq in)."""
+    centre_in_clearance: bool = True
+    """Beyond the paper: after tilt back, find the walls of the concavity on both sides
+    of both axes and centre the piece in its clearance."""
+
+    def __post_init__(self):
+        if not 0 < self.tilt_rad < deg(45):
+            raise ValueError(f"tilt_rad must be within (0, 45 deg), got {math.degrees(self.tilt_rad):.1f} deg")
+        if self.loss_sigmas >= self.contact_sigmas:
+            raise ValueError("loss_sigmas must be below contact_sigmas (hysteresis)")
+
+
+@dataclass
+class PhaseRecord:
+    name: str
+    start_s: float
+    end_s: float = float("nan")
+    outcome: str = "running"
+    detail: dict = field(default_factory=dict)
+
+
+@dataclass
+class AssemblyLog:
+    phases: list[PhaseRecord] = field(default_factory=list)
+    events: list[dict] = field(default_factory=list)
+    contact_points: dict[str, list[float]] = field(default_factory=dict)
+    elbow_hit: str | None = None
+    rotation_error_removed: bool | None = None
+    rotation_removed_rad: float = 0.0
+    failure_reason: str | None = None
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        return {
+            "phases": [
+                {"name": p.name, "start_s": p.start_s, "end_s": p.end_s, "outcome": p.outcome, **({"detail": p.detail} if p.detail else {})}
+                for p in self.phases
+            ],
+            "events": self.events,
+            "contact_points_m": self.contact_points,
+            "elbow_hit": self.elbow_hit,
+            "rotation_error_removed": self.rotation_error_removed,
+            "rotation_removed_deg": math.degrees(self.rotation_removed_rad),
+            "failure_reason": self.failure_reason,
+            "message": self.message,
+        }
+
+
+class TwoPieceAssembler:
+    """Nests the moving piece (with the handle) into the stationary one."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        gripper: Gripper,
+        sensors: ForceSensors,
+        tool: ToolGeometry,
+        config: AssemblyConfig = AssemblyConfig(),
+    ):
+        self.robot = robot
+        self.gripper = gripper
+        self.tool = tool
+        self.config = config
+        self.monitor = ForceMonitor(sensors, config.sensors)
+        self.motion = Motion(robot, self.monitor, config.motion)
+        self.log = AssemblyLog()
+        self._plan: MatePlan | None = None
+
+    # -- bookkeeping ---------------------------------------------------------------------
+
+    def _begin(self, name: str) -> PhaseRecord:
+        rec = PhaseRecord(name, self.robot.time_s())
+        self.log.phases.append(rec)
+        self.motion.phase = name
+        return rec
+
+    def _end(self, rec: PhaseRecord, outcome: str = "ok", **detail) -> None:
+        rec.end_s = self.robot.time_s()
+        rec.outcome = outcome
+        rec.detail.update(detail)
+
+    def _event(self, name: str, result: MoveResult | None = None) -> None:
+        pose = result.measured if result is not None else self.robot.measured()
+        self.log.events.append({"name": name, "time_s": self.robot.time_s()})
+        self.log.contact_points[name] = [pose.x, pose.y, pose.z]
+
+    # -- thresholds ----------------------------------------------------------------------
+
+    @property
+    def _contact_n(self) -> float:
+        # The resultant sums two fingers: its noise is sqrt(2) times one channel's.
+        return self.config.contact_sigmas * self.monitor.noise_n * math.sqrt(2)
+
+    @property
+    def _loss_n(self) -> float:
+        return self.config.loss_sigmas * self.monitor.noise_n * math.sqrt(2)
+
+    def _up_force(self, f: GripperForce, pose: ArmPose) -> float:
+        return float(f.in_world(pose)[2])
+
+    def _force_along(self, f: GripperForce, pose: ArmPose, direction_xy: np.ndarray) -> float:
+        w = f.in_world(pose)
+        return float(w[0] * direction_xy[0] + w[1] * direction_xy[1])
+
+    def _touch_up(self):
+        return lambda f, m, c: self._up_force(f, m) > self._contact_n
+
+    def _lost_up(self):
+        return lambda f, m, c: self._up_force(f, m) < self._loss_n
+
+    def _touch_against(self, direction_xy: np.ndarray):
+        """Contact ahead when moving along `direction_xy`: the reaction pushes back."""
+        d = np.asarray(direction_xy, float)
+        return lambda f, m, c: -self._force_along(f, m, d) > self._contact_n
+
+    # -- geometry ------------------------------------------------------------------------
+
+    @property
+    def _bf(self) -> float:
+        return self.tool.link_above_piece_top_m
+
+    def _pose_at(self, xy, z, yaw, pitch=0.0) -> ArmPose:
+        return ArmPose(float(xy[0]), float(xy[1]), float(z), float(yaw), float(pitch), 0.0)
+
+    def _offset_xy(self, pose: ArmPose, d_xy: np.ndarray, dz: float = 0.0) -> ArmPose:
+        return pose_offset(pose, dx=float(d_xy[0]), dy=float(d_xy[1]), dz=dz)
+
+    def _link_z_for_piece_bottom(self, bottom_z: float) -> float:
+        """Link height that puts the held, horizontal piece's bottom face at `bottom_z`."""
+        return bottom_z + self._bf + self.tool.piece_thickness_m
+
+    # -- the run -------------------------------------------------------------------------
+
+    def run(self, plan: MatePlan) -> AssemblyLog:
+        """Pick, raw positioning, transition, fine assembly, release. Never raises for an
+        assembly that goes wrong: the reason is in the returned log."""
+        self._plan = plan
+        try:
+            self.pick(plan)
+            contact = self.raw_positioning(plan)
+            centre = self.transition(plan, contact)
+            self.fine_assembly(plan, centre)
+            self.release()
+        except (AssemblyFailed, SafetyStop) as exc:
+            self.log.failure_reason = exc.reason
+            self.log.message = str(exc)
+            for rec in self.log.phases:
+                if rec.outcome == "running":
+                    self._end(rec, "failed", reason=exc.reason)
+            self._safe_retreat()
+        return self.log
+
+    def _safe_retreat(self) -> None:
+        try:
+            here = self.robot.commanded()
+            self.motion.protect = False
+            self.motion.move(pose_offset(here, dz=mm(10.0)), speed_m_s=self.config.motion.contact_speed_m_s * 4)
+        except Exception:  # retreat is best effort after a failure; the failure is already logged
+            pass
+        finally:
+            self.motion.protect = True
+
+    # -- pick-up ---------------------------------------------------------------------------
+
+    def grasp_yaw(self, plan: MatePlan) -> float:
+        """Yaw at the grasp: the gripper's x axis perpendicular to P1G1 and its y axis
+        along Y_obj (Section 5), so that after turning by MATCH's theta it is beta."""
+        return wrap_angle(plan.beta_rad) - plan.rotation_rad
+
+    def pick(self, plan: MatePlan) -> None:
+        rec = self._begin("pick")
+        tool, cfg = self.tool, self.config
+        yaw = self.grasp_yaw(plan)
+        safe_z = self._link_z_for_piece_bottom(cfg.safe_height_m + tool.piece_thickness_m)
+        grasp_z = tool.piece_thickness_m + tool.grasp_height_m + tool.gripper_length_m
+        self.gripper.open()
+        self.motion.move(self._pose_at(plan.handle_xy, safe_z, yaw))
+        self.motion.tare()
+        # The last part of the descent is guarded: a finger landing on the handle's top or
+        # on the piece means the handle is not where vision saw it.
+        above = self._pose_at(plan.handle_xy, grasp_z + mm(8.0), yaw)
+        self.motion.move(above)
+        hit = self.motion.move(self._pose_at(plan.handle_xy, grasp_z, yaw), until=self._touch_up(), speed_m_s=cfg.motion.contact_speed_m_s * 3)
+        if hit.stopped_by_condition:
+            self.motion.move(above)
+            raise AssemblyFailed("grasp_blocked", "a finger touched the handle or the piece while descending to grasp")
+        # Eq. (1): the grasp may neither push nor overturn the piece.
+        f_max = paper.max_grasp_force(
+            k_mag=cfg.k_mag_n_per_m2,
+            area=plan.moving_area_m2,
+            l=plan.moving_edge_distance_m,
+            handle_height=tool.handle_length_m,
+            arm_z=grasp_z,
+            gripper_length=tool.gripper_length_m,
+            table_z=tool.piece_thickness_m,
+        )
+        force = min(cfg.grasp_force_n, f_max)
+        self.gripper.close(force)
+        opening = self.gripper.opening_m()
+        if not (2 * tool.handle_radius_m - mm(1.0) <= opening <= 2 * tool.handle_radius_m + mm(1.5)):
+            self.gripper.open()
+            self.motion.move(above)
+            raise AssemblyFailed("grasp_missed", f"the fingers closed to {opening * 1e3:.1f} mm, not on the handle")
+        self.motion.tare()
+        self.motion.move(self._pose_at(plan.handle_xy, safe_z, yaw), speed_m_s=cfg.motion.free_speed_m_s * 0.25)
+        self.motion.tare()
+        self._end(rec, grasp_force_n=force, eq1_max_grasp_force_n=f_max, opening_mm=opening * 1e3)
+
+    # -- raw positioning (4.1) -------------------------------------------------------------
+
+    def raw_positioning(self, plan: MatePlan) -> MoveResult:
+        """Approach (6)-(7) with overshoot, tilt (8)-(11), guarded lowering (12)."""
+        cfg, tool = self.config, self.tool
+        rec = self._begin("approach")
+        beta = wrap_angle(plan.beta_rad)
+        y_obj = plan.y_obj()
+        a = plan.a_m
+        safe_z = self._link_z_for_piece_bottom(cfg.safe_height_m + tool.piece_thickness_m)
+        target_xy = plan.handle_target_xy - cfg.overshoot_m * y_obj
+        self.motion.move(self._pose_at(target_xy, safe_z, beta))
+        self._end(rec)
+
+        rec = self._begin("tilt")
+        here = self.robot.commanded()
+        tilt = paper.tilt_target(here.x, here.y, here.z, a, tool.handle_length_m, tool.f_m, cfg.tilt_rad, beta)
+        p1_gripper = np.array([0.0, -a, -self._bf])
+        self.motion.rotate_about(p1_gripper, pitch=cfg.tilt_rad)
+        end = self.robot.commanded()
+        # The streamed arc must end on eq. (8)-(11)'s target.
+        if not np.allclose([end.x, end.y, end.z, end.pitch], [tilt.x, tilt.y, tilt.z, tilt.pitch], atol=1e-6):
+            raise AssertionError("tilt arc does not end on eq. (8)-(11)")
+        self.motion.tare()
+        self._end(rec, target=[tilt.x, tilt.y, tilt.z, tilt.pitch])
+
+        rec = self._begin("lower")
+        # Lowest point of the tilted piece: the convexity's far bottom edge. Expected
+        # contact with Piece 1's top (z = thickness) at this link height; start the
+        # guarded part a few millimetres above it.
+        expected = self._expected_contact_link_z(plan, top_z=tool.piece_thickness_m)
+        start = ArmPose(end.x, end.y, expected + mm(5.0), end.yaw, end.pitch, end.roll)
+        self.motion.move(start)
+        self.motion.tare()
+        result = self.motion.move(
+            ArmPose(end.x, end.y, expected - mm(8.0), end.yaw, end.pitch, end.roll), until=self._touch_up()
+        )
+        if not result.stopped_by_condition:
+            raise AssemblyFailed("no_contact", "lowering onto Piece 1 found no contact")
+        self._event("end_of_raw_positioning", result)
+        below_expected = expected - result.measured.z
+        self._end(rec, contact_z_m=result.measured.z, expected_z_m=expected)
+        if below_expected > tool.piece_thickness_m * 0.6:
+            # Landed on the table, not on Piece 1: the overshoot did not put the convexity
+            # over Piece 1's top (large vision error).
+            raise AssemblyFailed("landed_off_piece", f"contact {below_expected * 1e3:.1f} mm below Piece 1's top")
+        return result
+
+    def _expected_contact_link_z(self, plan: MatePlan, top_z: float) -> float:
+        tip_depth = self._tab_reach_m(plan)
+        h = self._bf + self.tool.piece_thickness_m
+        th = self.config.tilt_rad
+        return top_z + tip_depth * math.sin(th) + h * math.cos(th)
+
+    def _tab_reach_m(self, plan: MatePlan) -> float:
+        """How far beyond G1 along -Y_obj the convexity reaches (vision's side shape)."""
+        return plan.a_m + plan.tab_depth_m
+
+    # -- transition (4.2) ----------------------------------------------------------------
+
+    def _preloaded(self, pose: ArmPose) -> ArmPose:
+        return pose_offset(pose, dz=-self.config.preload_n / self.config.motion.arm_stiffness_n_per_m)
+
+    def transition(self, plan: MatePlan, contact: MoveResult) -> ArmPose:
+        """Edges 1 and 2 along P1G1, 3 and 4 across it; returns the averaged pose."""
+        cfg = self.config
+        y_obj, x_obj = plan.y_obj(), plan.x_obj()
+        rec = self._begin("edge1")
+        start = self._preloaded(self.robot.commanded())
+        self.motion.move(start, until=None, speed_m_s=cfg.motion.contact_speed_m_s)
+        e1 = self.motion.move(self._offset_xy(start, cfg.max_slide_m * y_obj), until=self._lost_up())
+        if not e1.stopped_by_condition:
+            self._end(rec, "not_found")
+            e1 = self._recover_edge1(plan, start)
+        else:
+            self._end(rec)
+        self._event("edge1", e1)
+
+        rec = self._begin("edge2")
+        here = self.robot.commanded()
+        sunk = ArmPose(here.x, here.y, e1.measured.z - cfg.transition_depth_m, here.yaw, here.pitch, here.roll)
+        self.motion.move(sunk, until=self._touch_up())
+        down = self.robot.commanded()
+        ahead = self._touch_against(y_obj)
+        e2 = self.motion.move(
+            self._offset_xy(down, cfg.max_edge_search_m * y_obj),
+            until=lambda f, m, c: ahead(f, m, c) or self._up_force(f, m) > self._contact_n,
+        )
+        if not e2.stopped_by_condition:
+            self._end(rec, "not_found")
+            raise AssemblyFailed("edge2_not_found", "no wall found along P1G1 after edge 1")
+        self._event("edge2", e2)
+        self._end(rec)
+        mid_y = 0.5 * (self._xy(e1.measured) + self._xy(e2.measured))
+        centre = self._at_xy(down, mid_y)
+        self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+
+        rec = self._begin("edges34")
+        e3 = self.motion.move(self._offset_xy(centre, cfg.max_edge_search_m * x_obj), until=self._touch_against(x_obj))
+        self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+        e4 = self.motion.move(self._offset_xy(centre, -cfg.max_edge_search_m * x_obj), until=self._touch_against(-x_obj))
+        if not (e3.stopped_by_condition and e4.stopped_by_condition):
+            self._end(rec, "not_found")
+            raise AssemblyFailed("edges34_not_found", "the concavity's side walls were not both found")
+        self._event("edge3", e3)
+        self._event("edge4", e4)
+        pts = np.array([self._xy(r.measured) for r in (e1, e2, e3, e4)])
+        # Along Y_obj the mean of edges 1-2, across it the mean of edges 3-4: together
+        # the mean of the four contact points, as the paper does, per axis.
+        mid = self._xy(centre) + x_obj * (0.5 * (pts[2] + pts[3]) - self._xy(centre)) @ x_obj
+        mid = mid + y_obj * ((0.5 * (pts[0] + pts[1]) - mid) @ y_obj)
+        centre = self._at_xy(centre, mid)
+        self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+        self._end(rec, centre=[centre.x, centre.y, centre.z])
+        return centre
+
+    def _recover_edge1(self, plan: MatePlan, start: ArmPose) -> MoveResult:
+        """The paper's proposal: if edge 1 is not found, scan across P1G1 first (edges 3
+        and 4), then along it."""
+        cfg = self.config
+        rec = self._begin("recover_edge1")
+        x_obj, y_obj = plan.x_obj(), plan.y_obj()
+        self.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
+        for side in (+1.0, -1.0):
+            r = self.motion.move(self._offset_xy(start, side * cfg.max_edge_search_m * x_obj), until=self._lost_up())
+            if r.stopped_by_condition:
+                # Over the concavity across P1G1: back along -Y_obj onto Piece 1 and slide again.
+                over = self.robot.commanded()
+                lifted = pose_offset(over, dz=mm(2.0))
+                self.motion.move(lifted)
+                back = self._offset_xy(lifted, -cfg.overshoot_m * y_obj)
+                self.motion.move(back)
+                land = self.motion.move(pose_offset(back, dz=-mm(6.0)), until=self._touch_up())
+                if not land.stopped_by_condition:
+                    break
+                slide_from = self._preloaded(self.robot.commanded())
+                self.motion.move(slide_from)
+                e1 = self.motion.move(self._offset_xy(slide_from, cfg.max_slide_m * y_obj), until=self._lost_up())
+                if e1.stopped_by_condition:
+                    self._end(rec, "ok", side=side)
+                    return e1
+                break
+            self.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
+        self._end(rec, "failed")
+        raise AssemblyFailed("edge1_not_found", "edge 1 not found along P1G1 nor after scanning across it")
+
+    @staticmethod
+    def _xy(p: ArmPose) -> np.ndarray:
+        return np.array([p.x, p.y])
+
+    @staticmethod
+    def _at_xy(p: ArmPose, xy: np.ndarray) -> ArmPose:
+        return ArmPose(float(xy[0]), float(xy[1]), p.z, p.yaw, p.pitch, p.roll)
+
+    # -- fine assembly (4.3) ---------------------------------------------------------------
+
+    def fine_assembly(self, plan: MatePlan, centre: ArmPose) -> None:
+        cfg, tool = self.config, self.tool
+        y_obj = plan.y_obj()
+        beta = wrap_angle(plan.beta_rad)
+
+        rec = self._begin("back_to_edge1")
+        back = self.motion.move(self._offset_xy(centre, -cfg.max_edge_search_m * y_obj), until=self._touch_against(-y_obj))
+        if not back.stopped_by_condition:
+            self._end(rec, "not_found")
+            raise AssemblyFailed("edge1_lost", "moving back along G1P1 found no wall at edge 1")
+        self._event("edge1_again", back)
+        # Ease off the wall to the contact point itself.
+        here = self.robot.commanded()
+        self.motion.move(self._at_xy(here, self._xy(back.measured)), speed_m_s=cfg.motion.contact_speed_m_s)
+        self._end(rec)
+
+        rec = self._begin("push_in")
+        here = self.robot.commanded()
+        target = paper.push_in_target(here.x, here.y, here.z, tool.piece_thickness_m, here.pitch, beta)
+        push = self.motion.move(ArmPose(target.x, target.y, target.z, here.yaw, target.pitch, here.roll), until=self._pushed_up())
+        if push.stopped_by_condition and abs(push.force.tip_difference_n) > self._contact_n:
+            side = "right" if push.force.tip_difference_n > 0 else "left"
+            self.log.elbow_hit = side
+            self._event(f"elbow_hit_{side}", push)
+            self._end(rec, "elbow_hit", side=side)
+            self._remove_rotation_error(plan, side)
+            rec = self._begin("push_in")
+            here = self.robot.commanded()
+            remaining = max(0.0, (here.z - target.z) / max(math.cos(here.pitch), 1e-6))
+            t2 = paper.push_in_target(here.x, here.y, here.z, remaining, here.pitch, here.yaw)
+            self.motion.move(ArmPose(t2.x, t2.y, t2.z, here.yaw, t2.pitch, here.roll), until=self._pushed_up())
+        self._end(rec)
+
+        rec = self._begin("tilt_back")
+        # J: where the convexity touches Piece 1 at edge 1, on the line G1P1 at the
+        # piece's bottom face. l is its distance from the grip axis.
+        l = self._tab_reach_m(plan)
+        j_gripper = np.array([0.0, -l, -(self._bf + tool.piece_thickness_m)])
+        here = self.robot.commanded()
+        # Eq. (21)-(24) with J on the bottom face: its depth below the link is b + f + t,
+        # so f is passed as f + t; the wrist's yaw already holds beta + alpha.
+        expected = paper.tilt_back_target(
+            here.x, here.y, here.z, here.pitch, l, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
+            here.pitch, 0.0, here.yaw,
+        )
+        self.motion.rotate_about(j_gripper, pitch=0.0)
+        end = self.robot.commanded()
+        self._end(rec, target=[expected.x, expected.y, expected.z], reached=[end.x, end.y, end.z])
+
+        if cfg.centre_in_clearance:
+            self._centre_in_clearance(plan)
+
+    def _pushed_up(self):
+        """The push-in meets resistance: either the convexity reached the table (an
+        upward push on the grip axis) or an elbow landed on Piece 1's top, off the axis,
+        which also shows as a tip-force difference between the fingers (the caller tells
+        them apart)."""
+        return lambda f, m, c: self._up_force(f, m) > 2 * self._contact_n
+
+    def _remove_rotation_error(self, plan: MatePlan, side: str) -> None:
+        """Eq. (17)-(20): rotate about the contact point J until the elbow comes free. A
+        right (+X_obj) elbow on Piece 1 means that side reaches too far along -Y_obj; a
+        counter-clockwise alpha moves it back along +Y_obj."""
+        cfg, tool = self.config, self.tool
+        rec = self._begin("rotate")
+        sign = 1.0 if side == "right" else -1.0
+        l = self._tab_reach_m(plan)
+        j_gripper = np.array([0.0, -l, -(self._bf + tool.piece_thickness_m)])
+        here = self.robot.commanded()
+        r = self.motion.rotate_about(j_gripper, yaw=here.yaw + sign * cfg.max_alpha_rad, until=self._lost_up())
+        now = self.robot.commanded()
+        alpha = now.yaw - here.yaw
+        self.log.rotation_removed_rad = alpha
+        self.log.rotation_error_removed = bool(r.stopped_by_condition)
+        self._end(rec, "ok" if r.stopped_by_condition else "not_freed", alpha_deg=math.degrees(alpha))
+
+    def _centre_in_clearance(self, plan: MatePlan) -> None:
+        """Beyond the paper: with the piece horizontal, just above the table (out of the
+        magnets' reach), touch the concavity's walls on both sides along and across P1G1
+        and stop half-way, removing the clearance offset left by pushing against edge 1."""
+        cfg, tool = self.config, self.tool
+        rec = self._begin("centre")
+        here = self.robot.commanded()
+        down = self.motion.move(
+            ArmPose(here.x, here.y, self._link_z_for_piece_bottom(-mm(2.0)), here.yaw, here.pitch, here.roll),
+            until=self._touch_up(),
+        )
+        table_link_z = down.measured.z
+        hover = ArmPose(here.x, here.y, table_link_z + cfg.hover_m, here.yaw, 0.0, 0.0)
+        self.motion.move(hover, speed_m_s=cfg.motion.contact_speed_m_s)
+        self.motion.tare()
+        centre = self.robot.commanded()
+        for axis_name, axis in (("y", plan.y_obj()), ("x", plan.x_obj())):
+            hits = []
+            for sgn in (+1.0, -1.0):
+                d = sgn * axis
+                r = self.motion.move(self._offset_xy(centre, mm(3.0) * d), until=self._touch_against(d))
+                self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+                if r.stopped_by_condition:
+                    hits.append(self._xy(r.measured))
+            if len(hits) == 2:
+                mid = 0.5 * (hits[0] + hits[1])
+                shift = ((mid - self._xy(centre)) @ axis) * axis
+                centre = self._at_xy(centre, self._xy(centre) + shift)
+                self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+                rec.detail[f"shift_{axis_name}_mm"] = float(np.linalg.norm(shift) * 1e3)
+        self._end(rec)
+
+    # -- release -------------------------------------------------------------------------
+
+    def release(self) -> None:
+        rec = self._begin("release")
+        self.gripper.open()
+        self.motion.hold(0.2)
+        here = self.robot.commanded()
+        self.motion.protect = False  # the fingers may brush the handle on the way out
+        try:
+            self.motion.move(pose_offset(here, dz=mm(30.0)), speed_m_s=self.config.motion.contact_speed_m_s * 4)
+        finally:
+            self.motion.protect = True
+        self._end(rec)
