@@ -1,0 +1,10 @@
+"""Experiments: force histories of single runs (Fig. 7 and 8), sweeps of injected vision
+errors over many seeds, their statistics, plots and reports (Section 5 of the paper).
+
+- `forces`: read a run's `forces.csv` and `result.json`, draw the force history.
+- `sweep`: a grid of injected errors -> trials run in local processes or on Ray,
+  one CSV row per trial as it finishes, resumable; summary and plots.
+- `stats`: Wilson intervals, medians and percentiles that skip missing values.
+- `report`: `report.md` and `report.html` of a sweep, next to the paper's figures.
+- `trial`: the trial function that runs one real assembly (`jigsawbot.experiments.run`).
+"""

@@ -1,0 +1,229 @@
+"""A run's force history: read `forces.csv` (and the phase log of `result.json`) and draw
+the paper's Fig. 7 / 8: tip, side and pitch force of both fingers against time, phases
+shaded and named, characteristic points (end of raw positioning, edge 1, edges 3 and 4)
+marked."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from jigsawbot.assembly.motion import ForceHistory
+from jigsawbot.experiments.errors import RunDataError
+
+COLUMNS = ForceHistory.COLUMNS
+"""The columns of `forces.csv`, as `jigsawbot.assembly.motion.ForceHistory` writes them."""
+
+FORCE_KINDS = ("tip", "side", "pitch")
+FINGER_COLOURS = ("tab:blue", "tab:orange")
+
+
+@dataclass(frozen=True)
+class ForceData:
+    """The columns of one `forces.csv`.
+
+    time_s: (n,) sample times (s); phase: (n,) phase names; fingers_n: (n, 2, 3) the
+    compensated readings (N), [sample, finger, tip/side/pitch]; pose: (n, 6) the measured
+    arm pose x, y, z (m), yaw, pitch, roll (rad)."""
+
+    time_s: np.ndarray
+    phase: tuple[str, ...]
+    fingers_n: np.ndarray
+    pose: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    start_s: float
+    end_s: float
+    outcome: str = ""
+
+
+@dataclass(frozen=True)
+class Event:
+    name: str
+    time_s: float
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """The phase log and characteristic points of a run (from `result.json`, or the
+    phases inferred from the `phase` column of `forces.csv`)."""
+
+    phases: tuple[Phase, ...] = ()
+    events: tuple[Event, ...] = ()
+    result: dict = field(default_factory=dict)
+
+
+def read_forces(path: Path | str) -> ForceData:
+    """Read a `forces.csv` with the columns of `ForceHistory.COLUMNS` (any order; extra
+    columns ignored). Raises `RunDataError` naming the file and line when the file is
+    missing, empty, lacks a column or holds a value that is not a number."""
+    path = Path(path)
+    if not path.is_file():
+        raise RunDataError(f"{path}: no such file; a run folder holds forces.csv (written by `jigsawbot assemble --out DIR`)")
+    with path.open(newline="") as f:
+        reader = csv.reader(f)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise RunDataError(f"{path}: empty file, expected a header with columns {', '.join(COLUMNS)}") from None
+        header = [h.strip() for h in header]
+        missing = [c for c in COLUMNS if c not in header]
+        if missing:
+            raise RunDataError(f"{path}: missing column(s) {', '.join(missing)}; expected {', '.join(COLUMNS)}")
+        idx = {c: header.index(c) for c in COLUMNS}
+        numeric = [c for c in COLUMNS if c != "phase"]
+        times, phases, values = [], [], []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not cell.strip() for cell in row):
+                continue
+            if len(row) < len(header):
+                raise RunDataError(f"{path}, line {lineno}: {len(row)} fields, expected {len(header)}")
+            try:
+                vals = [float(row[idx[c]]) for c in numeric]
+            except ValueError:
+                bad = next(c for c in numeric if not _is_number(row[idx[c]]))
+                raise RunDataError(f"{path}, line {lineno}: column {bad} = {row[idx[bad]]!r} is not a number") from None
+            times.append(vals[0])
+            phases.append(row[idx["phase"]])
+            values.append(vals[1:])
+    if not times:
+        raise RunDataError(f"{path}: no data rows after the header")
+    arr = np.asarray(values, dtype=float)
+    return ForceData(
+        time_s=np.asarray(times, dtype=float),
+        phase=tuple(phases),
+        fingers_n=arr[:, :6].reshape(-1, 2, 3),
+        pose=arr[:, 6:12],
+    )
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def phases_from_forces(data: ForceData) -> tuple[Phase, ...]:
+    """Contiguous runs of the same `phase` value, as phases (outcome unknown)."""
+    out: list[Phase] = []
+    start = 0
+    for i in range(1, len(data) + 1):
+        if i == len(data) or data.phase[i] != data.phase[start]:
+            out.append(Phase(data.phase[start], float(data.time_s[start]), float(data.time_s[i - 1])))
+            start = i
+    return tuple(out)
+
+
+def read_run_log(path: Path | str) -> RunLog:
+    """Read the `phases` (name, start_s, end_s, outcome) and `events` (name, time_s) of a
+    run's `result.json`. Both lists are optional; anything else in the file is kept in
+    `RunLog.result`. Raises `RunDataError` for a file that is not JSON or holds entries
+    of the wrong shape."""
+    path = Path(path)
+    try:
+        result = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise RunDataError(f"{path}: no such file") from None
+    except json.JSONDecodeError as exc:
+        raise RunDataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+    if not isinstance(result, dict):
+        raise RunDataError(f"{path}: expected a JSON object, got {type(result).__name__}")
+    phases, events = [], []
+    for i, p in enumerate(result.get("phases") or []):
+        try:
+            phases.append(Phase(str(p["name"]), float(p["start_s"]), float(p["end_s"]), str(p.get("outcome") or "")))
+        except (KeyError, TypeError, ValueError):
+            raise RunDataError(f"{path}: phases[{i}] = {p!r}; each phase needs name, start_s, end_s (and optionally outcome)") from None
+    for i, e in enumerate(result.get("events") or []):
+        try:
+            events.append(Event(str(e["name"]), float(e["time_s"])))
+        except (KeyError, TypeError, ValueError):
+            raise RunDataError(f"{path}: events[{i}] = {e!r}; each event needs name and time_s") from None
+    return RunLog(tuple(phases), tuple(events), result)
+
+
+def load_run(run_dir: Path | str) -> tuple[ForceData, RunLog]:
+    """A run folder's force data and phase log. Without `result.json` (or without phases
+    in it), the phases come from the `phase` column of `forces.csv`."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunDataError(f"{run_dir}: not a folder; give the run folder written by `jigsawbot assemble --out DIR`")
+    data = read_forces(run_dir / "forces.csv")
+    result_path = run_dir / "result.json"
+    log = read_run_log(result_path) if result_path.is_file() else RunLog()
+    if not log.phases:
+        log = RunLog(phases_from_forces(data), log.events, log.result)
+    return data, log
+
+
+def plot_force_history(data: ForceData, log: RunLog | None, out: Path | str, title: str | None = None) -> Path:
+    """Draw the force history as a PNG: three stacked panels (tip, side, pitch), finger 0
+    and finger 1 in two colours, phases shaded and named, events as labelled vertical
+    lines. Returns the path written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = log or RunLog(phases_from_forces(data))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(10, 7.5), constrained_layout=True)
+    t = data.time_s
+    shades = ("0.93", "0.85")
+    for k, (ax, kind) in enumerate(zip(axes, FORCE_KINDS)):
+        for i, phase in enumerate(log.phases):
+            ax.axvspan(phase.start_s, phase.end_s, color=shades[i % 2], zorder=0, lw=0)
+        for finger in (0, 1):
+            ax.plot(t, data.fingers_n[:, finger, k], color=FINGER_COLOURS[finger], lw=1.0, label=f"finger {finger}")
+        ax.set_ylabel(f"{kind} force (N)")
+        ax.axhline(0.0, color="0.5", lw=0.5)
+        ax.grid(True, alpha=0.3)
+        for ev in log.events:
+            ax.axvline(ev.time_s, color="tab:red", lw=0.9, ls="--")
+    axes[0].legend(loc="upper right", fontsize=8)
+    # Phase names along the top panel, events labelled on the bottom panel.
+    top = axes[0]
+    for phase in log.phases:
+        label = phase.name + (f" ({phase.outcome})" if phase.outcome and phase.outcome != "ok" else "")
+        top.text(
+            (phase.start_s + phase.end_s) / 2, 1.02, label, transform=top.get_xaxis_transform(),
+            ha="center", va="bottom", rotation=90 if len(log.phases) > 4 else 0, fontsize=7, clip_on=False,
+        )
+    for ev in log.events:
+        axes[-1].text(
+            ev.time_s, 0.02, " " + ev.name, transform=axes[-1].get_xaxis_transform(),
+            rotation=90, va="bottom", ha="right", fontsize=7, color="tab:red",
+        )
+    axes[-1].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title)
+    if len(t) and math.isfinite(t[0]) and t[-1] > t[0]:
+        axes[-1].set_xlim(t[0], t[-1])
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def draw_run(run_dir: Path | str, out: Path | str | None = None) -> Path:
+    """`jigsawbot forces DIR`: draw a run folder's force history to `out` (default
+    DIR/force_history.png)."""
+    run_dir = Path(run_dir)
+    data, log = load_run(run_dir)
+    title = f"Force history: {run_dir.name}"
+    if "success" in log.result:
+        title += " (success)" if log.result.get("success") else f" (failed: {log.result.get('failure_reason') or 'unknown'})"
+    return plot_force_history(data, log, out if out is not None else run_dir / "force_history.png", title=title)
