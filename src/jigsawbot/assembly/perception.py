@@ -1,0 +1,191 @@
+"""The vision steps that move the robot (Section 3): the table scan on compressed
+images, centring the camera over each piece, and the views MATCH works on. The image
+processing itself is `jigsawbot.vision`; this module only decides where the camera goes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from jigsawbot import paper
+from jigsawbot.assembly.motion import Motion
+from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.errors import NoPieceFound, VisionError
+from jigsawbot.geometry import SideKind
+from jigsawbot.hardware import ArmPose, Camera, Robot
+from jigsawbot.vision.handle import find_handle
+from jigsawbot.vision.match import PlaneFrame, TableMatch, match_on_table
+from jigsawbot.vision.shape import extract_shape, find_blobs
+
+
+@dataclass(frozen=True)
+class ScanConfig:
+    """Where the camera looks. The area is the part of the table where pieces may lie
+    (the cell's work envelope, known to the controller like the table itself)."""
+
+    area_min_m: tuple[float, float]
+    area_max_m: tuple[float, float]
+    downsample: int = 4
+    """Compression of the scan images (each side): 16x fewer pixels (Section 3.2)."""
+    overlap: float = 0.35
+    """Fraction of the field of view shared by neighbouring scan images."""
+    min_piece_area_m2: float = 3e-4
+    merge_distance_m: float = 0.025
+    centring_iterations: int = 2
+    centring_tolerance_m: float = 0.5e-3
+    travel_z_m: float = 0.12
+    """Arm height for camera moves (the camera's own height is fixed)."""
+
+
+@dataclass(frozen=True)
+class Sighting:
+    """A piece found by the scan: raw centre of gravity on the table (m) and area (m^2)."""
+
+    xy: np.ndarray
+    area_m2: float
+
+
+@dataclass(frozen=True)
+class CentredView:
+    """A full-resolution image taken with the camera centred over a piece."""
+
+    image: np.ndarray
+    arm_xy: tuple[float, float]
+    centroid_xy: np.ndarray
+    has_handle: bool
+
+
+@dataclass
+class ScanReport:
+    images: int = 0
+    scan_wall_s: float = 0.0
+    full_res_wall_s: float = 0.0
+    sightings: list[Sighting] = field(default_factory=list)
+
+    @property
+    def speedup(self) -> float:
+        """Wall time of analysing the scan's images at full resolution over compressed."""
+        return self.full_res_wall_s / self.scan_wall_s if self.scan_wall_s > 0 else float("nan")
+
+
+class Perception:
+    def __init__(self, robot: Robot, camera: Camera, motion: Motion, cam: paper.CameraModel, config: ScanConfig):
+        self.robot = robot
+        self.camera = camera
+        self.motion = motion
+        self.cam = cam
+        self.config = config
+
+    def arm_xy_for_camera_at(self, xy) -> tuple[float, float]:
+        """The arm x, y that puts the image centre over table point `xy` (eq. 2-3 at the
+        image centre: X_rob = X - X_offset)."""
+        return float(xy[0] + self.cam.x_offset), float(xy[1] + self.cam.y_offset)
+
+    def _move_camera(self, xy) -> tuple[float, float]:
+        ax, ay = self.arm_xy_for_camera_at(xy)
+        here = self.robot.commanded()
+        self.motion.move(ArmPose(ax, ay, max(here.z, self.config.travel_z_m), here.yaw, 0.0, 0.0))
+        self.motion.hold(0.1)  # let the arm settle before the exposure
+        m = self.robot.measured()
+        return m.x, m.y
+
+    def field_of_view_m(self) -> tuple[float, float]:
+        cols, rows = self.camera.resolution()
+        return cols * self.cam.projection, rows * self.cam.projection / self.cam.xscale
+
+    def scan(self) -> ScanReport:
+        """Sweep the work area with compressed images; report each piece once with its
+        raw centre of gravity (Section 3.2). Pieces cut by an image border are counted
+        from the image where they are whole."""
+        cfg = self.config
+        fov_x, fov_y = self.field_of_view_m()
+        step_x, step_y = fov_x * (1 - cfg.overlap), fov_y * (1 - cfg.overlap)
+        (x0, y0), (x1, y1) = cfg.area_min_m, cfg.area_max_m
+        xs = np.arange(x0, x1 + 1e-9, step_x) if x1 - x0 > step_x else np.array([(x0 + x1) / 2])
+        ys = np.arange(y0, y1 + 1e-9, step_y) if y1 - y0 > step_y else np.array([(y0 + y1) / 2])
+        report = ScanReport()
+        found: list[Sighting] = []
+        for j, y in enumerate(ys):
+            row = xs if j % 2 == 0 else xs[::-1]  # boustrophedon: no long return moves
+            for x in row:
+                arm = self._move_camera((x, y))
+                image = self.camera.capture()
+                report.images += 1
+                t0 = time.perf_counter()
+                blobs = find_blobs(image, downsample=cfg.downsample)
+                report.scan_wall_s += time.perf_counter() - t0
+                t0 = time.perf_counter()
+                find_blobs(image, downsample=1)  # the same analysis uncompressed, for the speed-up figure
+                report.full_res_wall_s += time.perf_counter() - t0
+                px_area = self.cam.projection**2 / self.cam.xscale
+                for b in blobs:
+                    if b.touches_border or b.area_px * px_area < cfg.min_piece_area_m2:
+                        continue
+                    xr, yr = paper.image_to_robot(self.cam, b.centroid_px[0], b.centroid_px[1], *arm)
+                    xy = np.array([float(xr), float(yr)])
+                    if all(np.linalg.norm(xy - s.xy) > cfg.merge_distance_m for s in found):
+                        found.append(Sighting(xy, b.area_px * px_area))
+        report.sightings = found
+        if not found:
+            raise NoPieceFound(
+                f"the table scan over {cfg.area_min_m}..{cfg.area_max_m} m ({report.images} images) found no whole piece"
+            )
+        return report
+
+    def centre_over(self, xy) -> CentredView:
+        """Move the camera over a piece until its centre of gravity is at the image
+        centre (within `centring_tolerance_m`), to cut the 2-D/3-D error of Section 3.2."""
+        cfg = self.config
+        target = np.asarray(xy, float)
+        for _ in range(cfg.centring_iterations + 1):
+            arm = self._move_camera(target)
+            image = self.camera.capture()
+            shape = extract_shape(image)
+            xr, yr = paper.image_to_robot(self.cam, shape.centroid_px[0], shape.centroid_px[1], *arm)
+            seen = np.array([float(xr), float(yr)])
+            if np.linalg.norm(seen - target) < cfg.centring_tolerance_m:
+                break
+            target = seen
+        has_handle = find_handle(image, shape) is not None
+        return CentredView(image, arm, seen, has_handle)
+
+
+def plan_from_views(stationary: CentredView, moving: CentredView, cam: paper.CameraModel, clearance_m: float) -> tuple[MatePlan, TableMatch]:
+    """MATCH on the two centred views, then everything the controller needs in table
+    coordinates (`MatePlan`)."""
+    tm = match_on_table(stationary.image, stationary.arm_xy, moving.image, moving.arm_xy, cam, clearance_m=clearance_m)
+    best = tm.result.best
+    side_a = tm.a.sides[best.side_a]
+    side_b = tm.b.sides[best.side_b]
+    if not (side_b.kind == SideKind.TAB and side_a.kind == SideKind.BLANK):
+        raise VisionError(
+            f"the best match pairs the moving piece's {side_b.kind.value} with the stationary piece's "
+            f"{side_a.kind.value}; the strategy of Section 4 needs the moving piece's convexity (tab)"
+        )
+    frame_a = PlaneFrame(cam, stationary.arm_xy)
+    frame_b = PlaneFrame(cam, moving.arm_xy)
+    g1 = np.asarray(tm.g1_m, float)
+    p1 = frame_b.to_plane(np.asarray(side_b.centre_px)[None])[0]
+    p2 = frame_a.to_plane(np.asarray(side_a.centre_px)[None])[0]
+    side_pts = frame_b.to_plane(side_b.points_px)
+    u = (g1 - p1) / np.linalg.norm(g1 - p1)
+    tab_depth = float(np.max((p1 - side_pts) @ u))
+    outline = shapely.Polygon(frame_b.to_plane(tm.b.shape.contour_px))
+    plan = MatePlan(
+        handle_xy=g1,
+        moving_side_xy=p1,
+        stationary_side_xy=p2,
+        rotation_rad=float(tm.theta_rad),
+        handle_target_xy=np.asarray(tm.handle_target_m, float),
+        tab_depth_m=tab_depth,
+        moving_area_m2=float(outline.area),
+        moving_edge_distance_m=float(outline.exterior.distance(shapely.Point(*g1))),
+    )
+    return plan, tm
+
+
