@@ -1,0 +1,246 @@
+"""Configuration of the simulated cell: one frozen dataclass per subsystem, defaults from
+the paper (Burdea 1987, Section 2) where it gives a figure, otherwise a stated choice.
+Every value is validated when the dataclass is built; a bad value raises
+`jigsawbot.errors.ConfigError` naming it. Make variants with `dataclasses.replace`.
+
+Frames: world origin at a table corner on the table surface, z up (see `jigsawbot.hardware`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+from jigsawbot.errors import ConfigError
+from jigsawbot.hardware import AXES, ArmPose
+from jigsawbot.sim.sensors import SensorModel
+from jigsawbot.units import SQ_INCH_M2, deg, inch, mm
+
+
+def _check_positive(obj, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ConfigError(f"{type(obj).__name__}.{name} must be a positive number, got {value!r}")
+
+
+def _check_nonnegative(obj, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ConfigError(f"{type(obj).__name__}.{name} must be >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    """The steel work table. Its top surface is the plane z = 0, from (0, 0) to (size_x, size_y)."""
+
+    size_x_m: float = 0.60  # choice: room for the arm's x travel plus the camera offset
+    size_y_m: float = 0.45  # choice
+    thickness_m: float = 0.02  # choice (visual only: the collision surface is a plane)
+    friction: float = 0.85
+    """Piece-on-table sliding friction. Chosen so that mu (k_mag A + m g) is about 3 N for a
+    2.5 sq in piece: the paper's 3 N horizontal force envelope (Section 2.3)."""
+    rgb: tuple[float, float, float] = (0.80, 0.81, 0.83)  # light metal (paper: dark pieces on a light table)
+
+    def __post_init__(self):
+        _check_positive(self, "size_x_m", "size_y_m", "thickness_m", "friction")
+
+
+@dataclass(frozen=True)
+class MagnetConfig:
+    """Koroseal magnetic strip under each piece pulling it to the steel table (Section 2.2)."""
+
+    k_mag_n_per_m2: float = 1.4 / SQ_INCH_M2  # paper: 1.4 N per sq in (about 2170 N/m^2)
+    release_height_m: float = mm(1.0)
+    """The pull falls smoothly to zero when the piece's underside is this far above the table
+    (choice: a thin flexible magnet's pull decays within about a millimetre)."""
+
+    def __post_init__(self):
+        _check_nonnegative(self, "k_mag_n_per_m2")
+        _check_positive(self, "release_height_m")
+
+
+@dataclass(frozen=True)
+class PieceConfig:
+    """Physical properties of the pieces and of piece 2's handle (Section 2.2)."""
+
+    density_kg_m3: float = 1300.0
+    """Mean density of a 4 mm wooden piece (600 kg/m^3) with a 1 mm Koroseal magnetic strip
+    (about 3700 kg/m^3) under it (paper Section 2.2); choice."""
+    friction: float = 0.30  # piece on piece (wood on paper); MuJoCo takes the max of the pair
+    handle_radius_m: float = mm(5.0)  # choice: a 10 mm dowel
+    handle_height_m: float = mm(25.0)
+    """Handle top above the table (the paper's H in eq. 1); choice."""
+    top_rgb: tuple[float, float, float] = (0.04, 0.04, 0.04)  # black paper on top (Section 2.2)
+    min_gap_m: float = mm(15.0)
+    """Smallest gap between the two pieces' outlines when they are placed (choice: room for a finger)."""
+
+    def __post_init__(self):
+        _check_positive(self, "density_kg_m3", "friction", "handle_radius_m", "handle_height_m")
+        _check_nonnegative(self, "min_gap_m")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The IBM 7565-like Cartesian arm: slides x, y, z, then yaw, pitch, roll hinges through
+    the wrist link point, each a position servo of finite stiffness (eq. 12)."""
+
+    lower: ArmPose = ArmPose(x=0.0, y=0.0, z=mm(50.0), yaw=-math.pi, pitch=deg(-20.0), roll=deg(-20.0))
+    """Lower axis limits (work envelope). z is the wrist link point: the finger tips are
+    `GripperConfig.length_m` below it, so z = 50 mm lets the tips press 10 mm into the table."""
+    upper: ArmPose = ArmPose(x=0.50, y=0.40, z=0.25, yaw=math.pi, pitch=deg(20.0), roll=deg(20.0))
+    home: ArmPose = ArmPose(x=0.25, y=0.20, z=0.15)  # the `home` keyframe
+    stiffness_n_per_m: float = 2000.0
+    """Linear servo stiffness (1/k of eq. 12). Choice: a 1 mm blocked error gives 2 N, so the
+    paper's 3 N envelope is 1.5 mm of error, well above the sensor's resolution."""
+    rot_stiffness_nm_per_rad: float = 50.0
+    """Rotational servo stiffness. Choice: 3 N at the 60 mm gripper length bends the wrist
+    by 3.6 mrad (0.2 mm at the tip), small beside the linear compliance."""
+    damping_ratio: float = 1.0  # servo damping, critical (MuJoCo computes kv from the inertia)
+    max_speed_m_s: float = 0.10  # choice: free-motion speed of the slides
+    max_rot_speed_rad_s: float = 1.0  # choice
+    max_accel_m_s2: float = 0.5  # choice
+    max_rot_accel_rad_s2: float = 5.0  # choice
+    contact_speed_m_s: float = inch(0.2)  # paper Section 5: fine assembly at 0.2 in/s
+    link_masses_kg: tuple[float, float, float] = (1.0, 0.5, 0.3)  # x carriage, y carriage, z column (choice)
+
+    def __post_init__(self):
+        _check_positive(
+            self,
+            "stiffness_n_per_m",
+            "rot_stiffness_nm_per_rad",
+            "damping_ratio",
+            "max_speed_m_s",
+            "max_rot_speed_rad_s",
+            "max_accel_m_s2",
+            "max_rot_accel_rad_s2",
+            "contact_speed_m_s",
+        )
+        lo, hi, home = self.lower.as_array(), self.upper.as_array(), self.home.as_array()
+        for i, axis in enumerate(AXES):
+            if not lo[i] < hi[i]:
+                raise ConfigError(f"RobotConfig: lower.{axis}={lo[i]} must be below upper.{axis}={hi[i]}")
+            if not lo[i] <= home[i] <= hi[i]:
+                raise ConfigError(f"RobotConfig: home.{axis}={home[i]} is outside [{lo[i]}, {hi[i]}]")
+        if any(m <= 0 for m in self.link_masses_kg) or len(self.link_masses_kg) != 3:
+            raise ConfigError(f"RobotConfig.link_masses_kg must be three positive masses, got {self.link_masses_kg}")
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """Two parallel box fingers on slides along the gripper's x axis, closed by force-limited
+    motors and coupled to move symmetrically. The finger tips are `length_m` below the wrist
+    link point; the fingers' inner pads face each other across the gripper's z axis."""
+
+    length_m: float = mm(60.0)  # wrist link point to finger tips (the paper's l_gripper), choice
+    finger_length_m: float = mm(30.0)  # along z, choice
+    finger_width_m: float = mm(12.0)  # along y, choice
+    finger_thickness_m: float = mm(5.0)  # along x, choice
+    max_opening_m: float = mm(40.0)  # pad to pad, choice (a 10 mm handle, 15 mm travel per finger)
+    max_force_n: float = 20.0  # the motors' limit (choice); the controller keeps below eq. 1
+    open_force_n: float = 5.0  # force used to open, choice
+    friction: float = 1.2  # rubber pads on the handle, choice
+    finger_mass_kg: float = 0.01  # choice: light fingers keep the sensor offset from weight small
+    joint_damping_n_s_per_m: float = 100.0  # sets the closing speed (5 N -> 50 mm/s), choice
+    settle_timeout_s: float = 1.0  # open()/close() give up waiting after this, choice
+
+    def __post_init__(self):
+        _check_positive(
+            self,
+            "length_m",
+            "finger_length_m",
+            "finger_width_m",
+            "finger_thickness_m",
+            "max_opening_m",
+            "max_force_n",
+            "open_force_n",
+            "friction",
+            "finger_mass_kg",
+            "joint_damping_n_s_per_m",
+            "settle_timeout_s",
+        )
+        if self.finger_length_m >= self.length_m:
+            raise ConfigError(
+                f"GripperConfig.finger_length_m={self.finger_length_m} must be shorter than length_m={self.length_m}"
+            )
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The arm camera (Fairchild CCD, 256x256, fixed height on the arm, Section 2.1) and the
+    overview camera. The true values here are for rendering and scoring; the controller
+    finds PROJECTION, XSCALE and the offsets by calibration."""
+
+    cols: int = 256  # paper: 256x256 sensor array
+    rows: int = 256
+    height_m: float = 0.25  # camera above the table (choice; fixed, moves with x and y only)
+    projection_m_per_px: float = mm(0.5)
+    """Table length per pixel along image x at the table surface (paper's PROJECTION; the
+    0.03 in = 0.76 mm fit tolerance is about 1.5 px)."""
+    xscale: float = 1.03
+    """Pixel aspect (paper's XSCALE): a length along y covers xscale times as many pixels as
+    along x. Choice: slightly off 1 so that calibration has something to find."""
+    offset_x_m: float = mm(90.0)  # optical axis minus wrist axis, world x (choice: keeps the gripper out of view)
+    offset_y_m: float = mm(40.0)  # optical axis minus wrist axis, world y (choice)
+    noise_std_gray: float = 2.0  # additive Gaussian image noise, grey levels (choice: mild)
+    overview_cols: int = 640
+    overview_rows: int = 480
+
+    def __post_init__(self):
+        _check_positive(self, "cols", "rows", "height_m", "projection_m_per_px", "xscale", "overview_cols", "overview_rows")
+        _check_nonnegative(self, "noise_std_gray")
+        if not 0.5 < self.xscale < 2.0:
+            raise ConfigError(f"CameraConfig.xscale={self.xscale} is not a plausible pixel aspect (0.5..2)")
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """The whole cell. `placement_min_m`/`placement_max_m` bound where the pieces' centres
+    of gravity are put (world x, y): inside both the arm's reach and the camera's reach."""
+
+    table: TableConfig = field(default_factory=TableConfig)
+    magnet: MagnetConfig = field(default_factory=MagnetConfig)
+    piece: PieceConfig = field(default_factory=PieceConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    sensor: SensorModel = field(default_factory=SensorModel)
+    timestep_s: float = 1e-3  # physics step (choice: stable contacts at the servo stiffness)
+    placement_min_m: tuple[float, float] = (0.13, 0.10)  # choice: a 0.22 m x 0.20 m area
+    placement_max_m: tuple[float, float] = (0.35, 0.30)
+
+    def __post_init__(self):
+        _check_positive(self, "timestep_s")
+        if self.timestep_s > 5e-3:
+            raise ConfigError(f"CellConfig.timestep_s={self.timestep_s} is too large for stable contacts (<= 0.005 s)")
+        (x0, y0), (x1, y1) = self.placement_min_m, self.placement_max_m
+        if not (x0 < x1 and y0 < y1):
+            raise ConfigError(f"CellConfig: placement_min_m={self.placement_min_m} must be below placement_max_m={self.placement_max_m}")
+        lo, hi = self.robot.lower, self.robot.upper
+        cam = self.camera
+        # Reachable by the wrist (to grasp) and by the camera's optical axis (to look).
+        reach_x = (max(lo.x, lo.x + cam.offset_x_m), min(hi.x, hi.x + cam.offset_x_m))
+        reach_y = (max(lo.y, lo.y + cam.offset_y_m), min(hi.y, hi.y + cam.offset_y_m))
+        for name, (a, b), (r0, r1) in (("x", (x0, x1), reach_x), ("y", (y0, y1), reach_y)):
+            if a < r0 or b > r1:
+                raise ConfigError(
+                    f"CellConfig: the placement area {name} in [{a}, {b}] m is outside the work envelope "
+                    f"reachable by both the wrist and the camera, [{r0:.3f}, {r1:.3f}] m"
+                )
+        if x1 > self.table.size_x_m or y1 > self.table.size_y_m or x0 < 0 or y0 < 0:
+            raise ConfigError(
+                f"CellConfig: the placement area {self.placement_min_m}..{self.placement_max_m} is off the "
+                f"{self.table.size_x_m} x {self.table.size_y_m} m table"
+            )
+        if self.robot.lower.z > self.gripper.length_m:
+            raise ConfigError(
+                f"RobotConfig.lower.z={self.robot.lower.z} keeps the finger tips above the table "
+                f"(gripper length {self.gripper.length_m}); it must be below the gripper length"
+            )
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+__all__ = ["CameraConfig", "CellConfig", "GripperConfig", "MagnetConfig", "PieceConfig", "RobotConfig", "TableConfig"]

@@ -1,0 +1,365 @@
+"""Build the cell's MuJoCo model with `mujoco.MjSpec` (no XML strings).
+
+Names: every element carries a prefix, "table/", "robot/", "piece1/", "piece2/".
+Classes (Menagerie convention): "visual" geoms (group 2, no contact, no mass) and
+"collision" geoms (group 3, hidden in renders). Contact bits: pieces, handle and table
+are contype 1 / conaffinity 1 (they touch each other); the gripper's fingers and palm are
+contype 2 / conaffinity 1, so they touch pieces and table but never each other; every
+other robot geom is visual only.
+
+Robot kinematic chain (`jigsawbot.hardware` conventions): world -> slide x -> slide y
+(carries the arm camera) -> slide z (body origin = the wrist link point) -> hinge yaw
+(world z) -> hinge pitch (gripper x) -> hinge roll (gripper y) = the gripper frame ->
+two finger slides. Slide `ref` values make each slide's joint value equal the world
+coordinate of the wrist link point, and the model's `qpos0` is the home pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import shapely
+
+from jigsawbot.frames import Pose2
+from jigsawbot.geometry import Piece, convex_partition, prism
+from jigsawbot.sim.config import CellConfig
+
+ARM_JOINTS = ("robot/x", "robot/y", "robot/z", "robot/yaw", "robot/pitch", "robot/roll")
+FINGER_JOINTS = ("robot/finger0", "robot/finger1")
+FINGER_SITES = ("robot/finger0_site", "robot/finger1_site")
+FORCE_SENSORS = ("robot/finger0_force", "robot/finger1_force")
+ARM_CAMERA = "robot/camera"
+OVERVIEW_CAMERA = "overview"
+PIECE_NAMES = ("piece1", "piece2")
+"""piece1 is the stationary piece, piece2 the moving one (it carries the handle)."""
+
+_SOLREF_TIMECONST_S = 0.002  # contacts, joint limits and the finger coupling
+_CONTACT_WORLD = (1, 1)  # contype, conaffinity: pieces, handle, table
+_CONTACT_GRIPPER = (2, 1)  # fingers and palm: touch the world, never each other
+
+
+@dataclass(frozen=True)
+class PiecePlacement:
+    """Where a piece starts: `piece2world` maps the piece frame (origin at its centre of
+    gravity, on its underside) to the table."""
+
+    piece: Piece
+    piece2world: Pose2
+
+
+def _quat_z(theta: float) -> list[float]:
+    return [float(np.cos(theta / 2)), 0.0, 0.0, float(np.sin(theta / 2))]
+
+
+def _add_classes(spec: mujoco.MjSpec) -> None:
+    visual = spec.add_default("visual", spec.default)
+    visual.geom.contype = 0
+    visual.geom.conaffinity = 0
+    visual.geom.group = 2
+    visual.geom.density = 0.0
+    collision = spec.add_default("collision", spec.default)
+    collision.geom.group = 3
+    # Stiff contacts (time constant 2 steps at 1 ms): a 3 N magnet on a 10 g piece would
+    # otherwise sink it a millimetre into the table.
+    collision.geom.solref = [_SOLREF_TIMECONST_S, 1.0]
+
+
+def _geom(body, spec, cls: str, **kw):
+    g = body.add_geom(spec.find_default(cls))
+    g.classname = spec.find_default(cls)
+    for k, v in kw.items():
+        setattr(g, k, v)
+    return g
+
+
+def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.MjSpec:
+    """The whole cell as an `MjSpec`: table, two pieces (the second with its handle),
+    the robot with gripper, sensors and cameras, lights and options."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "jigsawbot_cell"
+    spec.compiler.degree = False  # every angle in radians (joint ranges included)
+    spec.option.timestep = config.timestep_s
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0  # stiffer friction than normal forces: no creep in the grasp
+    spec.option.noslip_iterations = 2  # removes the creep of soft friction (the handle in the grasp, a piece under load)
+    spec.visual.global_.offwidth = max(640, config.camera.overview_cols, config.camera.cols)
+    spec.visual.global_.offheight = max(480, config.camera.overview_rows, config.camera.rows)
+    spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
+    spec.visual.headlight.diffuse = [0.15, 0.15, 0.15]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    _add_classes(spec)
+    _add_table(spec, config)
+    for name, placement in zip(PIECE_NAMES, placements):
+        _add_piece(spec, name, placement, config, handle=(name == "piece2"))
+    _add_robot(spec, config)
+    _add_overview(spec, config)
+    return spec
+
+
+def _add_table(spec, config: CellConfig) -> None:
+    t = config.table
+    world = spec.worldbody
+    cx, cy = t.size_x_m / 2, t.size_y_m / 2
+    _geom(
+        world,
+        spec,
+        "collision",
+        name="table/top",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[cx, cy, 0.01],
+        pos=[cx, cy, 0.0],
+        friction=[t.friction, 0.005, 0.0001],
+        contype=_CONTACT_WORLD[0],
+        conaffinity=_CONTACT_WORLD[1],
+    )
+    _geom(
+        world,
+        spec,
+        "visual",
+        name="table/visual",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[cx, cy, t.thickness_m / 2],
+        pos=[cx, cy, -t.thickness_m / 2],
+        rgba=[*t.rgb, 1.0],
+    )
+    light = world.add_light()
+    light.name = "table/light"
+    light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    light.pos = [cx, cy, 1.5]
+    light.dir = [0.0, 0.0, -1.0]
+    light.diffuse = [0.45, 0.45, 0.45]
+    light.ambient = [0.05, 0.05, 0.05]
+    light.specular = [0.0, 0.0, 0.0]
+    light.castshadow = False
+
+
+def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
+    piece, pose = placement.piece, placement.piece2world
+    pc = config.piece
+    body = spec.worldbody.add_body()
+    body.name = name
+    body.pos = [pose.x, pose.y, 0.0]
+    body.quat = _quat_z(pose.theta)
+    fj = body.add_freejoint()
+    fj.name = f"{name}/free"
+    rgba = [*pc.top_rgb, 1.0]
+    for k, part in enumerate(convex_partition(piece.outline)):
+        verts, faces = prism(part, piece.thickness_m)
+        mesh = spec.add_mesh()
+        mesh.name = f"{name}/part{k}"
+        mesh.uservert = verts.ravel().tolist()
+        mesh.userface = faces.ravel().tolist()
+        _geom(
+            body,
+            spec,
+            "collision",
+            name=f"{name}/part{k}",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=mesh.name,
+            density=pc.density_kg_m3,
+            friction=[pc.friction, 0.005, 0.0001],
+            contype=_CONTACT_WORLD[0],
+            conaffinity=_CONTACT_WORLD[1],
+        )
+        _geom(body, spec, "visual", name=f"{name}/visual{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, rgba=rgba)
+    if handle:
+        h = pc.handle_height_m - piece.thickness_m
+        pos = [0.0, 0.0, piece.thickness_m + h / 2]
+        kw = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[pc.handle_radius_m, h / 2, 0], pos=pos)
+        _geom(
+            body,
+            spec,
+            "collision",
+            name=f"{name}/handle",
+            density=pc.density_kg_m3,
+            friction=[pc.friction, 0.005, 0.0001],
+            contype=_CONTACT_WORLD[0],
+            conaffinity=_CONTACT_WORLD[1],
+            **kw,
+        )
+        _geom(body, spec, "visual", name=f"{name}/handle_visual", rgba=rgba, **kw)
+        site = body.add_site()
+        site.name = f"{name}/handle_top"
+        site.pos = [0.0, 0.0, pc.handle_height_m]
+        site.group = 4
+
+
+def _add_robot(spec, config: CellConfig) -> None:
+    rc, gc, cc = config.robot, config.gripper, config.camera
+    home = rc.home
+    grey = [0.55, 0.57, 0.6, 1.0]
+    dark = [0.25, 0.25, 0.28, 1.0]
+    lo, hi = rc.lower.as_array(), rc.upper.as_array()
+
+    def slide(body, name, axis, i):
+        j = body.add_joint()
+        j.name = name
+        j.type = mujoco.mjtJoint.mjJNT_SLIDE
+        j.axis = axis
+        j.range = [lo[i], hi[i]]
+        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.ref = float(home.as_array()[i])
+        j.solref_limit = [_SOLREF_TIMECONST_S, 1.0]
+        return j
+
+    def hinge(body, name, axis, i):
+        j = body.add_joint()
+        j.name = name
+        j.type = mujoco.mjtJoint.mjJNT_HINGE
+        j.axis = axis
+        j.range = [lo[i], hi[i]]
+        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.armature = 2e-3  # kg m^2, the wrist motors' reflected inertia (choice)
+        j.solref_limit = [_SOLREF_TIMECONST_S, 1.0]
+        return j
+
+    # x carriage: a bridge across the table in y, high above the work area.
+    bx = spec.worldbody.add_body()
+    bx.name = "robot/x_carriage"
+    bx.pos = [home.x, 0.0, 0.0]
+    bx.gravcomp = 1.0
+    bx.mass, bx.inertia, bx.explicitinertial = rc.link_masses_kg[0], [0.05, 0.05, 0.05], True
+    slide(bx, ARM_JOINTS[0], [1, 0, 0], 0)
+    _geom(bx, spec, "visual", name="robot/bridge", type=mujoco.mjtGeom.mjGEOM_BOX,
+          size=[0.02, config.table.size_y_m / 2 + 0.05, 0.02], pos=[0, config.table.size_y_m / 2, 0.45], rgba=grey)
+    # y carriage: rides the bridge, carries the z column and the arm camera.
+    by = bx.add_body()
+    by.name = "robot/y_carriage"
+    by.pos = [0.0, home.y, 0.0]
+    by.gravcomp = 1.0
+    by.mass, by.inertia, by.explicitinertial = rc.link_masses_kg[1], [0.01, 0.01, 0.01], True
+    slide(by, ARM_JOINTS[1], [0, 1, 0], 1)
+    _geom(by, spec, "visual", name="robot/y_block", type=mujoco.mjtGeom.mjGEOM_BOX,
+          size=[0.04, 0.04, 0.03], pos=[0.0, 0.0, 0.42], rgba=dark)
+    arm_x = cc.offset_x_m / 2
+    _geom(by, spec, "visual", name="robot/camera_arm", type=mujoco.mjtGeom.mjGEOM_BOX,
+          size=[abs(arm_x) + 0.01, 0.008, 0.008], pos=[arm_x, cc.offset_y_m / 2, cc.height_m + 0.03], rgba=dark)
+    _geom(by, spec, "visual", name="robot/camera_body", type=mujoco.mjtGeom.mjGEOM_BOX,
+          size=[0.015, 0.015, 0.02], pos=[cc.offset_x_m, cc.offset_y_m, cc.height_m + 0.021], rgba=dark)
+    cam = by.add_camera()
+    cam.name = ARM_CAMERA
+    cam.pos = [cc.offset_x_m, cc.offset_y_m, cc.height_m]
+    # Camera frame: MuJoCo looks along -z_cam with x_cam to the image right and y_cam to
+    # the image top. Turned 180 degrees about world z: image right = world -x, image
+    # down = world +y, looking straight down.
+    cam.quat = [0.0, 0.0, 0.0, 1.0]
+    fx = cc.height_m / cc.projection_m_per_px  # focal length in pixels along image x
+    fy = fx * cc.xscale
+    cam.resolution = [cc.cols, cc.rows]
+    pitch = 5e-6  # m per pixel on the sensor (any value: only the ratios matter)
+    cam.sensor_size = [cc.cols * pitch, cc.rows * pitch]
+    cam.focal_pixel = [fx, fy]
+    cam.principal_pixel = [0.0, 0.0]
+    # z column: its body origin is the wrist link point.
+    bz = by.add_body()
+    bz.name = "robot/z_column"
+    bz.pos = [0.0, 0.0, home.z]
+    bz.gravcomp = 1.0
+    bz.mass, bz.inertia, bz.explicitinertial = rc.link_masses_kg[2], [0.005, 0.005, 0.005], True
+    slide(bz, ARM_JOINTS[2], [0, 0, 1], 2)
+    _geom(bz, spec, "visual", name="robot/column", type=mujoco.mjtGeom.mjGEOM_BOX,
+          size=[0.012, 0.012, 0.15], pos=[0.0, 0.0, 0.16], rgba=grey)
+    # Wrist: three hinges through the wrist link point (body origins coincide).
+    byaw = bz.add_body()
+    byaw.name = "robot/yaw_link"
+    byaw.gravcomp = 1.0
+    byaw.mass, byaw.inertia, byaw.explicitinertial = 0.05, [2e-5, 2e-5, 2e-5], True
+    hinge(byaw, ARM_JOINTS[3], [0, 0, 1], 3)
+    _geom(byaw, spec, "visual", name="robot/wrist", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.012, 0, 0], rgba=dark)
+    bpitch = byaw.add_body()
+    bpitch.name = "robot/pitch_link"
+    bpitch.gravcomp = 1.0
+    bpitch.mass, bpitch.inertia, bpitch.explicitinertial = 0.05, [2e-5, 2e-5, 2e-5], True
+    hinge(bpitch, ARM_JOINTS[4], [1, 0, 0], 4)
+    broll = bpitch.add_body()
+    broll.name = "robot/gripper"
+    broll.gravcomp = 1.0
+    broll.mass, broll.inertia, broll.explicitinertial = 0.1, [5e-5, 5e-5, 5e-5], True
+    hinge(broll, ARM_JOINTS[5], [0, 1, 0], 5)
+    palm_top = -(gc.length_m - gc.finger_length_m)
+    half_span = gc.max_opening_m / 2 + gc.finger_thickness_m
+    _geom(broll, spec, "visual", name="robot/stem", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+          size=[0.008, -palm_top / 2, 0], pos=[0, 0, palm_top / 2], rgba=grey)
+    palm = dict(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_span, gc.finger_width_m / 2, 0.004],
+                pos=[0.0, 0.0, palm_top + 0.004])
+    _geom(broll, spec, "collision", name="robot/palm", contype=_CONTACT_GRIPPER[0], conaffinity=_CONTACT_GRIPPER[1],
+          friction=[gc.friction, 0.005, 0.0001], **palm)
+    _geom(broll, spec, "visual", name="robot/palm_visual", rgba=dark, **palm)
+    for i, (jname, sname, sign) in enumerate(zip(FINGER_JOINTS, FINGER_SITES, (-1.0, 1.0))):
+        f = broll.add_body()
+        f.name = f"robot/finger{i}_link"
+        # Body origin at the finger's inner pad centre when fully open.
+        f.pos = [sign * gc.max_opening_m / 2, 0.0, -gc.length_m + gc.finger_length_m / 2]
+        f.gravcomp = 1.0
+        j = f.add_joint()
+        j.name = jname
+        j.type = mujoco.mjtJoint.mjJNT_SLIDE
+        j.axis = [-sign, 0.0, 0.0]  # positive = closing
+        j.range = [0.0, gc.max_opening_m / 2]
+        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.solref_limit = [_SOLREF_TIMECONST_S, 1.0]
+        j.armature = 0.05  # kg, the finger drive's reflected inertia (choice)
+        j.damping = [gc.joint_damping_n_s_per_m, 0.0, 0.0]
+        box = dict(type=mujoco.mjtGeom.mjGEOM_BOX,
+                   size=[gc.finger_thickness_m / 2, gc.finger_width_m / 2, gc.finger_length_m / 2],
+                   pos=[sign * gc.finger_thickness_m / 2, 0.0, 0.0])
+        vol = gc.finger_thickness_m * gc.finger_width_m * gc.finger_length_m
+        _geom(f, spec, "collision", name=f"robot/finger{i}", contype=_CONTACT_GRIPPER[0],
+              conaffinity=_CONTACT_GRIPPER[1], condim=6, friction=[gc.friction, 0.005, 0.0001],
+              density=gc.finger_mass_kg / vol, **box)
+        _geom(f, spec, "visual", name=f"robot/finger{i}_visual", rgba=grey, **box)
+        s = f.add_site()
+        s.name = sname
+        s.pos = [0.0, 0.0, 0.0]
+        s.group = 4
+        sensor = spec.add_sensor()
+        sensor.name = FORCE_SENSORS[i]
+        sensor.type = mujoco.mjtSensor.mjSENS_FORCE
+        sensor.objtype = mujoco.mjtObj.mjOBJ_SITE
+        sensor.objname = sname
+        act = spec.add_actuator()
+        act.name = f"robot/finger{i}_motor"
+        act.target = jname
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.set_to_motor()
+        act.ctrlrange = [-gc.max_force_n, gc.max_force_n]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    eq = spec.add_equality()
+    eq.name = "robot/finger_coupling"
+    eq.type = mujoco.mjtEq.mjEQ_JOINT
+    eq.name1 = FINGER_JOINTS[1]
+    eq.name2 = FINGER_JOINTS[0]
+    eq.solref = [_SOLREF_TIMECONST_S, 1.0]
+    eq.data = [0.0, 1.0] + [0.0] * 10  # q1 = q0 (polynomial coefficients)
+    for i, jname in enumerate(ARM_JOINTS):
+        act = spec.add_actuator()
+        act.name = f"{jname}_servo"
+        act.target = jname
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        kp = rc.stiffness_n_per_m if i < 3 else rc.rot_stiffness_nm_per_rad
+        act.set_to_position(kp=kp, dampratio=rc.damping_ratio)
+
+
+def _add_overview(spec, config: CellConfig) -> None:
+    t = config.table
+    target = np.array([t.size_x_m / 2, t.size_y_m / 2, 0.0])
+    pos = target + np.array([0.0, -0.55, 0.50])
+    z = pos - target
+    z /= np.linalg.norm(z)
+    x = np.array([1.0, 0.0, 0.0])
+    y = np.cross(z, x)
+    cam = spec.worldbody.add_camera()
+    cam.name = OVERVIEW_CAMERA
+    cam.pos = pos.tolist()
+    mat = np.column_stack([x, y, z])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, mat.ravel())
+    cam.quat = quat.tolist()
+    cam.fovy = 55.0
+
+
+def piece_polygon_world(placement: PiecePlacement) -> shapely.Polygon:
+    return placement.piece.outline_in(placement.piece2world)
