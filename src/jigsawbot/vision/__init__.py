@@ -1,0 +1,55 @@
+"""Vision (Section 3): image -> features, never touching the simulator (DESIGN.md rule 1).
+
+* `extract_shape` (SHAPE): one whole piece's sub-pixel boundary; `find_blobs`: the table
+  scan on compressed images.
+* `find_corners` (CORNER): four corners and four sides classified flat / tab / blank.
+* `match_features`, `match_images`, `match_on_table` (MATCH): 16 kind-gated side-pair
+  scores, the best pair's rotation and translation; `paper_targets`: eq. (4)-(7).
+* `calibrate`: least-squares eq. (2)-(3) parameters from known arm displacements.
+
+Images are numpy arrays, pixel column u right and row v down; curves run
+counter-clockwise on the screen, which is counter-clockwise on the table for the arm
+camera (a turned, unmirrored top view).
+"""
+
+from jigsawbot.vision.calibration import CalibrationResult, Observation, calibrate
+from jigsawbot.vision.corner import PieceFeatures, SideFeature, find_corners
+from jigsawbot.vision.match import (
+    PAPER_CLEARANCE_M,
+    MatchResult,
+    PaperTargets,
+    PlaneFrame,
+    SideMatch,
+    TableMatch,
+    match_features,
+    match_images,
+    match_on_table,
+    paper_targets,
+)
+from jigsawbot.vision.shape import Blob, PieceShape, extract_shape, find_blobs, load_image, normalise, to_gray_float
+
+__all__ = [
+    "PAPER_CLEARANCE_M",
+    "Blob",
+    "CalibrationResult",
+    "MatchResult",
+    "Observation",
+    "PaperTargets",
+    "PieceFeatures",
+    "PieceShape",
+    "PlaneFrame",
+    "SideFeature",
+    "SideMatch",
+    "TableMatch",
+    "calibrate",
+    "extract_shape",
+    "find_blobs",
+    "find_corners",
+    "load_image",
+    "match_features",
+    "match_images",
+    "match_on_table",
+    "normalise",
+    "paper_targets",
+    "to_gray_float",
+]

@@ -1,0 +1,90 @@
+"""`jigsawbot match`: SHAPE, CORNER and MATCH on two image files."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import typer
+
+from jigsawbot.cli import app
+from jigsawbot.errors import VisionError
+from jigsawbot.vision import PlaneFrame, find_corners, load_image, match_features
+from jigsawbot.vision.corner import PieceFeatures
+from jigsawbot.vision.overlay import draw_match
+from jigsawbot.vision.shape import extract_shape
+
+
+def _sides_json(features: PieceFeatures) -> list[dict]:
+    return [
+        {
+            "index": s.index,
+            "kind": s.kind.value,
+            "confidence": round(s.confidence, 3),
+            "corners_px": [[round(float(x), 2) for x in s.start_px], [round(float(x), 2) for x in s.end_px]],
+            "length": round(s.length_px, 2),
+            "arc_length": round(s.arc_length_px, 2),
+            "centre_px": [round(float(x), 2) for x in s.centre_px],
+        }
+        for s in features.sides
+    ]
+
+
+def _piece(path: Path) -> tuple[np.ndarray, PieceFeatures]:
+    image = load_image(path)
+    try:
+        return image, find_corners(extract_shape(image))
+    except VisionError as exc:
+        raise type(exc)(f"{path}: {exc}") from exc
+
+
+@app.command()
+def match(
+    image_a: Path = typer.Argument(..., help="Image of the stationary piece A (one whole piece)."),
+    image_b: Path = typer.Argument(..., help="Image of the moving piece B (one whole piece)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    overlay: Path | None = typer.Option(None, "--overlay", help="Write a picture of both pieces with contours, corners and side kinds."),
+    clearance_px: float = typer.Option(0.0, help="Fit clearance between mated outlines, pixels (0.762 mm at the image's scale)."),
+) -> None:
+    """Find which sides of two pieces mate, and the rotation and translation that bring B onto A.
+
+    Both images are taken as one plane with square pixels. Scores are RMS distances in
+    pixels (null = the sides' kinds cannot mate); rotation_deg is counter-clockwise on the
+    screen; translation_px moves B's centre of gravity (after rotating B about it).
+    """
+    img_a, a = _piece(image_a)
+    img_b, b = _piece(image_b)
+    result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
+    best = result.best
+    move = PlaneFrame().to_image(result.translation)[0]  # plane -> image axes
+    report = {
+        "sides_a": _sides_json(a),
+        "sides_b": _sides_json(b),
+        "scores": [[None if not math.isfinite(x) else round(float(x), 4) for x in row] for row in result.scores],
+        "best": {
+            "side_a": best.side_a,
+            "side_b": best.side_b,
+            "score": round(best.score, 4),
+            "rotation_deg": round(math.degrees(best.theta_rad), 3),
+            "translation_px": [round(float(x), 2) for x in move],
+            "centroid_b_px": [round(float(x), 2) for x in b.centroid_px],
+            "target_b_px": [round(float(x), 2) for x in b.centroid_px + move],
+        },
+    }
+    if overlay is not None:
+        overlay.parent.mkdir(parents=True, exist_ok=True)
+        if not cv2.imwrite(str(overlay), draw_match(img_a, a, img_b, b, result)):
+            raise VisionError(f"cannot write the overlay to {overlay}")
+        report["overlay"] = str(overlay)
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    typer.echo(f"A sides: {', '.join(s.kind.value for s in a.sides)}")
+    typer.echo(f"B sides: {', '.join(s.kind.value for s in b.sides)}")
+    typer.echo(
+        f"best: A side {best.side_a} with B side {best.side_b}, score {best.score:.3f} px, "
+        f"rotate B {math.degrees(best.theta_rad):+.2f} deg, move its centre by ({move[0]:+.1f}, {move[1]:+.1f}) px"
+    )
