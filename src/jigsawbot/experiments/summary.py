@@ -166,22 +166,20 @@ def throughput(meta: Mapping, rows: Iterable[Mapping]) -> dict:
 
 
 def measured_tolerance(cells: list[Mapping], level: float = 0.5) -> float | None:
-    """The rotation error (degrees) at which the success rate first falls below `level`,
-    linearly interpolated between grid points, for the cells with no translation error
-    (the smallest one) and the first clearance; None if it never falls below."""
-    series = _base_series(cells)
-    prev = None
-    for c in series:
-        r = c["rate"]
-        if math.isnan(r):
-            continue
-        if r < level:
-            if prev is None:
-                return c["rot_error_deg"]
-            (x0, r0), x1 = prev, c["rot_error_deg"]
-            return x0 + (r0 - level) / (r0 - r) * (x1 - x0)
-        prev = (c["rot_error_deg"], r)
-    return None
+    """The rotation error (degrees) beyond which the success rate stays below `level`:
+    from the last grid point with a rate >= level, linearly interpolated to the next
+    one, for the cells with the smallest translation error and the first clearance.
+    None if the rate is >= level at the largest rotation error; the smallest rotation
+    error if it is below level everywhere."""
+    series = [c for c in _base_series(cells) if not math.isnan(c["rate"])]
+    if not series or series[-1]["rate"] >= level:
+        return None
+    above = [i for i, c in enumerate(series) if c["rate"] >= level]
+    if not above:
+        return series[0]["rot_error_deg"]
+    a, b = series[above[-1]], series[above[-1] + 1]
+    x0, r0, x1, r1 = a["rot_error_deg"], a["rate"], b["rot_error_deg"], b["rate"]
+    return x0 + (r0 - level) / (r0 - r1) * (x1 - x0)
 
 
 def _base_series(cells: list[Mapping]) -> list[Mapping]:

@@ -1,0 +1,118 @@
+"""`jigsawbot forces`, `jigsawbot sweep`, `jigsawbot report`: force-history plots of one
+run, sweeps of injected vision errors over many seeds, and their reports (Section 5)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+
+from jigsawbot.cli import app
+from jigsawbot.errors import ConfigError
+
+DEFAULT_TRIAL = "jigsawbot.experiments.trial:run_assembly_trial"
+
+
+def load_trial_function(spec: str):
+    """`module:function` -> the function (a top-level callable, so workers can import it)."""
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise ConfigError(f"--trial {spec!r}: expected MODULE:FUNCTION, e.g. {DEFAULT_TRIAL}")
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())  # as `python -m` does: modules in the current folder
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise ConfigError(f"--trial {spec!r}: cannot import module {exc.name!r}") from None
+    fn = getattr(module, attr, None)
+    if not callable(fn):
+        raise ConfigError(f"--trial {spec!r}: {module_name} has no function {attr}")
+    return fn
+
+
+@app.command()
+def forces(
+    run_dir: Path = typer.Argument(..., help="A run folder holding forces.csv (and optionally result.json)."),
+    out: Path = typer.Option(None, help="PNG to write (default: RUN_DIR/force_history.png)."),
+) -> None:
+    """Draw a run's force history (the paper's Fig. 7 and 8).
+
+    Tip, side and pitch force of both fingers against time, phases shaded, characteristic
+    points (result.json events) marked."""
+    from jigsawbot.experiments.forces import draw_run
+
+    typer.echo(str(draw_run(run_dir, out)))
+
+
+@app.command()
+def sweep(
+    rot_errors: str = typer.Option(..., help="Rotation errors, deg: start:stop:step and/or comma list, e.g. 0:6:0.5."),
+    trials: int = typer.Option(..., help="Seeds per grid cell."),
+    out: Path = typer.Option(..., help="Sweep folder (trials.csv, summary, plots); rerun to resume."),
+    trans_errors: str = typer.Option("0", help="Translation errors, mm (same syntax)."),
+    clearances: str = typer.Option(None, help="Puzzle clearances, mm (same syntax); default: the cell's."),
+    workers: int = typer.Option(None, help="Local worker processes (default: CPU count; 0: in this process)."),
+    ray: str = typer.Option(None, "--ray", help="Run on the Ray cluster at this address instead (needs jigsawbot[ray]); 'local' starts one here."),
+    seed_base: int = typer.Option(0, help="First seed; cell trials use seed_base .. seed_base + trials - 1."),
+    timeout: float = typer.Option(None, help="Per-trial time limit, s (a trial past it is recorded as crashed)."),
+    retry_crashed: bool = typer.Option(False, help="Run again the trials recorded as crashed."),
+    keep_runs: bool = typer.Option(False, help="Keep each trial's run folder in OUT/runs/."),
+    limit_deg: float = typer.Option(None, help="Predicted tolerance to draw, deg (default: eq. 26-27 for a 0.25 in pseudo radius)."),
+    trial: str = typer.Option(DEFAULT_TRIAL, help="Trial function MODULE:FUNCTION taking a TrialSpec, returning a dict."),
+    progress: bool = typer.Option(True, help="Progress bar on stderr."),
+) -> None:
+    """Run assemblies over a grid of injected vision errors x seeds.
+
+    One row per trial is appended to OUT/trials.csv as it finishes (rerun to resume);
+    then OUT/summary.csv, summary.json and the plots are written."""
+    from jigsawbot.experiments import trial as trial_module
+    from jigsawbot.experiments.sweep import Grid, parse_values, run_sweep
+
+    grid = Grid(
+        rot_errors_deg=parse_values(rot_errors, "--rot-errors"),
+        trans_errors_mm=parse_values(trans_errors, "--trans-errors"),
+        clearances_mm=parse_values(clearances, "--clearances") if clearances else (None,),
+        trials=trials,
+        seed_base=seed_base,
+    )
+    fn = load_trial_function(trial)
+    if fn is trial_module.run_assembly_trial:
+        trial_module.check_available()  # fail now, not as hundreds of crashed rows
+    args = ["jigsawbot", "sweep", "--rot-errors", rot_errors, "--trans-errors", trans_errors]
+    args += ["--clearances", clearances] if clearances else []
+    args += ["--trials", str(trials), "--seed-base", str(seed_base), "--out", str(out)]
+    args += ["--ray", ray] if ray else (["--workers", str(workers)] if workers is not None else [])
+    args += ["--timeout", f"{timeout:g}"] if timeout else []
+    args += ["--limit-deg", f"{limit_deg:g}"] if limit_deg is not None else []
+    args += ["--keep-runs"] if keep_runs else []
+    args += ["--trial", trial] if trial != DEFAULT_TRIAL else []
+    result = run_sweep(
+        grid, fn, out, workers=workers, ray_address=ray, progress=progress, command=shlex.join(args),
+        timeout_s=timeout, retry_crashed=retry_crashed, keep_runs=keep_runs, theoretical_limit_deg=limit_deg,
+    )
+    typer.echo(json.dumps({
+        "out": str(result.out_dir), "total": result.total, "skipped": result.skipped, "ran": result.ran,
+        "crashed": result.crashed, "elapsed_s": round(result.elapsed_s, 3),
+        "trials_per_hour": None if result.ran == 0 else round(result.trials_per_hour, 1),
+        "summary": str(result.summary_csv),
+    }))
+
+
+@app.command()
+def report(
+    sweep_dir: Path = typer.Argument(..., help="A sweep folder (with trials.csv)."),
+    limit_deg: float = typer.Option(None, help="Predicted tolerance to draw, deg (default: from sweep.json or eq. 26-27)."),
+) -> None:
+    """Write a sweep's report.md and report.html.
+
+    The command, throughput, the paper's figures next to ours, the plots and the
+    summary table; the summary is recomputed from trials.csv first."""
+    from jigsawbot.experiments.report import write_report
+
+    md, htm = write_report(sweep_dir, theoretical_limit_deg=limit_deg)
+    typer.echo(json.dumps({"markdown": str(md), "html": str(htm)}))
