@@ -18,6 +18,7 @@ from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.errors import NoPieceFound, VisionError
 from jigsawbot.geometry import SideKind
 from jigsawbot.hardware import ArmPose, Camera, Robot
+from jigsawbot.vision.calibration import CalibrationResult, Observation, calibrate
 from jigsawbot.vision.handle import find_handle
 from jigsawbot.vision.match import PlaneFrame, TableMatch, match_on_table
 from jigsawbot.vision.shape import extract_shape, find_blobs
@@ -189,3 +190,35 @@ def plan_from_views(stationary: CentredView, moving: CentredView, cam: paper.Cam
     return plan, tm
 
 
+
+
+def calibrate_camera(
+    robot: Robot,
+    camera: Camera,
+    motion: Motion,
+    nominal: paper.CameraModel,
+    target_xy: tuple[float, float],
+    span_m: float = 0.03,
+    grid: int = 3,
+    travel_z_m: float = 0.12,
+) -> CalibrationResult:
+    """Fit eq. (2)-(3) by moving the camera over a calibration target by known
+    displacements (a grid x grid pattern, `span_m` wide) and watching its centre of
+    gravity. The target is a dark disc at the height of the pieces' top faces, at a
+    surveyed table position `target_xy` (the cell's drawing), which makes the offsets
+    observable; `nominal` (the camera mount's drawing) only has to bring it into view.
+    """
+    cols, rows = camera.resolution()
+    obs: list[Observation] = []
+    offsets = np.linspace(-span_m / 2, span_m / 2, grid) if grid > 1 else np.zeros(1)
+    here = robot.commanded()
+    for dy in offsets:
+        for dx in offsets:
+            ax = target_xy[0] + nominal.x_offset + dx
+            ay = target_xy[1] + nominal.y_offset + dy
+            motion.move(ArmPose(ax, ay, max(here.z, travel_z_m), here.yaw, 0.0, 0.0))
+            motion.hold(0.1)
+            m = robot.measured()
+            shape = extract_shape(camera.capture())
+            obs.append(Observation(0, shape.centroid_px[0], shape.centroid_px[1], m.x, m.y))
+    return calibrate(obs, known_points={0: tuple(target_xy)}, center_px=(cols / 2.0, rows / 2.0))

@@ -128,6 +128,8 @@ class TwoPieceAssembler:
         self.motion = Motion(robot, self.monitor, config.motion)
         self.log = AssemblyLog()
         self._plan: MatePlan | None = None
+        self._yaw_mate = 0.0
+        self._s = 1.0
 
     # -- bookkeeping ---------------------------------------------------------------------
 
@@ -225,15 +227,26 @@ class TwoPieceAssembler:
 
     # -- pick-up ---------------------------------------------------------------------------
 
-    def grasp_yaw(self, plan: MatePlan) -> float:
-        """Yaw at the grasp: the gripper's x axis perpendicular to P1G1 and its y axis
-        along Y_obj (Section 5), so that after turning by MATCH's theta it is beta."""
-        return wrap_angle(plan.beta_rad) - plan.rotation_rad
+    def grasp_yaws(self, plan: MatePlan) -> tuple[float, float, float]:
+        """(yaw at the grasp, yaw at the mate, sign s).
+
+        The gripper closes perpendicular to P1G1 (Section 5): its x axis is +-X_obj. With
+        s = +1 its y axis is Y_obj and the wrist yaw at the mate is beta, the paper's
+        convention; s = -1 turns the gripper by half a turn (yaw beta + pi) when that keeps
+        both yaws inside the axis limits, and then pitch and the tool points change sign.
+        """
+        lo, hi = self.robot.limits()
+        for s_sign, yaw_mate in ((1.0, wrap_angle(plan.beta_rad)), (-1.0, wrap_angle(plan.beta_rad + math.pi))):
+            for yaw_m in (yaw_mate, yaw_mate + 2 * math.pi, yaw_mate - 2 * math.pi):
+                yaw_g = yaw_m - plan.rotation_rad
+                if lo.yaw <= yaw_g <= hi.yaw and lo.yaw <= yaw_m <= hi.yaw:
+                    return yaw_g, yaw_m, s_sign
+        raise AssemblyFailed("yaw_out_of_range", f"no wrist yaw within [{lo.yaw:.2f}, {hi.yaw:.2f}] rad reaches the grasp and the mate")
 
     def pick(self, plan: MatePlan) -> None:
         rec = self._begin("pick")
         tool, cfg = self.tool, self.config
-        yaw = self.grasp_yaw(plan)
+        yaw, self._yaw_mate, self._s = self.grasp_yaws(plan)
         safe_z = self._link_z_for_piece_bottom(cfg.safe_height_m + tool.piece_thickness_m)
         grasp_z = tool.piece_thickness_m + tool.grasp_height_m + tool.gripper_length_m
         self.gripper.open()
@@ -280,17 +293,17 @@ class TwoPieceAssembler:
         a = plan.a_m
         safe_z = self._link_z_for_piece_bottom(cfg.safe_height_m + tool.piece_thickness_m)
         target_xy = plan.handle_target_xy - cfg.overshoot_m * y_obj
-        self.motion.move(self._pose_at(target_xy, safe_z, beta))
+        self.motion.move(self._pose_at(target_xy, safe_z, self._yaw_mate))
         self._end(rec)
 
         rec = self._begin("tilt")
         here = self.robot.commanded()
         tilt = paper.tilt_target(here.x, here.y, here.z, a, tool.handle_length_m, tool.f_m, cfg.tilt_rad, beta)
-        p1_gripper = np.array([0.0, -a, -self._bf])
-        self.motion.rotate_about(p1_gripper, pitch=cfg.tilt_rad)
+        p1_gripper = np.array([0.0, -self._s * a, -self._bf])
+        self.motion.rotate_about(p1_gripper, pitch=self._s * cfg.tilt_rad)
         end = self.robot.commanded()
         # The streamed arc must end on eq. (8)-(11)'s target.
-        if not np.allclose([end.x, end.y, end.z, end.pitch], [tilt.x, tilt.y, tilt.z, tilt.pitch], atol=1e-6):
+        if not np.allclose([end.x, end.y, end.z, self._s * end.pitch], [tilt.x, tilt.y, tilt.z, tilt.pitch], atol=1e-6):
             raise AssertionError("tilt arc does not end on eq. (8)-(11)")
         self.motion.tare()
         self._end(rec, target=[tilt.x, tilt.y, tilt.z, tilt.pitch])
@@ -443,10 +456,11 @@ class TwoPieceAssembler:
 
         rec = self._begin("push_in")
         here = self.robot.commanded()
-        target = paper.push_in_target(here.x, here.y, here.z, tool.piece_thickness_m, here.pitch, beta)
+        target = paper.push_in_target(here.x, here.y, here.z, tool.piece_thickness_m, self._s * here.pitch, beta)
         push = self.motion.move(ArmPose(target.x, target.y, target.z, here.yaw, target.pitch, here.roll), until=self._pushed_up())
         if push.stopped_by_condition and abs(push.force.tip_difference_n) > self._contact_n:
-            side = "right" if push.force.tip_difference_n > 0 else "left"
+            # Finger 1 sits on the gripper's +x side, which is +X_obj when s = +1.
+            side = "right" if self._s * push.force.tip_difference_n > 0 else "left"
             self.log.elbow_hit = side
             self._event(f"elbow_hit_{side}", push)
             self._end(rec, "elbow_hit", side=side)
@@ -454,7 +468,7 @@ class TwoPieceAssembler:
             rec = self._begin("push_in")
             here = self.robot.commanded()
             remaining = max(0.0, (here.z - target.z) / max(math.cos(here.pitch), 1e-6))
-            t2 = paper.push_in_target(here.x, here.y, here.z, remaining, here.pitch, here.yaw)
+            t2 = paper.push_in_target(here.x, here.y, here.z, remaining, self._s * here.pitch, beta + self.log.rotation_removed_rad)
             self.motion.move(ArmPose(t2.x, t2.y, t2.z, here.yaw, t2.pitch, here.roll), until=self._pushed_up())
         self._end(rec)
 
@@ -462,13 +476,13 @@ class TwoPieceAssembler:
         # J: where the convexity touches Piece 1 at edge 1, on the line G1P1 at the
         # piece's bottom face. l is its distance from the grip axis.
         l = self._tab_reach_m(plan)
-        j_gripper = np.array([0.0, -l, -(self._bf + tool.piece_thickness_m)])
+        j_gripper = np.array([0.0, -self._s * l, -(self._bf + tool.piece_thickness_m)])
         here = self.robot.commanded()
         # Eq. (21)-(24) with J on the bottom face: its depth below the link is b + f + t,
-        # so f is passed as f + t; the wrist's yaw already holds beta + alpha.
+        # so f is passed as f + t.
         expected = paper.tilt_back_target(
-            here.x, here.y, here.z, here.pitch, l, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
-            here.pitch, 0.0, here.yaw,
+            here.x, here.y, here.z, self._s * here.pitch, l, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
+            self._s * here.pitch, self.log.rotation_removed_rad, beta,
         )
         self.motion.rotate_about(j_gripper, pitch=0.0)
         end = self.robot.commanded()
@@ -492,7 +506,7 @@ class TwoPieceAssembler:
         rec = self._begin("rotate")
         sign = 1.0 if side == "right" else -1.0
         l = self._tab_reach_m(plan)
-        j_gripper = np.array([0.0, -l, -(self._bf + tool.piece_thickness_m)])
+        j_gripper = np.array([0.0, -self._s * l, -(self._bf + tool.piece_thickness_m)])
         here = self.robot.commanded()
         r = self.motion.rotate_about(j_gripper, yaw=here.yaw + sign * cfg.max_alpha_rad, until=self._lost_up())
         now = self.robot.commanded()

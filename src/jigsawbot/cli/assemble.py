@@ -1,0 +1,46 @@
+"""`jigsawbot assemble`: one simulated two-piece assembly with its report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from jigsawbot.cli import app
+
+
+@app.command()
+def assemble(
+    seed: int = typer.Option(0, help="Seed of the puzzle, the placement and the sensors (same seed, same run)."),
+    rot_error: float = typer.Option(0.0, "--rot-error", help="Rotation error added to the vision solution, degrees (eq. 25)."),
+    trans_error: float = typer.Option(0.0, "--trans-error", help="Translation error added to the handle target, mm."),
+    clearance_mm: float = typer.Option(0.762, help="Fit clearance between the pieces, mm (paper: 0.03 in)."),
+    out: Path = typer.Option(Path("out/assembly"), help="Folder for result.json, forces.csv, images, plots."),
+    video: bool = typer.Option(False, "--video", help="Also write assembly.mp4 from the overview camera."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
+) -> None:
+    """Scan, MATCH, pick, raw positioning, transition and fine assembly of two pieces."""
+    from jigsawbot.experiments.forces import draw_run
+    from jigsawbot.experiments.run import run_assembly
+
+    result = run_assembly(
+        seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error, clearance_mm=clearance_mm,
+        out_dir=out, video=video, quiet=as_json,
+    )
+    try:
+        png = draw_run(out)
+        result["force_plot"] = str(png)
+        (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
+    except Exception as exc:  # the plot is a convenience; the run's data are already written
+        typer.echo(f"warning: force plot not drawn: {exc}", err=True)
+    if as_json:
+        typer.echo(json.dumps(result, default=float))
+    else:
+        verdict = "SUCCESS" if result["success"] else f"FAILED ({result.get('failure_reason')})"
+        typer.echo(
+            f"{verdict}: position error {result['position_error_mm']:.2f} mm, rotation error "
+            f"{result['rotation_error_deg']:.2f} deg, peak horizontal force {result['peak_horizontal_force_n']:.2f} N, "
+            f"wall {result['wall_time_s']:.1f} s; results in {out}"
+        )
+    raise typer.Exit(0 if result["success"] else 1)
