@@ -1,0 +1,90 @@
+"""`jigsawbot cell`: build the two-piece simulated cell, run its physical checks and write
+its pictures. Progress goes to stderr; with --json the result is one JSON object alone
+on stdout. Exits 1 when a measured value is more than 10 % from its configured value."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import typer
+
+from jigsawbot.cli import app
+
+
+def _log(msg: str) -> None:
+    typer.echo(msg, err=True)
+
+
+@app.command()
+def cell(
+    seed: int = typer.Option(0, help="Random seed: puzzle, piece poses, sensor offsets, noise."),
+    out: Path = typer.Option(Path("out/cell"), help="Folder for camera.png and overview.png."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as one JSON object on stdout."),
+) -> None:
+    """Build the two-piece work cell and check it: slip force, sensor noise, servo
+    stiffness, physics speed; write the arm camera's view of piece 1 and an overview."""
+    import cv2
+
+    from jigsawbot.sim import build_cell, checks
+
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    _log(f"building the cell (seed {seed})")
+    cell_ = build_cell(seed=seed)
+    try:
+        _log("pictures: arm camera over piece 1, overview")
+        camera_png, overview_png = out / "camera.png", out / "overview.png"
+        cv2.imwrite(str(camera_png), checks.camera_over(cell_, "piece1"))
+        cv2.imwrite(str(overview_png), cell_.render_overview()[:, :, ::-1])
+        t = time.perf_counter()
+        frames = 10
+        for _ in range(frames):
+            cell_.camera.capture()
+        render_ms = (time.perf_counter() - t) / frames * 1e3
+        _log("sensor noise at rest")
+        noise = checks.sensor_noise(cell_)
+        _log("stiffness from a blocked move against the table")
+        stiff = checks.stiffness(cell_)
+        _log("slip force: pushing piece 1 sideways at the contact speed")
+        slip = checks.slip_force(cell_, "piece1")
+        _log("physics speed")
+        sps = checks.steps_per_s(cell_)
+        results = [slip, noise, stiff]
+        ok = all(r.ok for r in results)
+        report = {
+            "seed": seed,
+            "slip_force_n": slip.measured,
+            "slip_force_configured_n": slip.configured,
+            "sensor_noise_n": noise.measured,
+            "sensor_noise_configured_n": noise.configured,
+            "stiffness_n_per_m": stiff.measured,
+            "stiffness_configured_n_per_m": stiff.configured,
+            "steps_per_s": sps,
+            "render_ms_per_frame": render_ms,
+            "camera_png": str(camera_png),
+            "overview_png": str(overview_png),
+            "ok": ok,
+            "tolerance": checks.TOLERANCE,
+            "checks": {r.name: r.as_dict() for r in results},
+            "pieces": {
+                name: {"x_m": p.x, "y_m": p.y, "yaw_rad": p.theta}
+                for name, p in ((n, cell_.truth.piece2world(n)) for n in ("piece1", "piece2"))
+            },
+            "sim_time_s": cell_.time_s,
+            "wall_time_s": time.perf_counter() - t_start,
+        }
+    finally:
+        cell_.close()
+    if json_out:
+        typer.echo(json.dumps(report, default=float))
+    else:
+        for r in results:
+            mark = "ok" if r.ok else "FAIL"
+            typer.echo(f"{r.name:13s} measured {r.measured:10.4g} {r.unit:4s} configured {r.configured:10.4g}  {mark}")
+        typer.echo(f"steps_per_s   {sps:10.0f}   render {render_ms:.1f} ms/frame")
+        typer.echo(f"pictures      {camera_png}  {overview_png}")
+    if not ok:
+        sys.exit(1)
