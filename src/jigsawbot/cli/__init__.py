@@ -34,6 +34,7 @@ from jigsawbot.cli import puzzle as _puzzle  # noqa: E402,F401  (registers its c
 from jigsawbot.cli import cell as _cell  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import vision as _vision  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import experiments as _experiments  # noqa: E402,F401  (registers its commands)
+from jigsawbot.cli import assemble as _assemble  # noqa: E402,F401  (registers its commands)
 
 
 def main() -> None:
