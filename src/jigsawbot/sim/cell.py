@@ -86,8 +86,10 @@ class Cell:
         self.camera = SimCamera(self)
         self.sensors = SimForceSensors(self)
         self.steps = 0
+        self._hooks: list[list] = []  # [callback, period_s, next_time_s]
         self.step(int(round(0.2 / m.opt.timestep)))  # let the magnets seat the pieces
         self.truth.reset_slip()
+        self.truth.mark_start()
 
     # --- time ----------------------------------------------------------------------------
     @property
@@ -106,6 +108,24 @@ class Cell:
             self.steps += 1
             if self.steps % _TRUTH_EVERY_STEPS == 0:
                 self.truth._monitor()
+            if self._hooks:
+                for hook in self._hooks:
+                    if d.time >= hook[2]:
+                        hook[2] += hook[1]
+                        hook[0]()
+
+    def add_frame_hook(self, callback, every_s: float) -> None:
+        """Call `callback()` every `every_s` seconds of simulated time (e.g. to record
+        video frames with `render_overview`)."""
+        if not every_s > 0:
+            raise ConfigError(f"frame hook period every_s={every_s} must be positive")
+        self._hooks.append([callback, float(every_s), self.time_s])
+
+    def calibration_target_xy(self) -> tuple[float, float]:
+        """The surveyed table position (m) of the calibration target: a dark disc whose top
+        is at the pieces' top-face height, outside the placement area (the cell's drawing,
+        known to a real controller as well)."""
+        return tuple(self.config.calibration_target_xy_m)
 
     def _ramp(self, dt: float) -> None:
         """Move the set-point toward the target within the axis speed and acceleration limits."""

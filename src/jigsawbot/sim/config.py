@@ -209,6 +209,10 @@ class CellConfig:
     timestep_s: float = 1e-3  # physics step (choice: stable contacts at the servo stiffness)
     placement_min_m: tuple[float, float] = (0.13, 0.10)  # choice: a 0.22 m x 0.20 m area
     placement_max_m: tuple[float, float] = (0.35, 0.30)
+    calibration_target_xy_m: tuple[float, float] = (0.48, 0.38)
+    """Centre of the calibration disc (world x, y), out of sight of any view of the placement
+    area but within the camera's reach; choice."""
+    calibration_target_radius_m: float = mm(10.0)  # choice
 
     def __post_init__(self):
         _check_positive(self, "timestep_s")
@@ -233,6 +237,15 @@ class CellConfig:
                 f"CellConfig: the placement area {self.placement_min_m}..{self.placement_max_m} is off the "
                 f"{self.table.size_x_m} x {self.table.size_y_m} m table"
             )
+        tx, ty = self.calibration_target_xy_m
+        cam_x = (lo.x + cam.offset_x_m + 0.02, hi.x + cam.offset_x_m - 0.02)
+        cam_y = (lo.y + cam.offset_y_m + 0.02, hi.y + cam.offset_y_m - 0.02)
+        if not (cam_x[0] <= tx <= cam_x[1] and cam_y[0] <= ty <= cam_y[1]):
+            raise ConfigError(
+                f"CellConfig.calibration_target_xy_m={self.calibration_target_xy_m} is not within the camera's "
+                f"reach with 20 mm to spare (x {cam_x}, y {cam_y})"
+            )
+        _check_positive(self, "calibration_target_radius_m")
         if self.robot.lower.z > self.gripper.length_m:
             raise ConfigError(
                 f"RobotConfig.lower.z={self.robot.lower.z} keeps the finger tips above the table "

@@ -94,6 +94,7 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     _add_table(spec, config)
     for name, placement in zip(PIECE_NAMES, placements):
         _add_piece(spec, name, placement, config, handle=(name == "piece2"))
+    _add_calibration_target(spec, config, thickness_m=placements[0].piece.thickness_m)
     _add_robot(spec, config)
     _add_overview(spec, config)
     return spec
@@ -134,6 +135,16 @@ def _add_table(spec, config: CellConfig) -> None:
     light.ambient = [0.05, 0.05, 0.05]
     light.specular = [0.0, 0.0, 0.0]
     light.castshadow = False
+
+
+def _add_calibration_target(spec, config: CellConfig, thickness_m: float) -> None:
+    """A dark disc fixed to the table, its top at the pieces' top-face height."""
+    x, y = config.calibration_target_xy_m
+    kw = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[config.calibration_target_radius_m, thickness_m / 2, 0],
+              pos=[x, y, thickness_m / 2])
+    _geom(spec.worldbody, spec, "collision", name="table/calibration_target",
+          contype=_CONTACT_WORLD[0], conaffinity=_CONTACT_WORLD[1], **kw)
+    _geom(spec.worldbody, spec, "visual", name="table/calibration_target_visual", rgba=[*config.piece.top_rgb, 1.0], **kw)
 
 
 def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:

@@ -40,6 +40,19 @@ class Truth:
         self._cell = cell
         self._anchor: dict[str, Pose2 | None] = {n: None for n in PIECE_NAMES}
         self.slip_events: list[SlipEvent] = []
+        self._start: dict[str, Pose2] = {}
+
+    def mark_start(self) -> None:
+        """Remember every piece's pose as its start pose (the cell does this once seated)."""
+        self._start = {n: self.piece2world(n) for n in PIECE_NAMES}
+
+    def start_pose(self, name: str) -> Pose2:
+        return self._start[name]
+
+    def displacement_from_start_m(self, name: str) -> float:
+        """How far a piece's centre of gravity has moved on the table since the start."""
+        a, b = self._start[name], self.piece2world(name)
+        return float(np.hypot(b.x - a.x, b.y - a.y))
 
     # --- pieces -------------------------------------------------------------------------
     def piece2world(self, name: str) -> Pose2:
@@ -139,11 +152,13 @@ class Truth:
         return total
 
     # --- camera ---------------------------------------------------------------------------
-    def camera_model(self) -> CameraModel:
-        """The arm camera's true eq. (2)-(3) parameters at the table surface (z = 0), for
-        scoring a calibration. Pixel coordinates are OpenCV's (pixel centres at integers)."""
+    def camera_model(self, plane_z_m: float = 0.0) -> CameraModel:
+        """The arm camera's true eq. (2)-(3) parameters for points on the horizontal plane
+        z = `plane_z_m` (the table by default; the pieces' top faces are at their
+        thickness), for scoring a calibration. Pixel coordinates are OpenCV's (pixel
+        centres at integers)."""
         cc = self._cell.config.camera
-        p = cc.projection_m_per_px
+        p = cc.projection_m_per_px * (cc.height_m - plane_z_m) / cc.height_m
         cx, cy = cc.cols / 2.0, cc.rows / 2.0
         # The optical axis falls at pixel (cols/2 - 0.5, rows/2 - 0.5) in OpenCV's
         # convention; expressing the model about (cols/2, rows/2) shifts the offsets by
