@@ -72,3 +72,15 @@ def sleeping_trial(spec) -> dict:
 
 def not_a_dict_trial(spec):
     return [1, 2, 3]
+
+
+def interrupting_trial(spec) -> dict:
+    """Raises KeyboardInterrupt (a Ctrl-C) at 3 degrees, seed 0; otherwise `counting_trial`."""
+    if spec.rot_error_deg == 3.0 and spec.seed == 0:
+        raise KeyboardInterrupt
+    return counting_trial(spec)
+
+
+def run_assembly(seed, rot_error_deg, trans_error_mm, clearance_mm, out_dir=None) -> dict:
+    """A fake of `jigsawbot.experiments.run.run_assembly`, with its signature."""
+    return {"success": rot_error_deg < THRESHOLD_DEG, "seed_seen": seed, "clearance_seen": clearance_mm, "out_dir_seen": out_dir}
