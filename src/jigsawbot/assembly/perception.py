@@ -33,10 +33,14 @@ class ScanConfig:
     area_max_m: tuple[float, float]
     downsample: int = 4
     """Compression of the scan images (each side): 16x fewer pixels (Section 3.2)."""
-    overlap: float = 0.35
-    """Fraction of the field of view shared by neighbouring scan images."""
+    overlap: float = 0.2
+    """Fraction of the field of view shared by neighbouring scan images. A piece cut by
+    every image border still counts: its partial blob gives a rough centre, and
+    centring finishes the job."""
     min_piece_area_m2: float = 3e-4
-    merge_distance_m: float = 0.025
+    merge_distance_m: float = 0.035
+    """Sightings closer than this are one piece (the cell keeps pieces 15 mm apart, so
+    their centres are over 50 mm apart; a partial blob's centre can be 20 mm off)."""
     centring_iterations: int = 2
     centring_tolerance_m: float = 0.5e-3
     travel_z_m: float = 0.12
@@ -107,10 +111,11 @@ class Perception:
         fov_x, fov_y = self.field_of_view_m()
         step_x, step_y = fov_x * (1 - cfg.overlap), fov_y * (1 - cfg.overlap)
         (x0, y0), (x1, y1) = cfg.area_min_m, cfg.area_max_m
-        xs = np.arange(x0, x1 + 1e-9, step_x) if x1 - x0 > step_x else np.array([(x0 + x1) / 2])
-        ys = np.arange(y0, y1 + 1e-9, step_y) if y1 - y0 > step_y else np.array([(y0 + y1) / 2])
+        xs = np.linspace(x0, x1, max(1, math.ceil((x1 - x0) / step_x) + 1))
+        ys = np.linspace(y0, y1, max(1, math.ceil((y1 - y0) / step_y) + 1))
         report = ScanReport()
-        found: list[Sighting] = []
+        found: list[tuple[Sighting, bool]] = []  # (sighting, whole in its image)
+        px_area = self.cam.projection**2 / self.cam.xscale
         for j, y in enumerate(ys):
             row = xs if j % 2 == 0 else xs[::-1]  # boustrophedon: no long return moves
             for x in row:
@@ -123,18 +128,21 @@ class Perception:
                 t0 = time.perf_counter()
                 find_blobs(image, downsample=1)  # the same analysis uncompressed, for the speed-up figure
                 report.full_res_wall_s += time.perf_counter() - t0
-                px_area = self.cam.projection**2 / self.cam.xscale
                 for b in blobs:
-                    if b.touches_border or b.area_px * px_area < cfg.min_piece_area_m2:
-                        continue
+                    whole = not b.touches_border
+                    if whole and b.area_px * px_area < cfg.min_piece_area_m2:
+                        continue  # dust, or a calibration mark
                     xr, yr = paper.image_to_robot(self.cam, b.centroid_px[0], b.centroid_px[1], *arm)
-                    xy = np.array([float(xr), float(yr)])
-                    if all(np.linalg.norm(xy - s.xy) > cfg.merge_distance_m for s in found):
-                        found.append(Sighting(xy, b.area_px * px_area))
-        report.sightings = found
-        if not found:
+                    sighting = Sighting(np.array([float(xr), float(yr)]), b.area_px * px_area)
+                    near = [k for k, (s, _) in enumerate(found) if np.linalg.norm(sighting.xy - s.xy) < cfg.merge_distance_m]
+                    if not near:
+                        found.append((sighting, whole))
+                    elif whole and not found[near[0]][1]:
+                        found[near[0]] = (sighting, True)  # a whole view beats a partial one
+        report.sightings = [s for s, whole in found if whole or s.area_m2 >= cfg.min_piece_area_m2 / 2]
+        if not report.sightings:
             raise NoPieceFound(
-                f"the table scan over {cfg.area_min_m}..{cfg.area_max_m} m ({report.images} images) found no whole piece"
+                f"the table scan over {cfg.area_min_m}..{cfg.area_max_m} m ({report.images} images) found no piece"
             )
         return report
 
@@ -143,15 +151,29 @@ class Perception:
         centre (within `centring_tolerance_m`), to cut the 2-D/3-D error of Section 3.2."""
         cfg = self.config
         target = np.asarray(xy, float)
-        for _ in range(cfg.centring_iterations + 1):
+        shape = None
+        for _ in range(cfg.centring_iterations + 2):
             arm = self._move_camera(target)
             image = self.camera.capture()
-            shape = extract_shape(image)
+            try:
+                shape = extract_shape(image)
+            except NoPieceFound:
+                shape = None
+                # Still cut by the border (the scan's centre was rough): move towards the
+                # biggest blob, partial or not, and look again.
+                blobs = find_blobs(image, downsample=1)
+                if not blobs:
+                    raise
+                xr, yr = paper.image_to_robot(self.cam, *blobs[0].centroid_px, *arm)
+                target = np.array([float(xr), float(yr)])
+                continue
             xr, yr = paper.image_to_robot(self.cam, shape.centroid_px[0], shape.centroid_px[1], *arm)
             seen = np.array([float(xr), float(yr)])
             if np.linalg.norm(seen - target) < cfg.centring_tolerance_m:
                 break
             target = seen
+        if shape is None:
+            raise NoPieceFound(f"could not centre the camera over the piece seen near {np.round(xy, 3).tolist()} m")
         has_handle = find_handle(image, shape) is not None
         return CentredView(image, arm, seen, has_handle)
 
