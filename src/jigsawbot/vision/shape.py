@@ -154,6 +154,24 @@ def _fit_surface(gray: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -
     return coef[0] + coef[1] * gu + coef[2] * gv + coef[3] * gu * gu + coef[4] * gu * gv + coef[5] * gv * gv
 
 
+def _robust_surface(gray: np.ndarray, rounds: int = 6) -> np.ndarray:
+    """The quadratic light surface of the background: first fitted to the image border
+    (mostly table), then refitted to every pixel within 3 robust sigmas of the surface
+    (iteratively reweighted least squares with 0/1 weights), so pieces, being outliers,
+    drop out wherever they are."""
+    mask = _border_ring(gray.shape)
+    surface = _fit_surface(gray, mask)
+    for _ in range(rounds):
+        resid = gray - surface
+        sigma = 1.4826 * float(np.median(np.abs(resid[mask]))) + 2e-3
+        new_mask = np.abs(resid) < 3.0 * sigma
+        if new_mask.sum() < 64 or np.array_equal(new_mask, mask):
+            break
+        mask = new_mask
+        surface = _fit_surface(gray, mask)
+    return surface
+
+
 def normalise(image) -> tuple[np.ndarray, str]:
     """Flatten the light and fix the polarity: returns (f, polarity) where f is a float
     image with the background near 0 and pieces near 1, and polarity is "dark" or
@@ -170,9 +188,13 @@ def normalise(image) -> tuple[np.ndarray, str]:
         raise NoPieceFound("the image is uniform (no contrast): no piece in view; check exposure and camera position")
     smooth = cv2.GaussianBlur(gray, (0, 0), 1.0)
     ring = _border_ring(gray.shape)
-    threshold = _otsu_threshold((smooth - gray.min()) / span) * span + gray.min()
-    dark_pieces = float(np.median(smooth[ring])) > threshold
-    piece = smooth < threshold if dark_pieces else smooth > threshold
+    # First light model: a robust fit to all pixels (pieces are the outliers), so a
+    # strong gradient cannot split the table itself into two Otsu classes.
+    light = _robust_surface(smooth)
+    ratio = smooth / np.maximum(light, 1e-3)
+    threshold = _otsu_threshold(np.clip(ratio / max(float(ratio.max()), 1e-6), 0, 1)) * max(float(ratio.max()), 1e-6)
+    dark_pieces = float(np.median(ratio[ring])) > threshold
+    piece = ratio < threshold if dark_pieces else ratio > threshold
     f = smooth
     for _ in range(2):
         background = cv2.erode((~piece).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)

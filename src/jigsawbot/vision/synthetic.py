@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 from shapely.geometry import Polygon
 
-from jigsawbot.frames import Pose2
-from jigsawbot.geometry import Piece
+from jigsawbot.frames import Pose2, wrap_angle
+from jigsawbot.geometry import Piece, Puzzle, PuzzleConfig, generate_puzzle
 from jigsawbot.paper import CameraModel, image_to_robot, robot_to_image
 from jigsawbot.vision.shape import polygon_centroid
 
@@ -36,14 +36,15 @@ class ImageConditions:
     light_gradient: relative illumination change from the image centre to its edge
         (a linear gradient in a random direction plus vignetting).
     supersample: anti-aliasing factor (the polygon is filled on a canvas this many times
-        finer, then area-averaged down).
+        finer, then area-averaged down); None picks 8 for frames up to 512 px and fewer
+        for larger ones, whose edges need less help.
     """
 
     polarity: str = "dark"
     noise_std: float = 0.0
     blur_sigma_px: float = 0.0
     light_gradient: float = 0.0
-    supersample: int = 8
+    supersample: int | None = None
 
     def levels(self) -> tuple[float, float]:
         """(piece, background) gray levels."""
@@ -114,7 +115,9 @@ def render(
 ) -> np.ndarray:
     """Render filled polygons (u, v pixel outlines) into a uint8 (rows, cols) frame."""
     rows, cols = shape
-    k = int(conditions.supersample)
+    k = conditions.supersample
+    if k is None:
+        k = 8 if max(shape) <= 512 else (4 if max(shape) <= 1024 else 2)
     canvas = np.zeros((rows * k, cols * k), np.uint8)
     scale = float(1 << _SHIFT_BITS)
     polys = []
@@ -176,3 +179,63 @@ def random_pose_under_camera(
 def centroid_px_of(outline_px: np.ndarray) -> np.ndarray:
     """Area centroid of a pixel outline (for checks)."""
     return polygon_centroid(outline_px)
+
+
+@dataclass(frozen=True)
+class PairScene:
+    """Two neighbouring pieces of a generated puzzle at random poses, each imaged with the
+    camera centred over it, and the truth of their mate.
+
+    a_id/side_a, b_id/side_b: the mating sides (A stationary, B moving).
+    arm_a, arm_b: arm (x, y) for each image, metres. b_mated: B's world pose once mated
+    to A where A lies; theta_true_rad: the rotation B needs (counter-clockwise);
+    target_true_m: where B's centre of gravity goes, metres.
+    """
+
+    puzzle: Puzzle
+    a_id: int
+    side_a: int
+    b_id: int
+    side_b: int
+    image_a: np.ndarray
+    image_b: np.ndarray
+    view_a: SyntheticView
+    view_b: SyntheticView
+    arm_a: tuple[float, float]
+    arm_b: tuple[float, float]
+    b_mated: Pose2
+    theta_true_rad: float
+    target_true_m: np.ndarray
+
+
+def random_pair_scene(
+    rng: np.random.Generator,
+    cam: CameraModel,
+    shape: tuple[int, int],
+    conditions: ImageConditions,
+    arm_a=(0.30, 0.20),
+    arm_b=(0.42, 0.25),
+) -> PairScene:
+    """A random neighbour pair from a random 2..4 x 2..4 puzzle (interior pieces have up
+    to four tab/blank sides, so MATCH really chooses among pairs), rendered by `render_piece`."""
+    rows, cols = int(rng.integers(2, 5)), int(rng.integers(2, 5))
+    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=int(rng.integers(1 << 31))))
+    pairs = puzzle.neighbours()
+    a_id, side_a, b_id, side_b = pairs[int(rng.integers(len(pairs)))]
+    if rng.random() < 0.5:
+        a_id, side_a, b_id, side_b = b_id, side_b, a_id, side_a
+    pose_a = random_pose_under_camera(rng, cam, arm_a)
+    pose_b = random_pose_under_camera(rng, cam, arm_b)
+    image_a, view_a = render_piece(puzzle.pieces[a_id], pose_a, cam, arm_a, shape, conditions, rng)
+    image_b, view_b = render_piece(puzzle.pieces[b_id], pose_b, cam, arm_b, shape, conditions, rng)
+    b_mated = pose_a.compose(puzzle.relative_pose(b_id, a_id))
+    return PairScene(
+        puzzle, a_id, side_a, b_id, side_b, image_a, image_b, view_a, view_b, tuple(arm_a), tuple(arm_b),
+        b_mated, wrap_angle(b_mated.theta - pose_b.theta), np.array([b_mated.x, b_mated.y]),
+    )
+
+
+def true_side_index(view: SyntheticView, start_px: np.ndarray) -> int:
+    """The piece's own side index of a detected side, by its start corner (the true
+    corner nearest to it; side k starts at corner k)."""
+    return int(np.argmin(np.linalg.norm(view.corners_px - np.asarray(start_px), axis=1)))
