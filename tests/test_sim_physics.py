@@ -1,0 +1,131 @@
+"""Physical checks of the simulated cell against the numbers the model was given, plus
+determinism, camera orientation and grasping."""
+
+import numpy as np
+import pytest
+
+from jigsawbot import paper
+from jigsawbot.hardware import ArmPose
+from jigsawbot.sim import SensorModel, build_cell, checks
+
+
+def test_slip_force_matches_magnet_and_friction(cell):
+    r = checks.slip_force(cell, "piece1")
+    assert r.detail["slipped"]
+    assert cell.truth.slipped("piece1")
+    assert 2.0 < r.configured < 4.0  # the paper's ~3 N envelope
+    assert r.rel_error < checks.TOLERANCE, r.as_dict()
+
+
+def test_sensor_noise_at_rest(cell):
+    r = checks.sensor_noise(cell, readings=300)
+    assert r.configured == pytest.approx(0.30)
+    assert r.rel_error < checks.TOLERANCE, r.as_dict()
+
+
+def test_blocked_move_stiffness(cell):
+    r = checks.stiffness(cell)
+    assert r.rel_error < checks.TOLERANCE, r.as_dict()
+    # eq. 12: each blocked error gives F = error x stiffness
+    for e, f in zip(r.detail["errors_m"], r.detail["forces_n"]):
+        assert f == pytest.approx(e * r.configured + r.detail["intercept_n"], abs=0.05)
+
+
+def test_same_seed_same_run():
+    def run():
+        c = build_cell(seed=5)
+        p = c.truth.piece2world("piece2")
+        c.robot.command(ArmPose(p.x, p.y, 0.12, yaw=0.3))
+        c.robot.wait(0.5)
+        c.gripper.close(3.0)
+        out = (c.data.qpos.copy(), c.sensors.read().values, c.camera.capture())
+        c.close()
+        return out
+
+    a, b = run(), run()
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_different_seed_different_cell():
+    a, b = build_cell(seed=1), build_cell(seed=2)
+    assert a.truth.piece2world("piece1") != b.truth.piece2world("piece1")
+    assert not np.array_equal(a.sensor_unit.offsets_n, b.sensor_unit.offsets_n)
+
+
+def _blob_centroid(img: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(img < 100)
+    return np.array([xs.mean(), ys.mean()])
+
+
+def _view(x: float, y: float) -> tuple[np.ndarray, object]:
+    c = build_cell(seed=0, placements=[(x, y, 0.4), (0.16, 0.28, 0.0)])
+    cc = c.config.camera
+    # The camera is held still at one arm position; only the piece moves.
+    c.robot.move_to(ArmPose(0.25 - cc.offset_x_m, 0.2 - cc.offset_y_m, 0.15))
+    img = c.camera.capture()
+    return img, c
+
+
+def test_camera_orientation_and_projection():
+    img0, c0 = _view(0.25, 0.20)
+    img_x, _ = _view(0.26, 0.20)  # piece moved +10 mm in world x
+    img_y, _ = _view(0.25, 0.21)  # piece moved +10 mm in world y
+    cam = c0.config.camera
+    c_x = _blob_centroid(img_x) - _blob_centroid(img0)
+    c_y = _blob_centroid(img_y) - _blob_centroid(img0)
+    px_per_10mm = 0.01 / cam.projection_m_per_px * cam.height_m / (cam.height_m - 0.004)  # top face
+    assert c_x[0] == pytest.approx(-px_per_10mm, rel=0.05) and abs(c_x[1]) < 0.5  # +x world -> left
+    assert c_y[1] == pytest.approx(px_per_10mm * cam.xscale, rel=0.05) and abs(c_y[0]) < 0.5  # +y world -> down
+    # The true eq. (2)-(3) model maps the blob centre back onto the piece.
+    model = c0.truth.camera_model(plane_z_m=0.004)
+    arm = c0.robot.measured()
+    top = np.array(c0.truth.outline_world("piece1").exterior.coords)
+    uv = c0.truth.project(np.c_[top, np.full(len(top), 0.004)])
+    import shapely
+
+    assert np.allclose(_blob_centroid(img0), np.array(shapely.Polygon(uv).centroid.coords[0]), atol=0.5)
+    x, y = paper.image_to_robot(model, *_blob_centroid(img0), arm.x, arm.y)
+    cog = np.array(shapely.Polygon(top).centroid.coords[0])
+    assert np.hypot(x - cog[0], y - cog[1]) < 0.5e-3
+    assert img0.dtype == np.uint8 and img0.shape == (cam.rows, cam.cols)
+    assert np.median(img0) > 150  # light table, dark piece
+
+
+def test_grasp_holds_the_piece_when_lifted(cell):
+    cfg = cell.config
+    p = cell.truth.piece2world("piece2")
+    piece = cell.placements[1].piece
+    length = cfg.gripper.length_m
+    z_grasp = length + 0.006  # finger tips 6 mm above the table, on the handle
+    f_max = paper.max_grasp_force(
+        cfg.magnet.k_mag_n_per_m2, piece.area_m2, piece.edge_distance_m(), cfg.piece.handle_height_m, z_grasp, length, 0.0
+    )
+    cell.gripper.open()
+    assert cell.robot.move_to(ArmPose(p.x, p.y, length + 0.04))
+    assert cell.robot.move_to(ArmPose(p.x, p.y, z_grasp))
+    cell.gripper.close(min(6.0, 0.8 * f_max))
+    # soft contacts: the pads sink about 0.15 mm each into the handle at this pinch
+    assert cell.gripper.opening_m() == pytest.approx(2 * cfg.piece.handle_radius_m, abs=5e-4)
+    assert not cell.truth.slipped("piece2")  # the grasp neither pushed nor turned it
+    pinch = cell.finger_forces_true()[:, 2]
+    assert pinch[0] < -1.0 and pinch[1] > 1.0  # the pinch is on the pitch channel
+    held = cell.truth.handle_in_gripper()
+    assert cell.robot.move_to(ArmPose(p.x + 0.03, p.y, z_grasp + 0.03))
+    cell.robot.wait(1.0)
+    assert cell.truth.piece_height_m("piece2") == pytest.approx(0.03, abs=5e-4)
+    assert not cell.truth.on_table("piece2")
+    np.testing.assert_allclose(cell.truth.handle_in_gripper(), held, atol=5e-5)  # no creep
+
+
+def test_sensor_model_range_sign_and_offset():
+    model = SensorModel()
+    unit = model.draw(np.random.default_rng(0))
+    big = unit.reading(np.array([[500.0, -500.0, 0.0], [0.0, 0.0, -500.0]]))
+    assert big[0, 0] == 100.0 and big[0, 1] == -100.0 and big[1, 2] == -100.0
+    rest = np.array([unit.reading(np.zeros((2, 3))) for _ in range(2000)])
+    np.testing.assert_allclose(rest.mean(axis=0), unit.offsets_n, atol=0.05)
+    assert rest.std(axis=0).mean() == pytest.approx(model.noise_std_n, rel=0.1)
+    f = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    gain = (np.mean([unit.reading(f) for _ in range(2000)], axis=0) - unit.offsets_n)[0]
+    np.testing.assert_allclose(gain, model.nominal_gain(), rtol=0.25)  # x2 table, x1.5 nails, +-10 % coupling
