@@ -68,6 +68,8 @@ class Cell:
         self._release_m = mag.release_height_m
         self._table_xy = (config.table.size_x_m, config.table.size_y_m)
         self._magnet_scale = np.zeros(len(placements))
+        self._body_ids = [int(b) for b in self._piece_body]
+        self._pull_list = [float(f) for f in self._pull_n]
 
         home = rc.home.as_array()
         self._target = home.copy()
@@ -146,17 +148,25 @@ class Cell:
         return s * s
 
     def _apply_magnets(self) -> None:
+        """Pull each piece toward the table at its underside (scalar code: this runs every
+        step and numpy's per-call overhead would dominate for two bodies)."""
         d = self.data
-        b = self._piece_body
-        origin = d.xpos[b]  # piece frame origin: centre of gravity projected on the underside
-        over = (origin[:, 0] > 0) & (origin[:, 0] < self._table_xy[0]) & (origin[:, 1] > 0) & (origin[:, 1] < self._table_xy[1])
-        s = self.magnet_scale(origin[:, 2]) * over
-        self._magnet_scale = s
-        force = np.zeros((len(b), 3))
-        force[:, 2] = -self._pull_n * s
-        r = origin - d.xipos[b]  # from the centre of mass to where the pull acts
-        d.xfrc_applied[b, :3] = force
-        d.xfrc_applied[b, 3:] = np.cross(r, force)
+        xpos, xipos, xfrc = d.xpos, d.xipos, d.xfrc_applied
+        sx, sy = self._table_xy
+        release = self._release_m
+        for k, b in enumerate(self._body_ids):
+            # piece frame origin: centre of gravity projected on the underside
+            ox, oy, oz = xpos[b]
+            if 0.0 < ox < sx and 0.0 < oy < sy and oz < release:
+                s = 1.0 - oz / release if oz > 0.0 else 1.0
+                s *= s
+            else:
+                s = 0.0
+            self._magnet_scale[k] = s
+            fz = -self._pull_list[k] * s
+            cx, cy, _ = xipos[b]
+            # force at the underside point = force at the centre of mass + (r x F), r from COM
+            xfrc[b] = (0.0, 0.0, fz, (oy - cy) * fz, -(ox - cx) * fz, 0.0)
 
     # --- rendering -----------------------------------------------------------------------
     def renderer(self, cols: int, rows: int) -> mujoco.Renderer:

@@ -84,7 +84,7 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0  # stiffer friction than normal forces: no creep in the grasp
-    spec.option.noslip_iterations = 2  # removes the creep of soft friction (the handle in the grasp, a piece under load)
+    spec.option.noslip_iterations = 1  # removes the creep of soft friction (the handle in the grasp, a piece under load)
     spec.visual.global_.offwidth = max(640, config.camera.overview_cols, config.camera.cols)
     spec.visual.global_.offheight = max(480, config.camera.overview_rows, config.camera.rows)
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]

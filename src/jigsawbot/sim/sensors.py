@@ -14,7 +14,8 @@ finger, in the gripper frame, channels (tip, side, pitch) = (+z, y, x), in this 
 So a small force f on the tip channel reads about 2 f + offset, and on the side and
 pitch channels about 3 f + offset (x2 table, x1.5 nails); a real controller knows these
 nominal gains from the sensor's data sheet (`nominal_gain`). The pinch force of a grasp
-shows on the pitch channel (finger 0 reads +F, finger 1 reads -F).
+shows on the pitch channel: the handle pushes finger 0 toward -x and finger 1 toward
++x, so before gain and offset finger 0 reads -F and finger 1 +F.
 """
 
 from __future__ import annotations
