@@ -73,6 +73,9 @@ class PieceConfig:
     handle_height_m: float = mm(25.0)
     """Handle top above the table (the paper's H in eq. 1); choice."""
     top_rgb: tuple[float, float, float] = (0.04, 0.04, 0.04)  # black paper on top (Section 2.2)
+    handle_rgb: tuple[float, float, float] = (0.85, 0.78, 0.62)
+    """Bare wooden dowel: from above its top is a light disc inside the dark piece, which is
+    how the vision tells the moving piece (choice; the paper covers only the piece)."""
     min_gap_m: float = mm(15.0)
     """Smallest gap between the two pieces' outlines when they are placed (choice: room for a finger)."""
 

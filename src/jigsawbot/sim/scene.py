@@ -191,7 +191,7 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
             conaffinity=_CONTACT_WORLD[1],
             **kw,
         )
-        _geom(body, spec, "visual", name=f"{name}/handle_visual", rgba=rgba, **kw)
+        _geom(body, spec, "visual", name=f"{name}/handle_visual", rgba=[*pc.handle_rgb, 1.0], **kw)
         site = body.add_site()
         site.name = f"{name}/handle_top"
         site.pos = [0.0, 0.0, pc.handle_height_m]
