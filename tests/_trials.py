@@ -81,6 +81,6 @@ def interrupting_trial(spec) -> dict:
     return counting_trial(spec)
 
 
-def run_assembly(seed, rot_error_deg, trans_error_mm, clearance_mm, out_dir=None) -> dict:
+def run_assembly(seed, rot_error_deg, trans_error_mm, clearance_mm=0.762, out_dir=None) -> dict:
     """A fake of `jigsawbot.experiments.run.run_assembly`, with its signature."""
     return {"success": rot_error_deg < THRESHOLD_DEG, "seed_seen": seed, "clearance_seen": clearance_mm, "out_dir_seen": out_dir}

@@ -179,6 +179,7 @@ def test_assembly_trial_calls_the_runner(monkeypatch, tmp_path):
     spec = TrialSpec(1.5, 0.5, 0.762, 2, 7, run_dir=str(tmp_path))
     out = trial_module.run_assembly_trial(spec)
     assert out == {"success": True, "seed_seen": 7, "clearance_seen": 0.762, "out_dir_seen": str(tmp_path)}
+    assert trial_module.run_assembly_trial(TrialSpec(1.5, 0.5, None, 2, 7))["clearance_seen"] == 0.762  # runner's default
     monkeypatch.setattr(trial_module, "RUNNER_MODULE", "jigsawbot.experiments._no_such_runner")
     with pytest.raises(TrialUnavailable, match="does not exist yet"):
         trial_module.run_assembly_trial(spec)

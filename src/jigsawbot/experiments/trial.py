@@ -36,12 +36,10 @@ def check_available() -> None:
 
 def run_assembly_trial(spec: TrialSpec) -> dict:
     """Run one assembly with the spec's seed and injected errors; returns the runner's
-    result dict (keys of `jigsawbot.experiments.sweep.RESULT_FIELDS`)."""
-    result = _runner()(
-        seed=spec.seed,
-        rot_error_deg=spec.rot_error_deg,
-        trans_error_mm=spec.trans_error_mm,
-        clearance_mm=spec.clearance_mm,
-        out_dir=spec.run_dir,
-    )
-    return dict(result)
+    result dict (keys of `jigsawbot.experiments.sweep.RESULT_FIELDS`). A spec without a
+    clearance leaves the runner's default."""
+    kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
+              "out_dir": spec.run_dir}
+    if spec.clearance_mm is not None:  # None: the runner's own default clearance
+        kwargs["clearance_mm"] = spec.clearance_mm
+    return dict(_runner()(**kwargs))
