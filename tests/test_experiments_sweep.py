@@ -4,7 +4,6 @@ summary, plots, report and the CLI."""
 
 import csv
 import json
-import math
 
 import pytest
 from typer.testing import CliRunner
@@ -144,7 +143,11 @@ def test_summary_plots_and_report(tmp_path):
     assert by[(3.0, 0.0)]["removal_known"] == 6 and by[(3.0, 0.0)]["removals"] == 3  # even seeds
     assert by[(0.0, 0.0)]["removal_known"] == 0 and by[(0.0, 0.0)]["removal_rate"] is None  # nan -> null
     assert 3.0 < meta["measured_tolerance_deg"] < 5.0
-    assert meta["theoretical_limit_deg"] == pytest.approx(predicted_tolerance_deg() or math.nan, abs=1e-9) or meta["theoretical_limit_deg"] is None
+    predicted = predicted_tolerance_deg()  # eq. (26)-(27) from jigsawbot.paper, 0.25 in
+    if predicted is None:
+        assert meta["theoretical_limit_deg"] is None
+    else:
+        assert meta["theoretical_limit_deg"] == pytest.approx(predicted) and 3.5 < predicted < 4.5
     assert meta["throughput"]["trials_run"] == 156 and meta["throughput"]["trials_per_hour"] > 0
 
     md, htm = write_report(out, theoretical_limit_deg=4.0)

@@ -8,3 +8,19 @@ errors over many seeds, their statistics, plots and reports (Section 5 of the pa
 - `report`: `report.md` and `report.html` of a sweep, next to the paper's figures.
 - `trial`: the trial function that runs one real assembly (`jigsawbot.experiments.run`).
 """
+
+from jigsawbot.experiments.errors import ExperimentError, RunDataError, SweepError, TrialUnavailable
+from jigsawbot.experiments.sweep import RESULT_FIELDS, Grid, SweepResult, TrialSpec, parse_values, run_sweep
+
+__all__ = [
+    "RESULT_FIELDS",
+    "ExperimentError",
+    "Grid",
+    "RunDataError",
+    "SweepError",
+    "SweepResult",
+    "TrialSpec",
+    "TrialUnavailable",
+    "parse_values",
+    "run_sweep",
+]
