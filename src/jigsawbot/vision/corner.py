@@ -172,7 +172,10 @@ def _quad_cost(cands: tuple[_Candidate, ...], n: int, size: float, max_area: flo
         cost += ((ang - 90.0) / 8.0) ** 2
         # Each corner's own arms: straight and about perpendicular (jitter tilts them).
         cost += ((cands[i].arm_angle_deg - 90.0) / 25.0) ** 2
-        cost += (cands[i].straightness / 0.01) ** 2
+        cost += ((cands[i].turn_deg - 90.0) / 30.0) ** 2
+        # Straight arms are what tells a corner from a tab's bulb or a blank's mouth
+        # (true corners measure ~0.001 of the piece size, bulbs and mouths ~0.01).
+        cost += (cands[i].straightness / 0.003) ** 2
     # Opposite sides of similar length (pieces are near-rectangular).
     cost += ((lengths[0] - lengths[2]) / (0.1 * size)) ** 2 + ((lengths[1] - lengths[3]) / (0.1 * size)) ** 2
     # Contour samples between corners: four comparable sides, none tiny.
@@ -181,8 +184,9 @@ def _quad_cost(cands: tuple[_Candidate, ...], n: int, size: float, max_area: flo
     if arcs.min() < 0.1 * n:
         return np.inf
     area = 0.5 * abs(np.dot(pts[:, 0], np.roll(pts[:, 1], -1)) - np.dot(pts[:, 1], np.roll(pts[:, 0], -1)))
-    # The true corners span the largest rectangle: blank mouths lie inside it.
-    cost += 40.0 * (1.0 - area / max_area)
+    # Blank mouths lie inside the true corners' rectangle; a mild preference for the
+    # larger quadrilateral (tab bulbs span an even larger one, so it must stay mild).
+    cost += 10.0 * (1.0 - area / max_area)
     return float(cost)
 
 
