@@ -138,38 +138,49 @@ def _otsu_threshold(values: np.ndarray) -> float:
 
 def _fit_surface(gray: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> np.ndarray:
     """Least-squares quadratic surface a + bu + cv + du^2 + euv + fv^2 through the pixels
-    of `mask`, evaluated over the whole image: a smooth model of uneven light. A quadratic
-    is enough for a linear gradient plus lens vignetting and, unlike a large morphological
-    filter, it costs the same at any resolution and any piece size."""
+    of `mask`, in coordinates normalised to the frame (so the same coefficients describe
+    the frame at any resolution): a smooth model of uneven light. A quadratic is enough
+    for a linear gradient plus lens vignetting and, unlike a large morphological filter,
+    costs the same at any piece size. Returns the 6 coefficients."""
     rows, cols = gray.shape
     vv, uu = np.nonzero(mask)
     if len(uu) > max_samples:
         step = len(uu) // max_samples + 1
         vv, uu = vv[::step], uu[::step]
-    un, vn = uu / cols - 0.5, vv / rows - 0.5
+    un, vn = (uu + 0.5) / cols - 0.5, (vv + 0.5) / rows - 0.5
     design = np.stack([np.ones_like(un), un, vn, un * un, un * vn, vn * vn], axis=1)
     coef, *_ = np.linalg.lstsq(design, gray[vv, uu], rcond=None)
-    gu = (np.arange(cols) / cols - 0.5)[None, :]
-    gv = (np.arange(rows) / rows - 0.5)[:, None]
+    return coef
+
+
+def _eval_surface(coef: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    rows, cols = shape
+    gu = ((np.arange(cols) + 0.5) / cols - 0.5)[None, :]
+    gv = ((np.arange(rows) + 0.5) / rows - 0.5)[:, None]
     return coef[0] + coef[1] * gu + coef[2] * gv + coef[3] * gu * gu + coef[4] * gu * gv + coef[5] * gv * gv
 
 
 def _robust_surface(gray: np.ndarray, rounds: int = 6) -> np.ndarray:
-    """The quadratic light surface of the background: first fitted to the image border
-    (mostly table), then refitted to every pixel within 3 robust sigmas of the surface
-    (iteratively reweighted least squares with 0/1 weights), so pieces, being outliers,
-    drop out wherever they are."""
+    """The quadratic light surface of the background (coefficients): first fitted to the
+    image border (mostly table), then refitted to every pixel within 3 robust sigmas of
+    the surface (iteratively reweighted least squares with 0/1 weights), so pieces, being
+    outliers, drop out wherever they are."""
     mask = _border_ring(gray.shape)
-    surface = _fit_surface(gray, mask)
+    coef = _fit_surface(gray, mask)
     for _ in range(rounds):
-        resid = gray - surface
+        resid = gray - _eval_surface(coef, gray.shape)
         sigma = 1.4826 * float(np.median(np.abs(resid[mask]))) + 2e-3
         new_mask = np.abs(resid) < 3.0 * sigma
         if new_mask.sum() < 64 or np.array_equal(new_mask, mask):
             break
         mask = new_mask
-        surface = _fit_surface(gray, mask)
-    return surface
+        coef = _fit_surface(gray, mask)
+    return coef
+
+
+_LIGHT_MODEL_SIDE_PX = 256
+"""Light and polarity are estimated on a copy shrunk to this long side: light varies
+slowly, and it keeps SHAPE's cost nearly independent of the resolution."""
 
 
 def normalise(image) -> tuple[np.ndarray, str]:
@@ -186,25 +197,29 @@ def normalise(image) -> tuple[np.ndarray, str]:
     span = float(gray.max() - gray.min())
     if span < 0.02:
         raise NoPieceFound("the image is uniform (no contrast): no piece in view; check exposure and camera position")
-    smooth = cv2.GaussianBlur(gray, (0, 0), 1.0)
-    ring = _border_ring(gray.shape)
+    factor = max(gray.shape) / _LIGHT_MODEL_SIDE_PX
+    small = gray
+    if factor > 1.5:
+        small = cv2.resize(gray, (max(8, round(gray.shape[1] / factor)), max(8, round(gray.shape[0] / factor))), interpolation=cv2.INTER_AREA)
+    smooth = cv2.GaussianBlur(small, (0, 0), 1.0)
+    ring = _border_ring(small.shape)
     # First light model: a robust fit to all pixels (pieces are the outliers), so a
     # strong gradient cannot split the table itself into two Otsu classes.
-    light = _robust_surface(smooth)
-    ratio = smooth / np.maximum(light, 1e-3)
-    threshold = _otsu_threshold(np.clip(ratio / max(float(ratio.max()), 1e-6), 0, 1)) * max(float(ratio.max()), 1e-6)
+    ratio = smooth / np.maximum(_eval_surface(_robust_surface(smooth), small.shape), 1e-3)
+    top = max(float(ratio.max()), 1e-6)
+    threshold = _otsu_threshold(np.clip(ratio / top, 0, 1)) * top
     dark_pieces = float(np.median(ratio[ring])) > threshold
     piece = ratio < threshold if dark_pieces else ratio > threshold
-    f = smooth
     for _ in range(2):
         background = cv2.erode((~piece).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
         if background.sum() < 64:
             background = ~piece
         if background.sum() < 16 or piece.sum() < 16:
             raise NoPieceFound("no piece-coloured region stands out of the background")
-        light = _fit_surface(smooth, background)
+        coef = _fit_surface(smooth, background)
+        light = _eval_surface(coef, small.shape)
         light = np.maximum(light, 1e-3 * max(float(np.abs(light).max()), 1e-6))
-        ratio = gray / light  # background ~ 1 everywhere
+        ratio = small / light  # background ~ 1 everywhere
         inside = cv2.erode(piece.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         if inside.sum() < 16:
             inside = piece
@@ -213,6 +228,10 @@ def normalise(image) -> tuple[np.ndarray, str]:
             raise NoPieceFound("the pieces barely differ from the table (less than 5 % contrast after flattening)")
         f = (ratio - 1.0) / (piece_level - 1.0)
         piece = cv2.GaussianBlur(f, (0, 0), 1.0) > 0.5
+    if small is not gray:
+        light = _eval_surface(coef, gray.shape)
+        light = np.maximum(light, 1e-3 * max(float(np.abs(light).max()), 1e-6))
+        f = (gray / light - 1.0) / (piece_level - 1.0)
     return f, ("dark" if dark_pieces else "light")
 
 
