@@ -39,6 +39,7 @@ def load_trial_function(spec: str):
 def forces(
     run_dir: Path = typer.Argument(..., help="A run folder holding forces.csv (and optionally result.json)."),
     out: Path = typer.Option(None, help="PNG to write (default: RUN_DIR/force_history.png)."),
+    full: bool = typer.Option(False, help="Plot the whole recording, not only the logged phases."),
 ) -> None:
     """Draw a run's force history (the paper's Fig. 7 and 8).
 
@@ -46,7 +47,7 @@ def forces(
     points (result.json events) marked."""
     from jigsawbot.experiments.forces import draw_run
 
-    typer.echo(str(draw_run(run_dir, out)))
+    typer.echo(str(draw_run(run_dir, out, full=full)))
 
 
 @app.command()

@@ -169,10 +169,13 @@ def load_run(run_dir: Path | str) -> tuple[ForceData, RunLog]:
     return data, log
 
 
-def plot_force_history(data: ForceData, log: RunLog | None, out: Path | str, title: str | None = None) -> Path:
+def plot_force_history(
+    data: ForceData, log: RunLog | None, out: Path | str, title: str | None = None, full: bool = False
+) -> Path:
     """Draw the force history as a PNG: three stacked panels (tip, side, pitch), finger 0
     and finger 1 in two colours, phases shaded and named, events as labelled vertical
-    lines. Returns the path written."""
+    lines. The time axis spans the logged phases (the assembly, as in Fig. 7 and 8), or
+    the whole recording with `full` or when there is no phase log. Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -203,27 +206,31 @@ def plot_force_history(data: ForceData, log: RunLog | None, out: Path | str, tit
             (phase.start_s + phase.end_s) / 2, 1.02, label, transform=top.get_xaxis_transform(),
             ha="center", va="bottom", rotation=90 if len(log.phases) > 4 else 0, fontsize=7, clip_on=False,
         )
-    for ev in log.events:
+    for i, ev in enumerate(log.events):
         axes[-1].text(
-            ev.time_s, 0.02, " " + ev.name, transform=axes[-1].get_xaxis_transform(),
+            ev.time_s, 0.02 + 0.45 * (i % 2), " " + ev.name, transform=axes[-1].get_xaxis_transform(),
             rotation=90, va="bottom", ha="right", fontsize=7, color="tab:red",
         )
     axes[-1].set_xlabel("time (s)")
     if title:
         fig.suptitle(title)
-    if len(t) and math.isfinite(t[0]) and t[-1] > t[0]:
-        axes[-1].set_xlim(t[0], t[-1])
+    lo, hi = float(t[0]), float(t[-1])
+    if log.phases and not full:
+        lo = max(lo, min(p.start_s for p in log.phases))
+        hi = min(hi, max(p.end_s for p in log.phases))
+    if math.isfinite(lo) and hi > lo:
+        axes[-1].set_xlim(lo, hi)
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
 
 
-def draw_run(run_dir: Path | str, out: Path | str | None = None) -> Path:
+def draw_run(run_dir: Path | str, out: Path | str | None = None, full: bool = False) -> Path:
     """`jigsawbot forces DIR`: draw a run folder's force history to `out` (default
-    DIR/force_history.png)."""
+    DIR/force_history.png); `full`: the whole recording, not only the logged phases."""
     run_dir = Path(run_dir)
     data, log = load_run(run_dir)
     title = f"Force history: {run_dir.name}"
     if "success" in log.result:
         title += " (success)" if log.result.get("success") else f" (failed: {log.result.get('failure_reason') or 'unknown'})"
-    return plot_force_history(data, log, out if out is not None else run_dir / "force_history.png", title=title)
+    return plot_force_history(data, log, out if out is not None else run_dir / "force_history.png", title=title, full=full)

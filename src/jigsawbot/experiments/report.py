@@ -138,6 +138,14 @@ def _at(series, rot: float) -> str:
     return _rate_text(c["successes"], c["n"], c["wilson_low"], c["wilson_high"]) + at
 
 
+def _tolerance_text(tol, series) -> str:
+    if tol is None:
+        return "never below 50 % at the end of the grid"
+    if series and tol == series[0]["rot_error_deg"] and series[0]["rate"] < 0.5:
+        return f"below 50 % already at {tol:g}°, the smallest rotation error"
+    return _f(tol, ".2f", "°") + " (interpolated between grid points)"
+
+
 def paper_comparison(cells: Sequence[Mapping], meta: Mapping) -> Table:
     """The paper's Section 5 figures next to this sweep's."""
     series = _base_series(list(cells))
@@ -152,7 +160,7 @@ def paper_comparison(cells: Sequence[Mapping], meta: Mapping) -> Table:
         ("Predicted tolerance, eq. (26)-(27), pseudo radius 0.25 in", "about 4°",
          _f(meta.get("theoretical_limit_deg"), ".2f", "°") + f" ({meta.get('theoretical_limit_source', '')})"),
         ("Measured tolerance: success rate below 50 % from here on" + base, "between 3° and 4.6°",
-         "never below 50 % in the grid" if tol is None else _f(tol, ".2f", "°") + " (interpolated)"),
+         _tolerance_text(tol, series)),
         ("Nesting at 3° rotation error" + base, "success", _at(series, 3.0)),
         ("Nesting at 4.6° rotation error" + base, "failure", _at(series, 4.6)),
         ("Rotation-error removal after an elbow hit", "about 50 %",
