@@ -21,14 +21,15 @@ from jigsawbot.hardware import ArmPose, FingerForces, ForceSensors
 class SensorCalibration:
     """What the controller knows of the finger sensors (their datasheet).
 
-    The gripper nails amplify pitch and side force by 50 % (Section 2.3); tip force is
-    not amplified. Cross-coupling (5-10 %) is not modelled here: it stays as a residual,
-    as on the paper's robot.
+    For small forces the recalibrated look-up table doubles every reading, and the
+    gripper nails add 50 % to pitch and side force (Section 2.3): reading = gain x force
+    + offset with gains 2 (tip) and 3 (side, pitch). Cross-coupling (5-10 %) is not
+    modelled here: it stays as a residual, as on the paper's robot.
     """
 
-    tip_gain: float = 1.0
-    side_gain: float = 1.5
-    pitch_gain: float = 1.5
+    tip_gain: float = 2.0
+    side_gain: float = 3.0
+    pitch_gain: float = 3.0
     window: int = 8
     """Samples in the moving average (at the controller's 200 Hz, 40 ms): cuts the 0.30 N
     noise to about 0.11 N per channel while keeping contact detection prompt."""

@@ -50,6 +50,26 @@ class MotionConfig:
                 raise ValueError(f"MotionConfig.{name} must be positive, got {getattr(self, name)}")
 
 
+@dataclass(frozen=True)
+class Compliance:
+    """Active horizontal compliance for moves in contact (beyond the paper, whose arm had
+    only its servo stiffness): each tick the path gives way along the horizontal contact
+    force by gain * (|F| - deadband) * dt, so a wall steers the piece instead of loading
+    the magnets. The deadband keeps sensor noise from making the path wander."""
+
+    gain_m_per_n_s: float = 0.004
+    deadband_n: float = 0.5
+    max_step_m: float = 2e-5
+
+    def step(self, force_world: np.ndarray, dt: float) -> np.ndarray:
+        fh = np.array([force_world[0], force_world[1], 0.0])
+        mag = float(np.linalg.norm(fh))
+        if mag <= self.deadband_n:
+            return np.zeros(3)
+        d = self.gain_m_per_n_s * (mag - self.deadband_n) * dt
+        return fh / mag * min(d, self.max_step_m)
+
+
 Condition = Callable[[GripperForce, ArmPose, ArmPose], bool]
 """A guarded move's stop condition: (filtered force, measured pose, commanded pose) -> stop?"""
 
@@ -113,6 +133,17 @@ class Motion:
         self.peak_horizontal_force_n = 0.0
         self.protect = True
         self._last_force: GripperForce | None = None
+        self._target: ArmPose | None = None
+
+    @property
+    def target(self) -> ArmPose:
+        """The last set-point this controller sent (the robot's own servo ramp may still
+        be catching up with it); moves start from here."""
+        return self._target if self._target is not None else self.robot.commanded()
+
+    def command(self, pose: ArmPose) -> None:
+        self._target = pose
+        self.robot.command(pose)
 
     # -- sensing -------------------------------------------------------------------------
 
@@ -155,39 +186,30 @@ class Motion:
         angular_speed_rad_s: float | None = None,
         until: Condition | None = None,
         settle: bool = True,
+        comply: Compliance | None = None,
     ) -> MoveResult:
         """Stream set-points from the current set-point to `target` at constant speed.
 
         With `until`, the move is guarded: it ends as soon as the condition holds and the
         set-point stays where it was then. Without it, it is a free-space move. Speeds
         default to the contact speeds for guarded moves and the free speeds otherwise.
+        With `comply`, the path gives way to horizontal contact forces (see `Compliance`).
         """
         cfg = self.config
         guarded = until is not None
         v = speed_m_s or (cfg.contact_speed_m_s if guarded else cfg.free_speed_m_s)
         w = angular_speed_rad_s or (cfg.contact_angular_speed_rad_s if guarded else cfg.free_angular_speed_rad_s)
-        start = self.robot.commanded()
+        start = self.target
         delta = target.as_array() - start.as_array()
         duration = max(np.linalg.norm(delta[:3]) / v, np.abs(delta[3:]).max() / w, cfg.control_period_s)
         n = math.ceil(duration / cfg.control_period_s)
-        for i in range(1, n + 1):
-            s = i / n
-            if not guarded:
+
+        def path(s: float) -> ArmPose:
+            if not guarded and comply is None:
                 s = s * s * (3 - 2 * s)  # smoothstep: no velocity jumps on free moves
-            setpoint = pose_lerp(start, target, s)
-            self.robot.command(setpoint)
-            force = self._tick()
-            self._watch(force, start)
-            if guarded and until(force, self.robot.measured(), setpoint):
-                return MoveResult(True, self.robot.measured(), setpoint, force, self.robot.time_s())
-        if settle:
-            for _ in range(round(0.05 / cfg.control_period_s)):
-                force = self._tick()
-                self._watch(force, start)
-                if guarded and until(force, self.robot.measured(), target):
-                    return MoveResult(True, self.robot.measured(), target, force, self.robot.time_s())
-        force = self._last_force if self._last_force is not None else self.monitor.sample()
-        return MoveResult(False, self.robot.measured(), target, force, self.robot.time_s())
+            return pose_lerp(start, target, s)
+
+        return self._stream(path, n, until, comply, settle)
 
     def rotate_about(
         self,
@@ -197,31 +219,56 @@ class Motion:
         pitch: float | None = None,
         angular_speed_rad_s: float | None = None,
         until: Condition | None = None,
+        comply: Compliance | None = None,
     ) -> MoveResult:
         """Turn the wrist to (`yaw`, `pitch`) while the link point moves so that a point
         fixed to the tool (e.g. the contact point J, in the gripper frame) stays where it
         is: the rigid rotations of eq. (8)-(11), (17)-(20) and (21)-(24), streamed along
         their arc rather than the chord. Guarded when `until` is given."""
         cfg = self.config
-        start = self.robot.commanded()
+        start = self.target
         pivot = tool_point_in_world(start, point_in_gripper)
         yaw_end = start.yaw if yaw is None else yaw
         pitch_end = start.pitch if pitch is None else pitch
-        w = angular_speed_rad_s or (cfg.contact_angular_speed_rad_s if until else cfg.free_angular_speed_rad_s)
+        w = angular_speed_rad_s or (cfg.contact_angular_speed_rad_s if until or comply else cfg.free_angular_speed_rad_s)
         span = max(abs(yaw_end - start.yaw), abs(pitch_end - start.pitch))
         n = max(1, math.ceil(span / w / cfg.control_period_s))
-        for i in range(1, n + 1):
-            s = i / n
+
+        def path(s: float) -> ArmPose:
             angles = ArmPose(yaw=start.yaw + (yaw_end - start.yaw) * s, pitch=start.pitch + (pitch_end - start.pitch) * s, roll=start.roll)
-            link = link_for_tool_point(pivot, point_in_gripper, angles)
-            setpoint = ArmPose(*link, angles.yaw, angles.pitch, angles.roll)
-            self.robot.command(setpoint)
+            return ArmPose(*link_for_tool_point(pivot, point_in_gripper, angles), angles.yaw, angles.pitch, angles.roll)
+
+        return self._stream(path, n, until, comply, settle=False)
+
+    def _stream(self, path, n: int, until: Condition | None, comply: Compliance | None, settle: bool) -> MoveResult:
+        """Send path(i / n) for i = 1..n, one per control tick, watching the protective
+        stop and the guard; a compliant stream adds the accumulated give-way offset."""
+        cfg = self.config
+        start = self.target
+        shift = np.zeros(3)
+        setpoint = start
+        force = self._last_force
+        for i in range(1, n + 1):
+            nominal = path(i / n)
+            setpoint = ArmPose.from_array(nominal.as_array() + np.r_[shift, 0.0, 0.0, 0.0])
+            self.command(setpoint)
             force = self._tick()
             self._watch(force, start)
-            if until is not None and until(force, self.robot.measured(), setpoint):
-                return MoveResult(True, self.robot.measured(), setpoint, force, self.robot.time_s())
-        force = self._last_force if self._last_force is not None else self.monitor.sample()
-        return MoveResult(False, self.robot.measured(), self.robot.commanded(), force, self.robot.time_s())
+            measured = self.robot.measured()
+            if until is not None and until(force, measured, setpoint):
+                return MoveResult(True, measured, setpoint, force, self.robot.time_s())
+            if comply is not None:
+                shift = shift + comply.step(force.in_world(measured), cfg.control_period_s)
+        if settle:
+            for _ in range(round(0.05 / cfg.control_period_s)):
+                force = self._tick()
+                self._watch(force, start)
+                measured = self.robot.measured()
+                if until is not None and until(force, measured, setpoint):
+                    return MoveResult(True, measured, setpoint, force, self.robot.time_s())
+        if force is None:
+            force = self.monitor.sample()
+        return MoveResult(False, self.robot.measured(), setpoint, force, self.robot.time_s())
 
     def _watch(self, force: GripperForce, move_start: ArmPose) -> None:
         """The protective stop: over a limit, halt, retreat towards where the move
@@ -251,14 +298,14 @@ class Motion:
         back = towards.as_array()[:3] - here.as_array()[:3]
         dist = float(np.linalg.norm(back))
         step = back / dist * min(dist, self.config.backoff_m) if dist > 1e-9 else np.array([0.0, 0.0, self.config.backoff_m])
-        retreat = ArmPose.from_array(np.r_[here.as_array()[:3] + step, self.robot.commanded().as_array()[3:]])
+        retreat = ArmPose.from_array(np.r_[here.as_array()[:3] + step, self.target.as_array()[3:]])
         self.protect = False
         try:
-            self.robot.command(here)
+            self.command(here)
             self.hold(0.02)
             n = max(1, math.ceil(np.linalg.norm(step) / self.config.contact_speed_m_s / self.config.control_period_s))
             for i in range(1, n + 1):
-                self.robot.command(pose_lerp(here, retreat, i / n))
+                self.command(pose_lerp(here, retreat, i / n))
                 self._tick()
         finally:
             self.protect = True

@@ -93,7 +93,7 @@ class Perception:
 
     def _move_camera(self, xy) -> tuple[float, float]:
         ax, ay = self.arm_xy_for_camera_at(xy)
-        here = self.robot.commanded()
+        here = self.motion.target
         self.motion.move(ArmPose(ax, ay, max(here.z, self.config.travel_z_m), here.yaw, 0.0, 0.0))
         self.motion.hold(0.1)  # let the arm settle before the exposure
         m = self.robot.measured()
@@ -233,7 +233,7 @@ def calibrate_camera(
     cols, rows = camera.resolution()
     obs: list[Observation] = []
     offsets = np.linspace(-span_m / 2, span_m / 2, grid) if grid > 1 else np.zeros(1)
-    here = robot.commanded()
+    here = motion.target
     for dy in offsets:
         for dx in offsets:
             ax = target_xy[0] + nominal.x_offset + dx

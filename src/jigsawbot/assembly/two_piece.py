@@ -21,12 +21,12 @@ import numpy as np
 
 from jigsawbot import paper
 from jigsawbot.assembly.forces import ForceMonitor, GripperForce, SensorCalibration
-from jigsawbot.assembly.motion import Motion, MotionConfig, MoveResult, pose_offset, tool_point_in_world
+from jigsawbot.assembly.motion import Compliance, Motion, MotionConfig, MoveResult, pose_offset, tool_point_in_world
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.errors import AssemblyFailed, SafetyStop
 from jigsawbot.frames import wrap_angle
 from jigsawbot.hardware import ArmPose, ForceSensors, Gripper, Robot, ToolGeometry
-from jigsawbot.units import SQ_INCH_M2, deg, mm
+from jigsawbot.units import SQ_INCH_M2, deg, inch, mm
 
 
 @dataclass(frozen=True)
@@ -55,13 +55,20 @@ class AssemblyConfig:
     max_slide_m: float = mm(25.0)
     max_edge_search_m: float = mm(12.0)
     max_alpha_rad: float = deg(6.0)
-    hover_m: float = mm(0.8)
+    hover_m: float = mm(1.2)
     """Height of the piece above the table for the final centring: below the
     convexity's full depth, above the magnets' reach."""
     grasp_force_n: float = 6.0
     """Wanted grasp force; the pick-up uses min(this, eq. 1)."""
     k_mag_n_per_m2: float = 1.4 / SQ_INCH_M2
     """The magnetic strip's specific pull, from its datasheet (the paper: 1.4 N/sq in)."""
+    compliance: Compliance | None = Compliance()
+    """Active horizontal give-way during push-in and tilt back (None: the arm's servo
+    stiffness only, as on the paper's robot)."""
+    clearance_m: float = inch(0.03)
+    """The puzzle's designed fit clearance (the paper's 0.03 in average tolerance)."""
+    tip_clearance_m: float = mm(0.4)
+    """Height of the tilted convexity's tip above the table when the tilt back starts."""
     centre_in_clearance: bool = True
     """Beyond the paper: after tilt back, find the walls of the concavity on both sides
     of both axes and centre the piece in its clearance."""
@@ -146,7 +153,8 @@ class TwoPieceAssembler:
 
     def _event(self, name: str, result: MoveResult | None = None) -> None:
         pose = result.measured if result is not None else self.robot.measured()
-        self.log.events.append({"name": name, "time_s": self.robot.time_s()})
+        t = result.time_s if result is not None else self.robot.time_s()
+        self.log.events.append({"name": name, "time_s": t})
         self.log.contact_points[name] = [pose.x, pose.y, pose.z]
 
     # -- thresholds ----------------------------------------------------------------------
@@ -217,7 +225,7 @@ class TwoPieceAssembler:
 
     def _safe_retreat(self) -> None:
         try:
-            here = self.robot.commanded()
+            here = self.motion.target
             self.motion.protect = False
             self.motion.move(pose_offset(here, dz=mm(10.0)), speed_m_s=self.config.motion.contact_speed_m_s * 4)
         except Exception:  # retreat is best effort after a failure; the failure is already logged
@@ -297,11 +305,11 @@ class TwoPieceAssembler:
         self._end(rec)
 
         rec = self._begin("tilt")
-        here = self.robot.commanded()
+        here = self.motion.target
         tilt = paper.tilt_target(here.x, here.y, here.z, a, tool.handle_length_m, tool.f_m, cfg.tilt_rad, beta)
         p1_gripper = np.array([0.0, -self._s * a, -self._bf])
         self.motion.rotate_about(p1_gripper, pitch=self._s * cfg.tilt_rad)
-        end = self.robot.commanded()
+        end = self.motion.target
         # The streamed arc must end on eq. (8)-(11)'s target.
         if not np.allclose([end.x, end.y, end.z, self._s * end.pitch], [tilt.x, tilt.y, tilt.z, tilt.pitch], atol=1e-6):
             raise AssertionError("tilt arc does not end on eq. (8)-(11)")
@@ -350,7 +358,7 @@ class TwoPieceAssembler:
         cfg = self.config
         y_obj, x_obj = plan.y_obj(), plan.x_obj()
         rec = self._begin("edge1")
-        start = self._preloaded(self.robot.commanded())
+        start = self._preloaded(self.motion.target)
         self.motion.move(start, until=None, speed_m_s=cfg.motion.contact_speed_m_s)
         e1 = self.motion.move(self._offset_xy(start, cfg.max_slide_m * y_obj), until=self._lost_up())
         if not e1.stopped_by_condition:
@@ -361,10 +369,10 @@ class TwoPieceAssembler:
         self._event("edge1", e1)
 
         rec = self._begin("edge2")
-        here = self.robot.commanded()
+        here = self.motion.target
         sunk = ArmPose(here.x, here.y, e1.measured.z - cfg.transition_depth_m, here.yaw, here.pitch, here.roll)
         self.motion.move(sunk, until=self._touch_up())
-        down = self.robot.commanded()
+        down = self.motion.target
         ahead = self._touch_against(y_obj)
         e2 = self.motion.move(
             self._offset_xy(down, cfg.max_edge_search_m * y_obj),
@@ -409,7 +417,7 @@ class TwoPieceAssembler:
             r = self.motion.move(self._offset_xy(start, side * cfg.max_edge_search_m * x_obj), until=self._lost_up())
             if r.stopped_by_condition:
                 # Over the concavity across P1G1: back along -Y_obj onto Piece 1 and slide again.
-                over = self.robot.commanded()
+                over = self.motion.target
                 lifted = pose_offset(over, dz=mm(2.0))
                 self.motion.move(lifted)
                 back = self._offset_xy(lifted, -cfg.overshoot_m * y_obj)
@@ -417,7 +425,7 @@ class TwoPieceAssembler:
                 land = self.motion.move(pose_offset(back, dz=-mm(6.0)), until=self._touch_up())
                 if not land.stopped_by_condition:
                     break
-                slide_from = self._preloaded(self.robot.commanded())
+                slide_from = self._preloaded(self.motion.target)
                 self.motion.move(slide_from)
                 e1 = self.motion.move(self._offset_xy(slide_from, cfg.max_slide_m * y_obj), until=self._lost_up())
                 if e1.stopped_by_condition:
@@ -438,10 +446,31 @@ class TwoPieceAssembler:
 
     # -- fine assembly (4.3) ---------------------------------------------------------------
 
+    # Tool points in the gripper frame (y along s * Y_obj, see `grasp_yaws`).
+    def _p1_bottom(self, plan: MatePlan) -> np.ndarray:
+        """P1 on the held piece's bottom face: the seam's edge, the hinge of the tilt back."""
+        return np.array([0.0, -self._s * plan.a_m, -(self._bf + self.tool.piece_thickness_m)])
+
+    def _tip_top(self, plan: MatePlan) -> np.ndarray:
+        """The convexity's tip on the top face: the point of the tilted piece that meets
+        the concavity's inner wall at edge 1 (the contact point J of eq. 17-20)."""
+        return np.array([0.0, -self._s * self._tab_reach_m(plan), -self._bf])
+
     def fine_assembly(self, plan: MatePlan, centre: ArmPose) -> None:
+        """Back to edge 1, push in (13)-(16) with elbow-hit detection and rotation about J
+        (17)-(20), tilt back (21)-(24), then down onto the table.
+
+        Where the push-in ends is chosen from the edge 1 contact: the tilt back turns the
+        piece about its seam's bottom edge, so that edge is brought to where it sits in
+        the mated pose (the tip's wall contact plus the convexity's depth and the fit
+        clearance along Y_obj), at a height where the tilted tip still clears the table.
+        Turning about that edge, nothing of the piece moves towards Piece 1 by more than
+        a(1 - cos theta) of the tip, so the pieces do not jam.
+        """
         cfg, tool = self.config, self.tool
         y_obj = plan.y_obj()
         beta = wrap_angle(plan.beta_rad)
+        theta = cfg.tilt_rad
 
         rec = self._begin("back_to_edge1")
         back = self.motion.move(self._offset_xy(centre, -cfg.max_edge_search_m * y_obj), until=self._touch_against(-y_obj))
@@ -449,15 +478,25 @@ class TwoPieceAssembler:
             self._end(rec, "not_found")
             raise AssemblyFailed("edge1_lost", "moving back along G1P1 found no wall at edge 1")
         self._event("edge1_again", back)
-        # Ease off the wall to the contact point itself.
-        here = self.robot.commanded()
-        self.motion.move(self._at_xy(here, self._xy(back.measured)), speed_m_s=cfg.motion.contact_speed_m_s)
-        self._end(rec)
+        wall = tool_point_in_world(back.measured, self._tip_top(plan))[:2]
+        hinge_goal_xy = wall + (plan.tab_depth_m + cfg.clearance_m) * y_obj
+        hinge_goal_z = plan.tab_depth_m * math.sin(theta) + cfg.tip_clearance_m
+        self._end(rec, wall_xy=wall.tolist())
 
         rec = self._begin("push_in")
-        here = self.robot.commanded()
-        target = paper.push_in_target(here.x, here.y, here.z, tool.piece_thickness_m, self._s * here.pitch, beta)
-        push = self.motion.move(ArmPose(target.x, target.y, target.z, here.yaw, target.pitch, here.roll), until=self._pushed_up())
+        here = self.motion.target
+        hinge_now = tool_point_in_world(here, self._p1_bottom(plan))
+        # Eq. (13)-(16) moves the piece a distance t along its own normal; choose t so the
+        # hinge ends at its goal height, and slide along Y_obj first for the rest.
+        t_push = max(0.0, (hinge_now[2] - hinge_goal_z) / math.cos(theta))
+        along = (hinge_goal_xy - hinge_now[:2]) @ y_obj - t_push * math.sin(theta)
+        self.motion.move(self._offset_xy(here, along * y_obj), speed_m_s=cfg.motion.contact_speed_m_s, until=self._touch_against(-y_obj) if along < 0 else None)
+        here = self.motion.target
+        target = paper.push_in_target(here.x, here.y, here.z, t_push, theta, beta)
+        # Eq. (16): the pitch stays theta (s * theta in the wrist's own sign).
+        push = self.motion.move(
+            ArmPose(target.x, target.y, target.z, here.yaw, here.pitch, here.roll), until=self._pushed_up(), comply=cfg.compliance
+        )
         if push.stopped_by_condition and abs(push.force.tip_difference_n) > self._contact_n:
             # Finger 1 sits on the gripper's +x side, which is +X_obj when s = +1.
             side = "right" if self._s * push.force.tip_difference_n > 0 else "left"
@@ -466,27 +505,33 @@ class TwoPieceAssembler:
             self._end(rec, "elbow_hit", side=side)
             self._remove_rotation_error(plan, side)
             rec = self._begin("push_in")
-            here = self.robot.commanded()
-            remaining = max(0.0, (here.z - target.z) / max(math.cos(here.pitch), 1e-6))
-            t2 = paper.push_in_target(here.x, here.y, here.z, remaining, self._s * here.pitch, beta + self.log.rotation_removed_rad)
-            self.motion.move(ArmPose(t2.x, t2.y, t2.z, here.yaw, t2.pitch, here.roll), until=self._pushed_up())
-        self._end(rec)
+            here = self.motion.target
+            remaining = max(0.0, (here.z - target.z) / math.cos(theta))
+            t2 = paper.push_in_target(here.x, here.y, here.z, remaining, theta, beta + self.log.rotation_removed_rad)
+            push = self.motion.move(
+                ArmPose(t2.x, t2.y, t2.z, here.yaw, here.pitch, here.roll), until=self._pushed_up(), comply=cfg.compliance
+            )
+        self._end(rec, "blocked" if push.stopped_by_condition else "ok", t_push_mm=t_push * 1e3)
 
         rec = self._begin("tilt_back")
-        # J: where the convexity touches Piece 1 at edge 1, on the line G1P1 at the
-        # piece's bottom face. l is its distance from the grip axis.
-        l = self._tab_reach_m(plan)
-        j_gripper = np.array([0.0, -self._s * l, -(self._bf + tool.piece_thickness_m)])
-        here = self.robot.commanded()
-        # Eq. (21)-(24) with J on the bottom face: its depth below the link is b + f + t,
-        # so f is passed as f + t.
+        here = self.motion.target
+        # Eq. (21)-(24) about J = P1 on the bottom face (l = a; its depth below the link is
+        # b + f + t, so f is passed as f + t), after the rotation alpha of eq. (17)-(20).
         expected = paper.tilt_back_target(
-            here.x, here.y, here.z, self._s * here.pitch, l, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
-            self._s * here.pitch, self.log.rotation_removed_rad, beta,
+            here.x, here.y, here.z, theta, plan.a_m, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
+            theta, self.log.rotation_removed_rad, beta,
         )
-        self.motion.rotate_about(j_gripper, pitch=0.0)
-        end = self.robot.commanded()
+        self.motion.rotate_about(self._p1_bottom(plan), pitch=0.0, comply=cfg.compliance)
+        end = self.motion.target
         self._end(rec, target=[expected.x, expected.y, expected.z], reached=[end.x, end.y, end.z])
+
+        rec = self._begin("set_down")
+        here = self.motion.target
+        down = self.motion.move(pose_offset(here, dz=-(hinge_goal_z + mm(2.0))), until=self._touch_up(), comply=cfg.compliance)
+        if not down.stopped_by_condition:
+            self._end(rec, "no_table")
+            raise AssemblyFailed("no_table_contact", "lowering the horizontal piece found no support")
+        self._end(rec, height_above_goal_mm=(down.measured.z - here.z + hinge_goal_z) * 1e3)
 
         if cfg.centre_in_clearance:
             self._centre_in_clearance(plan)
@@ -505,11 +550,9 @@ class TwoPieceAssembler:
         cfg, tool = self.config, self.tool
         rec = self._begin("rotate")
         sign = 1.0 if side == "right" else -1.0
-        l = self._tab_reach_m(plan)
-        j_gripper = np.array([0.0, -self._s * l, -(self._bf + tool.piece_thickness_m)])
-        here = self.robot.commanded()
-        r = self.motion.rotate_about(j_gripper, yaw=here.yaw + sign * cfg.max_alpha_rad, until=self._lost_up())
-        now = self.robot.commanded()
+        here = self.motion.target
+        r = self.motion.rotate_about(self._tip_top(plan), yaw=here.yaw + sign * cfg.max_alpha_rad, until=self._lost_up())
+        now = self.motion.target
         alpha = now.yaw - here.yaw
         self.log.rotation_removed_rad = alpha
         self.log.rotation_error_removed = bool(r.stopped_by_condition)
@@ -521,30 +564,50 @@ class TwoPieceAssembler:
         and stop half-way, removing the clearance offset left by pushing against edge 1."""
         cfg, tool = self.config, self.tool
         rec = self._begin("centre")
-        here = self.robot.commanded()
-        down = self.motion.move(
-            ArmPose(here.x, here.y, self._link_z_for_piece_bottom(-mm(2.0)), here.yaw, here.pitch, here.roll),
-            until=self._touch_up(),
+        here = self.motion.target
+        table_link_z = self.robot.measured().z  # set_down left the piece resting on the table
+        # Break the magnets' hold: command well above the hover height until the piece
+        # comes up (the servo pulls k * error against the pull), then settle at the hover.
+        freed = self.motion.move(
+            ArmPose(here.x, here.y, table_link_z + mm(4.0), here.yaw, 0.0, 0.0),
+            until=lambda f, m, c: m.z > table_link_z + cfg.hover_m,
+            speed_m_s=cfg.motion.contact_speed_m_s,
         )
-        table_link_z = down.measured.z
+        if not freed.stopped_by_condition:
+            self._end(rec, "held_down")
+            return
         hover = ArmPose(here.x, here.y, table_link_z + cfg.hover_m, here.yaw, 0.0, 0.0)
         self.motion.move(hover, speed_m_s=cfg.motion.contact_speed_m_s)
         self.motion.tare()
-        centre = self.robot.commanded()
-        for axis_name, axis in (("y", plan.y_obj()), ("x", plan.x_obj())):
-            hits = []
-            for sgn in (+1.0, -1.0):
-                d = sgn * axis
-                r = self.motion.move(self._offset_xy(centre, mm(3.0) * d), until=self._touch_against(d))
-                self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
-                if r.stopped_by_condition:
-                    hits.append(self._xy(r.measured))
-            if len(hits) == 2:
-                mid = 0.5 * (hits[0] + hits[1])
-                shift = ((mid - self._xy(centre)) @ axis) * axis
-                centre = self._at_xy(centre, self._xy(centre) + shift)
-                self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
-                rec.detail[f"shift_{axis_name}_mm"] = float(np.linalg.norm(shift) * 1e3)
+        centre = self.motion.target
+        # Along Y_obj the seam is the reference: touch Piece 1 (-Y_obj), then stand off by
+        # the designed clearance, which is the mated gap across the seam. The way out
+        # (+Y_obj) is held only by the convexity's shallow undercut, no wall to centre on.
+        y_obj, x_obj = plan.y_obj(), plan.x_obj()
+        r = self.motion.move(self._offset_xy(centre, -mm(3.0) * y_obj), until=self._touch_against(-y_obj))
+        if r.stopped_by_condition:
+            seam = self._xy(r.measured)
+            goal = seam + cfg.clearance_m * y_obj
+            shift = ((goal - self._xy(centre)) @ y_obj) * y_obj
+            centre = self._at_xy(centre, self._xy(centre) + shift)
+            rec.detail["shift_y_mm"] = float(((goal - self._xy(r.measured)) @ y_obj) * 1e3)
+        self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+        # Across Y_obj the convexity's sides meet the concavity's on both sides: centre.
+        hits = []
+        for sgn in (+1.0, -1.0):
+            d = sgn * x_obj
+            r = self.motion.move(self._offset_xy(centre, mm(3.0) * d), until=self._touch_against(d))
+            self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+            if r.stopped_by_condition:
+                hits.append(self._xy(r.measured))
+        if len(hits) == 2:
+            mid = 0.5 * (hits[0] + hits[1])
+            shift = ((mid - self._xy(centre)) @ x_obj) * x_obj
+            centre = self._at_xy(centre, self._xy(centre) + shift)
+            self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+            rec.detail["shift_x_mm"] = float(np.linalg.norm(shift) * 1e3)
+        # Back down onto the table before letting go, so the piece does not drop.
+        self.motion.move(pose_offset(centre, dz=-(cfg.hover_m + mm(1.0))), until=self._touch_up())
         self._end(rec)
 
     # -- release -------------------------------------------------------------------------
@@ -553,7 +616,7 @@ class TwoPieceAssembler:
         rec = self._begin("release")
         self.gripper.open()
         self.motion.hold(0.2)
-        here = self.robot.commanded()
+        here = self.motion.target
         self.motion.protect = False  # the fingers may brush the handle on the way out
         try:
             self.motion.move(pose_offset(here, dz=mm(30.0)), speed_m_s=self.config.motion.contact_speed_m_s * 4)
