@@ -69,9 +69,17 @@ def tool_geometry_of(cell) -> ToolGeometry:
 
 
 def mating_pair(puzzle) -> tuple[int, int]:
-    """(stationary, moving): the moving piece carries the convexity (Section 4.1.2)."""
-    a, sa, b, sb = puzzle.neighbours()[0]
-    return (a, b) if puzzle.pieces[b].sides[sb].kind == SideKind.TAB else (b, a)
+    """(stationary, moving) for the two-piece cell: neighbours whose shared side is a
+    convexity on the moving piece (Section 4.1.2), chosen to have the most tabs and
+    blanks between them, so that MATCH has a real choice among its 16 side pairs."""
+    candidates = []
+    for a, sa, b, sb in puzzle.neighbours():
+        for stationary, moving, side in ((a, b, sb), (b, a, sa)):
+            if puzzle.pieces[moving].sides[side].kind == SideKind.TAB:
+                shaped = sum(s.kind != SideKind.FLAT for p in (stationary, moving) for s in puzzle.pieces[p].sides)
+                candidates.append((-shaped, stationary, moving))
+    _, stationary, moving = min(candidates)
+    return stationary, moving
 
 
 def run_assembly(
@@ -90,7 +98,8 @@ def run_assembly(
     from jigsawbot.sim.cell import build_cell  # the simulator is only needed here
 
     wall0 = time.perf_counter()
-    puzzle = generate_puzzle(PuzzleConfig(seed=seed, clearance_m=mm(clearance_mm)))
+    # Two neighbours from inside a 3 x 3 puzzle, so both pieces have several tabs and blanks.
+    puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, clearance_m=mm(clearance_mm)))
     cell = build_cell(puzzle=puzzle, seed=seed, pair=mating_pair(puzzle))
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
