@@ -279,7 +279,13 @@ def match_on_table(
     the camera centred over it; arm_a_xy, arm_b_xy: the arm's (x, y) when each image was
     taken, metres. Curves go to robot coordinates by eq. (2)-(3) with `cam`, so the match,
     theta and the handle target (B's centre of gravity after the move) are table
-    quantities in metres and radians."""
+    quantities in metres and radians.
+
+    `cam` must describe the plane of the pieces' *top faces* (what the camera sees), not
+    the table: with the cell's camera 0.25 m up and 4 mm pieces the projection differs by
+    1.6 %, which scales each outline about its camera centre and pushes the mated target
+    about 0.6 mm off. `calibrate` on a piece centroid (or on a target at piece height)
+    measures exactly that plane."""
     a = find_corners(extract_shape(image_a))
     b = find_corners(extract_shape(image_b))
     fa = PlaneFrame(cam, (float(arm_a_xy[0]), float(arm_a_xy[1])))

@@ -62,8 +62,9 @@ def draw_match(image_a, a: PieceFeatures, image_b, b: PieceFeatures, result: Mat
     h = max(pa.shape[0], pb.shape[0])
     pad = lambda p: cv2.copyMakeBorder(p, 0, h - p.shape[0], 0, 0, cv2.BORDER_CONSTANT, value=(255, 255, 255))  # noqa: E731
     strip = np.full((36, pa.shape[1] + pb.shape[1] + 8, 3), 255, np.uint8)
+    score = f"{result.best.score * 1e3:.3f} mm" if result.unit == "m" else f"{result.best.score:.3f} px"
     text = (
-        f"best: A side {result.best.side_a} - B side {result.best.side_b}  score {result.best.score:.3g} {result.unit}"
+        f"best: A side {result.best.side_a} - B side {result.best.side_b}  score {score}"
         f"  theta {np.degrees(result.theta_rad):+.2f} deg"
     )
     cv2.putText(strip, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
