@@ -21,19 +21,12 @@ def assemble(
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
 ) -> None:
     """Scan, MATCH, pick, raw positioning, transition and fine assembly of two pieces."""
-    from jigsawbot.experiments.forces import draw_run
     from jigsawbot.experiments.run import run_assembly
 
     result = run_assembly(
         seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error, clearance_mm=clearance_mm,
         out_dir=out, video=video, quiet=as_json,
     )
-    try:
-        png = draw_run(out)
-        result["force_plot"] = str(png)
-        (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
-    except Exception as exc:  # the plot is a convenience; the run's data are already written
-        typer.echo(f"warning: force plot not drawn: {exc}", err=True)
     if as_json:
         typer.echo(json.dumps(result, default=float))
     else:

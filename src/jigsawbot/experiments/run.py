@@ -27,6 +27,7 @@ from jigsawbot.frames import rot2, wrap_angle
 from jigsawbot.geometry import PuzzleConfig, SideKind, generate_puzzle
 from jigsawbot.hardware import ToolGeometry
 from jigsawbot.units import deg, mm
+from jigsawbot.vision.overlay import draw_features
 
 
 @dataclass(frozen=True)
@@ -104,9 +105,16 @@ def run_assembly(
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    frames: list[np.ndarray] = []
+    writer = None
     if video:
-        cell.add_frame_hook(lambda: frames.append(cell.render_overview()), every_s=1 / 15)  # 15 fps
+        if out is None:
+            raise JigsawbotError("a video needs an output folder (out_dir)")
+        import imageio.v2 as imageio
+
+        # One frame per 0.2 s of simulated time played at 20 fps: four times real speed,
+        # streamed to the file so a long run does not hold its frames in memory.
+        writer = imageio.get_writer(out / "assembly.mp4", fps=20, macro_block_size=1)
+        cell.add_frame_hook(lambda: writer.append_data(cell.render_overview()), every_s=0.2)
     cfg = assembly or AssemblyConfig()
     tool = tool_geometry_of(cell)
     monitor = ForceMonitor(cell.sensors, cfg.sensors)
@@ -148,6 +156,9 @@ def run_assembly(
         images["piece-1.png"], images["piece-2.png"] = still[0].image, movers[0].image
         motion.phase = "match"
         plan, tm = plan_from_views(still[0], movers[0], cam, clearance_m=mm(clearance_mm))
+        best = tm.result.best
+        images["overlay-1.png"] = draw_features(still[0].image, tm.a, highlight_side=best.side_a)
+        images["overlay-2.png"] = draw_features(movers[0].image, tm.b, highlight_side=best.side_b)
         result["vision"] = _score_vision(cell, plan, tm)
         rng = np.random.default_rng([seed, 7])
         direction = rng.uniform(-math.pi, math.pi)
@@ -165,8 +176,11 @@ def run_assembly(
     result.update(_score_assembly(cell, log, motion))
     result["sim_time_s"] = cell.time_s
     result["wall_time_s"] = time.perf_counter() - wall0
+    if writer is not None:
+        writer.close()
+        result["video"] = str(out / "assembly.mp4")
     if out is not None:
-        _write_outputs(out, result, motion.history, images, frames, cell)
+        _write_outputs(out, result, motion.history, images, cell)
     cell.close()
     return result
 
@@ -241,7 +255,7 @@ def _score_assembly(cell, log, motion) -> dict:
     return out
 
 
-def _write_outputs(out: Path, result: dict, history: ForceHistory, images: dict, frames: list, cell) -> None:
+def _write_outputs(out: Path, result: dict, history: ForceHistory, images: dict, cell) -> None:
     import cv2
 
     with open(out / "forces.csv", "w", newline="") as fh:
@@ -251,10 +265,12 @@ def _write_outputs(out: Path, result: dict, history: ForceHistory, images: dict,
     for name, img in images.items():
         cv2.imwrite(str(out / name), img)
     cv2.imwrite(str(out / "overview.png"), cv2.cvtColor(cell.render_overview(), cv2.COLOR_RGB2BGR))
-    if frames:
-        import imageio.v2 as imageio
+    (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
+    from jigsawbot.experiments.forces import draw_run
 
-        imageio.mimwrite(out / "assembly.mp4", frames, fps=15, macro_block_size=1)
-        result["video"] = str(out / "assembly.mp4")
+    try:
+        result["force_plot"] = str(draw_run(out))
+    except JigsawbotError as exc:  # e.g. a run that stopped before any force was read
+        result["force_plot_error"] = str(exc)
     result["files"] = sorted(p.name for p in out.iterdir())
     (out / "result.json").write_text(json.dumps(result, indent=1, default=float))

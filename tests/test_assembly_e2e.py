@@ -1,0 +1,65 @@
+"""Whole assemblies in the simulated cell, with fixed seeds: calibration, scan, MATCH,
+pick-up, raw positioning, transition and fine assembly, scored against ground truth.
+One runs in the fast set; more seeds and the paper's error experiment are `slow`."""
+
+import json
+
+import pytest
+
+from jigsawbot.experiments.run import (
+    SUCCESS_PIECE1_MOVED_MM,
+    SUCCESS_POSITION_MM,
+    SUCCESS_ROTATION_DEG,
+    SUCCESS_TILT_DEG,
+    run_assembly,
+)
+
+
+def _check_success(result: dict) -> None:
+    assert result["success"], (result.get("failure_reason"), result.get("message"))
+    assert result["position_error_mm"] <= SUCCESS_POSITION_MM
+    assert result["rotation_error_deg"] <= SUCCESS_ROTATION_DEG
+    assert result["tilt_error_deg"] <= SUCCESS_TILT_DEG
+    assert result["piece1_displacement_mm"] <= SUCCESS_PIECE1_MOVED_MM
+    assert not result["slipped"]
+
+
+def test_full_assembly_writes_its_report(tmp_path):
+    result = run_assembly(seed=1, out_dir=tmp_path)
+    _check_success(result)
+    assert result["peak_horizontal_force_n"] <= 3.0
+    names = [p["name"] for p in result["phases"]]
+    for phase in ("pick", "tilt", "lower", "edge1", "edge2", "edges34", "push_in", "tilt_back", "release"):
+        assert phase in names
+    events = {e["name"] for e in result["events"]}
+    assert {"end_of_raw_positioning", "edge1", "edge3", "edge4"} <= events
+    # The calibration the controller did itself, scored against the cell's true camera.
+    cal = result["calibration"]
+    assert abs(cal["projection_error_pct"]) < 1.0 and abs(cal["xscale_error_pct"]) < 1.0
+    assert cal["offset_error_mm"] < 0.5
+    for name in ("result.json", "forces.csv", "piece-1.png", "piece-2.png", "overview.png"):
+        assert (tmp_path / name).exists(), name
+    saved = json.loads((tmp_path / "result.json").read_text())
+    assert saved["success"] is True
+    header = (tmp_path / "forces.csv").read_text().splitlines()[0]
+    assert header.startswith("time_s,phase,f0_tip_n")
+
+
+def test_same_seed_same_assembly():
+    a = run_assembly(seed=2)
+    b = run_assembly(seed=2)
+    for key in ("position_error_mm", "rotation_error_deg", "peak_force_n", "sim_time_s"):
+        assert a[key] == b[key], key
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3, 4, 5, 6])
+def test_more_seeds(seed):
+    _check_success(run_assembly(seed=seed))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_three_degree_vision_error_is_tolerated(seed):
+    """The paper's experiment (eq. 25): nesting succeeded at 3 degrees."""
+    _check_success(run_assembly(seed=seed, rot_error_deg=3.0))

@@ -1,0 +1,124 @@
+"""The controller's primitives on small scenes of the simulated cell: offset
+compensation, guarded moves ending on contact and on contact loss, the protective stop,
+compliance, and the plan's error injection (eq. 25)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from jigsawbot.assembly.forces import ForceMonitor, gripper_to_world
+from jigsawbot.assembly.motion import Compliance, Motion, link_for_tool_point, tool_point_in_world
+from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.errors import SafetyStop
+from jigsawbot.hardware import ArmPose
+from jigsawbot.units import deg, mm
+
+
+@pytest.fixture
+def arm(cell):
+    """A motion layer on the cell, tared in free space."""
+    motion = Motion(cell.robot, ForceMonitor(cell.sensors))
+    motion.tare()
+    return cell, motion
+
+
+def _free_spot(cell) -> tuple[float, float]:
+    """A table point the pieces do not cover (the cell keeps them inside the placement area)."""
+    (x0, y0), _ = cell.config.placement_min_m, cell.config.placement_max_m
+    return x0 - 0.05, y0 - 0.05
+
+
+def test_tare_removes_the_offset_and_leaves_noise(arm):
+    cell, motion = arm
+    samples = np.array([motion.monitor.sample().force_gripper for _ in range(200)])
+    assert np.all(np.abs(samples.mean(axis=0)) < 0.1)  # the raw offsets are ~1.5 N per channel
+    # The filtered resultant's spread follows the datasheet noise (0.30 N raw / gain, averaged).
+    assert samples.std(axis=0).max() < 4 * motion.monitor.noise_n * math.sqrt(2)
+
+
+def test_guarded_move_stops_on_the_table(arm):
+    cell, motion = arm
+    x, y = _free_spot(cell)
+    tips_above_table = cell.config.gripper.length_m
+    motion.move(ArmPose(x, y, tips_above_table + mm(5.0)))
+    motion.tare()
+    threshold = 6 * motion.monitor.noise_n * math.sqrt(2)
+    result = motion.move(
+        ArmPose(x, y, tips_above_table - mm(5.0)), until=lambda f, m, c: f.in_world(m)[2] > threshold
+    )
+    assert result.stopped_by_condition
+    # The finger tips reach the table (z = 0) and stop within a fraction of a millimetre.
+    assert result.measured.z == pytest.approx(tips_above_table, abs=mm(0.3))
+    # Eq. (12): the blocked position error is the reaction force over the stiffness.
+    assert motion.reaction_force_z_n() > 0
+
+
+def test_guarded_move_on_contact_loss(arm):
+    cell, motion = arm
+    x, y = _free_spot(cell)
+    z0 = cell.config.gripper.length_m
+    motion.move(ArmPose(x, y, z0 + mm(3.0)))
+    motion.tare()
+    pressed = motion.move(ArmPose(x, y, z0 - mm(1.0)), speed_m_s=0.01)  # press 1 mm: ~2 N
+    assert pressed.force.in_world(pressed.measured)[2] > 1.0
+    lost = motion.move(ArmPose(x, y, z0 + mm(3.0)), until=lambda f, m, c: f.in_world(m)[2] < 0.3)
+    assert lost.stopped_by_condition
+    assert lost.measured.z < z0 + mm(0.5)  # lost as soon as the tips leave the table
+
+
+def test_protective_stop_on_horizontal_force_backs_off(arm):
+    cell, motion = arm
+    x, y = _free_spot(cell)
+    z0 = cell.config.gripper.length_m
+    motion.move(ArmPose(x, y, z0 + mm(3.0)))
+    motion.tare()
+    # Press the tips onto the table and drag them sideways: friction loads the fingers
+    # horizontally until the stop trips.
+    motion.move(ArmPose(x, y, z0 - mm(3.0)), speed_m_s=0.01)
+    with pytest.raises(SafetyStop) as stop:
+        motion.move(ArmPose(x + 0.03, y, z0 - mm(3.0)), speed_m_s=0.01)
+    assert stop.value.reason in ("horizontal_force_limit", "force_limit")
+    assert motion.peak_horizontal_force_n > 1.0
+    after = motion.monitor.sample().in_world(cell.robot.measured())
+    assert math.hypot(after[0], after[1]) < motion.config.max_horizontal_force_n
+
+
+def test_compliance_gives_way_along_the_force_and_ignores_noise():
+    c = Compliance(gain_m_per_n_s=0.004, deadband_n=0.5)
+    assert np.all(c.step(np.array([0.3, -0.2, 5.0]), 0.005) == 0)  # inside the deadband, vertical ignored
+    step = c.step(np.array([2.0, 0.0, 0.0]), 0.005)
+    assert step[0] > 0 and step[1] == 0 and step[2] == 0
+    assert step[0] == pytest.approx(min(0.004 * 1.5 * 0.005, c.max_step_m))
+
+
+def test_tool_point_kinematics_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pose = ArmPose(*rng.uniform(-0.2, 0.2, 3), *rng.uniform(-0.5, 0.5, 3))
+        point = rng.uniform(-0.05, 0.05, 3)
+        world = tool_point_in_world(pose, point)
+        link = link_for_tool_point(world, point, pose)
+        assert np.allclose(link, [pose.x, pose.y, pose.z])
+        r = gripper_to_world(pose)
+        assert np.allclose(r.T @ r, np.eye(3))
+
+
+def test_injected_rotation_error_follows_eq_25_and_keeps_the_contact_side():
+    plan = MatePlan(
+        handle_xy=np.array([0.2, 0.1]),
+        moving_side_xy=np.array([0.2, 0.08]),
+        stationary_side_xy=np.array([0.3, 0.2]),
+        rotation_rad=deg(30.0),
+        handle_target_xy=np.array([0.31, 0.22]),
+        tab_depth_m=0.01,
+        moving_area_m2=1.6e-3,
+        moving_edge_distance_m=0.019,
+    )
+    bad = plan.with_errors(deg(3.0), (0.001, 0.0))
+    assert bad.rotation_rad - plan.rotation_rad == pytest.approx(deg(3.0))
+    # G3 is recomputed as eq. (4)-(5) would: P1 stays where it mates, the handle swings.
+    assert np.allclose(bad.mated_side_xy(), plan.mated_side_xy() + [0.001, 0.0])
+    turned = plan.with_errors(deg(3.0))
+    chord = 2 * plan.a_m * math.sin(deg(3.0) / 2)
+    assert np.linalg.norm(turned.handle_target_xy - plan.handle_target_xy) == pytest.approx(chord, rel=1e-9)
