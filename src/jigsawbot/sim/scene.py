@@ -355,9 +355,10 @@ def _add_robot(spec, config: CellConfig) -> None:
 
 
 def _add_overview(spec, config: CellConfig) -> None:
-    t = config.table
-    target = np.array([t.size_x_m / 2, t.size_y_m / 2, 0.0])
-    pos = target + np.array([0.0, -0.55, 0.50])
+    # Aimed at the middle of the placement area, close enough that 40 mm pieces read.
+    (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
+    target = np.array([(x0 + x1) / 2, (y0 + y1) / 2 + 0.03, 0.0])
+    pos = target + np.array([0.0, -0.20, 0.30])
     z = pos - target
     z /= np.linalg.norm(z)
     x = np.array([1.0, 0.0, 0.0])
@@ -369,7 +370,7 @@ def _add_overview(spec, config: CellConfig) -> None:
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, mat.ravel())
     cam.quat = quat.tolist()
-    cam.fovy = 55.0
+    cam.fovy = 42.0
 
 
 def piece_polygon_world(placement: PiecePlacement) -> shapely.Polygon:
