@@ -12,10 +12,15 @@ Profiles:
           and blur (the cell camera's look; the rendered-cell version comes with the cell)
   hard    the same frame with either polarity, noise 3 %, blur 1 px, 30 % uneven light
   photo   1200x900 at 0.1 mm/px, either polarity, noise, 2 px blur, uneven light
+  cell    (opt-in, slow: ~3 s a pair) frames rendered by the MuJoCo cell's arm camera,
+          pieces 4 and a neighbour of a 3x3 puzzle; the camera model comes from
+          `jigsawbot.vision.calibrate` run on the cell's calibration target (the truth
+          only scores the calibration and the match). The benchmark may use the
+          simulator; the vision it measures never does.
 
 Also times the table scan (`find_blobs`) on compressed vs full-resolution frames.
 
-    python benchmarks/eval_vision.py --n 200 [--profiles camera,hard,photo] [--out FILE]
+    python benchmarks/eval_vision.py --n 200 [--profiles camera,hard,photo,cell] [--out FILE]
 """
 
 from __future__ import annotations
@@ -119,17 +124,117 @@ def scan_speedup(seed: int, downsample: int = 4, repeats: int = 20) -> dict:
     return {"downsample": downsample, "full_ms": full_ms, "compressed_ms": small_ms, "speedup": full_ms / small_ms, "blobs_full": full_n, "blobs_compressed": small_n}
 
 
+def calibrate_in_cell(cell, steps_m=(-0.012, 0.0, 0.012)) -> tuple:
+    """The calibration procedure the controller will run: centre the camera near the
+    calibration target (nominal offset from the cell's drawing), move the arm over a 3x3
+    grid of known displacements, take SHAPE's centroid of the target each time, and fit
+    eq. (2)-(3) with the target's surveyed position as the known point."""
+    from jigsawbot.hardware import ArmPose
+    from jigsawbot.vision import Observation, calibrate
+
+    cc = cell.config.camera
+    tx, ty = cell.calibration_target_xy()
+    here = cell.robot.measured()
+    obs = []
+    for dx in steps_m:
+        for dy in steps_m:
+            cell.robot.move_to(ArmPose(tx - cc.offset_x_m + dx, ty - cc.offset_y_m + dy, here.z, here.yaw))
+            arm = cell.robot.measured()
+            u, v = extract_shape(cell.camera.capture()).centroid_px
+            obs.append(Observation(0, u, v, arm.x, arm.y))
+    fit = calibrate(obs, known_points={0: (tx, ty)}, center_px=(cc.cols / 2.0, cc.rows / 2.0))
+    true = cell.truth.camera_model(cell.puzzle.config.thickness_m)  # scoring only
+    score = {
+        "projection_error_pct": 100 * (fit.camera.projection / true.projection - 1),
+        "xscale_error_pct": 100 * (fit.camera.xscale / true.xscale - 1),
+        "x_offset_error_mm": 1e3 * (fit.camera.x_offset - true.x_offset),
+        "y_offset_error_mm": 1e3 * (fit.camera.y_offset - true.y_offset),
+        "rms_px": fit.rms_px,
+    }
+    return fit.camera, score
+
+
+def evaluate_cell(n: int, seed: int) -> dict:
+    """MATCH on frames rendered by the cell camera (needs MuJoCo; slow)."""
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+    from jigsawbot.sim import build_cell
+    from jigsawbot.sim.checks import camera_over
+
+    rng = np.random.default_rng(seed)
+    cam = calibration = None
+    true_pairs, rot_err, target_err, shape_ms, match_ms, failures = 0, [], [], [], [], []
+    for k in range(n):
+        puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=int(rng.integers(1 << 31))))
+        choices = [(a, sa, b, sb) for a, sa, b, sb in puzzle.neighbours() if 4 in (a, b)]
+        a_id, side_a, b_id, side_b = choices[int(rng.integers(len(choices)))]
+        if rng.random() < 0.5:
+            a_id, side_a, b_id, side_b = b_id, side_b, a_id, side_a
+        with build_cell(puzzle, seed=int(rng.integers(1 << 31)), pair=(a_id, b_id)) as cell:
+            if cam is None:
+                cam, calibration = calibrate_in_cell(cell)
+            image_a = camera_over(cell, "piece1")
+            arm_a = cell.robot.measured()
+            image_b = camera_over(cell, "piece2")
+            arm_b = cell.robot.measured()
+            pose_a, pose_b = cell.truth.piece2world("piece1"), cell.truth.piece2world("piece2")
+        try:
+            t0 = time.perf_counter()
+            a = find_corners(extract_shape(image_a))
+            t1 = time.perf_counter()
+            b = find_corners(extract_shape(image_b))
+            t2 = time.perf_counter()
+            res = match_features(a, b, PlaneFrame(cam, (arm_a.x, arm_a.y)), PlaneFrame(cam, (arm_b.x, arm_b.y)), clearance=PAPER_CLEARANCE_M)
+            t3 = time.perf_counter()
+        except Exception as exc:
+            failures.append({"pair": k, "error": f"{type(exc).__name__}: {exc}"})
+            continue
+        shape_ms += [1e3 * (t1 - t0), 1e3 * (t2 - t1)]
+        match_ms.append(1e3 * (t3 - t2))
+        mated = pose_a.compose(puzzle.relative_pose(b_id, a_id))
+        # Which detected side is which: nearest true corner, projected with the true model.
+        from jigsawbot.vision.synthetic import piece_view
+
+        true_cam = cell.truth.camera_model(puzzle.config.thickness_m)
+        view_a = piece_view(puzzle.pieces[a_id], pose_a, true_cam, (arm_a.x, arm_a.y))
+        view_b = piece_view(puzzle.pieces[b_id], pose_b, true_cam, (arm_b.x, arm_b.y))
+        chosen = (
+            true_side_index(view_a, a.sides[res.best.side_a].start_px) == side_a
+            and true_side_index(view_b, b.sides[res.best.side_b].start_px) == side_b
+        )
+        true_pairs += chosen
+        if not chosen:
+            failures.append({"pair": k, "error": "wrong side pair", "scores_mm": np.round(res.scores * 1e3, 3).tolist()})
+        rot_err.append(abs(math.degrees(wrap_angle(res.theta_rad - wrap_angle(mated.theta - pose_b.theta)))))
+        target_err.append(1e3 * float(np.linalg.norm(res.handle_target - np.array([mated.x, mated.y]))))
+    return {
+        "profile": "cell",
+        "pairs": n,
+        "calibration": calibration,
+        "true_pair_rate": true_pairs / n,
+        "rotation_error_deg": {"median": _percentile(rot_err, 50), "p95": _percentile(rot_err, 95), "max": max(rot_err, default=None)},
+        "target_error_mm": {"median": _percentile(target_err, 50), "p95": _percentile(target_err, 95), "max": max(target_err, default=None)},
+        "shape_corner_ms_median": _percentile(shape_ms, 50),
+        "match_ms_median": _percentile(match_ms, 50),
+        "failures": failures[:10],
+        "failure_count": len(failures),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=200, help="piece pairs per profile")
     parser.add_argument("--n-photo", type=int, default=50, help="piece pairs for the (slower) photo profile")
+    parser.add_argument("--n-cell", type=int, default=200, help="piece pairs for the (slow) rendered-cell profile")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--profiles", default="camera,hard,photo")
     parser.add_argument("--out", default=None, help="also write the JSON here")
     args = parser.parse_args()
     report = {"profiles": [], "targets": {"true_pair_rate": 0.995, "rotation_median_deg": 0.3, "rotation_p95_deg": 1.0, "target_p95_mm": 0.5}}
     for k, profile in enumerate(p for p in args.profiles.split(",") if p):
-        report["profiles"].append(evaluate(profile, args.n_photo if profile == "photo" else args.n, args.seed + 1000 * k))
+        if profile == "cell":
+            report["profiles"].append(evaluate_cell(args.n_cell, args.seed + 1000 * k))
+        else:
+            report["profiles"].append(evaluate(profile, args.n_photo if profile == "photo" else args.n, args.seed + 1000 * k))
     report["table_scan"] = scan_speedup(args.seed)
     text = json.dumps(report, indent=2)
     print(text)
