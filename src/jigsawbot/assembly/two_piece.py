@@ -72,6 +72,9 @@ class AssemblyConfig:
     centre_in_clearance: bool = True
     """Beyond the paper: after tilt back, find the walls of the concavity on both sides
     of both axes and centre the piece in its clearance."""
+    align_rotation: bool = True
+    """Beyond the paper: before centring, find the yaw play of the nested piece both ways
+    and turn it to the middle (removes the rotation error the elbow hit leaves)."""
 
     def __post_init__(self):
         if not 0 < self.tilt_rad < deg(45):
@@ -579,6 +582,18 @@ class TwoPieceAssembler:
         hover = ArmPose(here.x, here.y, table_link_z + cfg.hover_m, here.yaw, 0.0, 0.0)
         self.motion.move(hover, speed_m_s=cfg.motion.contact_speed_m_s)
         self.motion.tare()
+        self._centre_xy(plan, rec, "1")
+        if cfg.align_rotation and self._align_rotation(plan, rec):
+            self._centre_xy(plan, rec, "2")
+        centre = self.motion.target
+        # Back down onto the table before letting go, so the piece does not drop.
+        self.motion.move(pose_offset(centre, dz=-(cfg.hover_m + mm(1.0))), until=self._touch_up())
+        self._end(rec)
+
+    def _centre_xy(self, plan: MatePlan, rec: PhaseRecord, tag: str) -> None:
+        """One centring pass of the hovering piece: along Y_obj against the seam, then
+        across it between the concavity's side walls."""
+        cfg = self.config
         centre = self.motion.target
         # Along Y_obj the seam is the reference: touch Piece 1 (-Y_obj), then stand off by
         # the designed clearance, which is the mated gap across the seam. The way out
@@ -590,7 +605,7 @@ class TwoPieceAssembler:
             goal = seam + cfg.clearance_m * y_obj
             shift = ((goal - self._xy(centre)) @ y_obj) * y_obj
             centre = self._at_xy(centre, self._xy(centre) + shift)
-            rec.detail["shift_y_mm"] = float(((goal - self._xy(r.measured)) @ y_obj) * 1e3)
+            rec.detail[f"shift_y{tag}_mm"] = float(((goal - self._xy(r.measured)) @ y_obj) * 1e3)
         self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
         # Across Y_obj the convexity's sides meet the concavity's on both sides: centre.
         hits = []
@@ -605,10 +620,31 @@ class TwoPieceAssembler:
             shift = ((mid - self._xy(centre)) @ x_obj) * x_obj
             centre = self._at_xy(centre, self._xy(centre) + shift)
             self.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
-            rec.detail["shift_x_mm"] = float(np.linalg.norm(shift) * 1e3)
-        # Back down onto the table before letting go, so the piece does not drop.
-        self.motion.move(pose_offset(centre, dz=-(cfg.hover_m + mm(1.0))), until=self._touch_up())
-        self._end(rec)
+            rec.detail[f"shift_x{tag}_mm"] = float(np.linalg.norm(shift) * 1e3)
+
+    def _align_rotation(self, plan: MatePlan, rec: PhaseRecord) -> bool:
+        """Beyond the paper: turn the hovering piece about the middle of its convexity
+        both ways until the seam's shoulders touch Piece 1, and stop half-way. The
+        convexity's round head barely resists this turn; the 40 mm seam does, a
+        clearance away on each side, so the half-way yaw is the mated one."""
+        cfg = self.config
+        pivot = np.array([0.0, -self._s * (plan.a_m + 0.5 * plan.tab_depth_m), -(self._bf + 0.5 * self.tool.piece_thickness_m)])
+        start = self.motion.target
+        touched = lambda f, m, c: math.hypot(*f.in_world(m)[:2]) > self._contact_n or abs(f.side_difference_n) > self._contact_n
+        limits = []
+        for sgn in (+1.0, -1.0):
+            r = self.motion.rotate_about(pivot, yaw=start.yaw + sgn * cfg.max_alpha_rad, until=touched)
+            reached = self.motion.target.yaw
+            self.motion.rotate_about(pivot, yaw=start.yaw)
+            if not r.stopped_by_condition:
+                rec.detail["align"] = "no_contact"
+                return False
+            limits.append(reached)
+        mid = 0.5 * (limits[0] + limits[1])
+        self.motion.rotate_about(pivot, yaw=mid)
+        rec.detail["align_deg"] = math.degrees(mid - start.yaw)
+        rec.detail["align_play_deg"] = math.degrees(limits[0] - limits[1])
+        return True
 
     # -- release -------------------------------------------------------------------------
 
