@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/jigsawbot cell --seed 1 --out out/cell --json
+	$(BIN)/jigsawbot assemble --seed 1 --out out/assembly --video
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow" -q

@@ -129,13 +129,16 @@ class TwoPieceAssembler:
         sensors: ForceSensors,
         tool: ToolGeometry,
         config: AssemblyConfig = AssemblyConfig(),
+        motion: Motion | None = None,
     ):
+        """`motion`: an existing motion layer to continue (one force history for a whole
+        run, vision moves included); by default a new one on `sensors`."""
         self.robot = robot
         self.gripper = gripper
         self.tool = tool
         self.config = config
-        self.monitor = ForceMonitor(sensors, config.sensors)
-        self.motion = Motion(robot, self.monitor, config.motion)
+        self.motion = motion if motion is not None else Motion(robot, ForceMonitor(sensors, config.sensors), config.motion)
+        self.monitor = self.motion.monitor
         self.log = AssemblyLog()
         self._plan: MatePlan | None = None
         self._yaw_mate = 0.0

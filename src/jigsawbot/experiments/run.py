@@ -12,7 +12,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +21,14 @@ from jigsawbot import paper
 from jigsawbot.assembly.forces import ForceMonitor
 from jigsawbot.assembly.motion import ForceHistory, Motion
 from jigsawbot.assembly.perception import Perception, ScanConfig, calibrate_camera, plan_from_views
+from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.assembly.two_piece import AssemblyConfig, TwoPieceAssembler
-from jigsawbot.errors import JigsawbotError
+from jigsawbot.errors import JigsawbotError, VisionError
 from jigsawbot.frames import rot2, wrap_angle
 from jigsawbot.geometry import PuzzleConfig, SideKind, generate_puzzle
 from jigsawbot.hardware import ToolGeometry
 from jigsawbot.units import deg, mm
+from jigsawbot.vision.match import TableMatch
 from jigsawbot.vision.overlay import draw_features
 
 
@@ -83,6 +85,81 @@ def mating_pair(puzzle) -> tuple[int, int]:
     return stationary, moving
 
 
+def build_two_piece_cell(seed: int, clearance_mm: float = 0.762):
+    """The paper's cell: two neighbours from inside a 3 x 3 puzzle (so both pieces have
+    several tabs and blanks), placed at random from `seed`."""
+    from jigsawbot.sim.cell import build_cell  # the simulator is only needed here
+
+    puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, clearance_m=mm(clearance_mm)))
+    return build_cell(puzzle=puzzle, seed=seed, pair=mating_pair(puzzle))
+
+
+@dataclass
+class Perceived:
+    """What the vision steps found, with their scores against ground truth (`report`)."""
+
+    plan: MatePlan
+    match: TableMatch
+    camera: paper.CameraModel
+    report: dict
+    images: dict
+
+
+def perceive(cell, motion: Motion, clearance_m: float, quiet: bool = True) -> Perceived:
+    """Section 3 on the cell: calibrate the camera on the surveyed target, scan the table
+    on compressed images, centre over each piece, tell the moving piece by its handle,
+    SHAPE/CORNER/MATCH, and the plan in table coordinates. Truth only scores."""
+    report: dict = {}
+    _progress("calibrating the camera", quiet)
+    motion.phase = "calibrate"
+    cal = calibrate_camera(cell.robot, cell.camera, motion, NOMINAL_CAMERA, cell.calibration_target_xy())
+    thickness = cell.placements[0].piece.thickness_m
+    true_cam = cell.truth.camera_model(plane_z_m=thickness)
+    report["calibration"] = {
+        "projection_mm": cal.camera.projection * 1e3,
+        "xscale": cal.camera.xscale,
+        "x_offset_mm": cal.camera.x_offset * 1e3,
+        "y_offset_mm": cal.camera.y_offset * 1e3,
+        "rms_px": cal.rms_px,
+        "projection_error_pct": 100 * (cal.camera.projection / true_cam.projection - 1),
+        "xscale_error_pct": 100 * (cal.camera.xscale / true_cam.xscale - 1),
+        "offset_error_mm": 1e3 * math.hypot(cal.camera.x_offset - true_cam.x_offset, cal.camera.y_offset - true_cam.y_offset),
+    }
+    cam = cal.camera
+    _progress("scanning the table", quiet)
+    motion.phase = "scan"
+    perception = Perception(cell.robot, cell.camera, motion, cam, ScanConfig(cell.config.placement_min_m, cell.config.placement_max_m))
+    scan = perception.scan()
+    report["scan"] = {
+        "images": scan.images,
+        "pieces_found": len(scan.sightings),
+        "sightings_xy_m": [s.xy.tolist() for s in scan.sightings],
+        "compressed_speedup": scan.speedup,
+    }
+    _progress(f"found {len(scan.sightings)} pieces; centring over each", quiet)
+    motion.phase = "centre"
+    views = [perception.centre_over(s.xy) for s in scan.sightings]
+    movers = [v for v in views if v.has_handle]
+    still = [v for v in views if not v.has_handle]
+    if len(movers) != 1 or len(still) != 1:
+        raise VisionError(f"expected one piece with a handle and one without, saw {len(movers)} with and {len(still)} without")
+    report["pieces"] = [
+        {"name": name, "centroid_xy_m": v.centroid_xy.tolist(), "arm_xy_m": list(v.arm_xy), "has_handle": v.has_handle}
+        for name, v in (("piece1", still[0]), ("piece2", movers[0]))
+    ]
+    motion.phase = "match"
+    plan, tm = plan_from_views(still[0], movers[0], cam, clearance_m=clearance_m)
+    best = tm.result.best
+    images = {
+        "piece-1.png": still[0].image,
+        "piece-2.png": movers[0].image,
+        "overlay-1.png": draw_features(still[0].image, tm.a, highlight_side=best.side_a),
+        "overlay-2.png": draw_features(movers[0].image, tm.b, highlight_side=best.side_b),
+    }
+    report["vision"] = _score_vision(cell, plan, tm)
+    return Perceived(plan, tm, cam, report, images)
+
+
 def run_assembly(
     seed: int = 0,
     rot_error_deg: float = 0.0,
@@ -96,12 +173,9 @@ def run_assembly(
     """Build the cell for `seed`, run calibration -> scan -> MATCH -> pick -> raw
     positioning -> transition -> fine assembly, score it, and (with `out_dir`) write
     result.json, forces.csv, the images and plots. Returns the result dict."""
-    from jigsawbot.sim.cell import build_cell  # the simulator is only needed here
 
     wall0 = time.perf_counter()
-    # Two neighbours from inside a 3 x 3 puzzle, so both pieces have several tabs and blanks.
-    puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, clearance_m=mm(clearance_mm)))
-    cell = build_cell(puzzle=puzzle, seed=seed, pair=mating_pair(puzzle))
+    cell = build_two_piece_cell(seed, clearance_mm)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -119,57 +193,22 @@ def run_assembly(
     tool = tool_geometry_of(cell)
     monitor = ForceMonitor(cell.sensors, cfg.sensors)
     motion = Motion(cell.robot, monitor, cfg.motion)
+    motion.tare()  # offset compensation before the first move, so the protective stop means something
     result: dict = {"seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm, "clearance_mm": clearance_mm}
     images: dict[str, np.ndarray] = {}
     log = None
     try:
-        _progress("calibrating the camera", quiet)
-        motion.phase = "calibrate"
-        cal = calibrate_camera(cell.robot, cell.camera, motion, NOMINAL_CAMERA, cell.calibration_target_xy())
-        true_cam = cell.truth.camera_model(plane_z_m=tool.piece_thickness_m)
-        result["calibration"] = {
-            "projection_mm": cal.camera.projection * 1e3,
-            "xscale": cal.camera.xscale,
-            "x_offset_mm": cal.camera.x_offset * 1e3,
-            "y_offset_mm": cal.camera.y_offset * 1e3,
-            "rms_px": cal.rms_px,
-            "projection_error_pct": 100 * (cal.camera.projection / true_cam.projection - 1),
-            "xscale_error_pct": 100 * (cal.camera.xscale / true_cam.xscale - 1),
-            "offset_error_mm": 1e3 * math.hypot(cal.camera.x_offset - true_cam.x_offset, cal.camera.y_offset - true_cam.y_offset),
-        }
-        cam = cal.camera
-        _progress("scanning the table", quiet)
-        motion.phase = "scan"
-        (x0, y0), (x1, y1) = cell.config.placement_min_m, cell.config.placement_max_m
-        perception = Perception(cell.robot, cell.camera, motion, cam, ScanConfig((x0, y0), (x1, y1)))
-        scan = perception.scan()
-        result["scan"] = {"images": scan.images, "pieces_found": len(scan.sightings), "compressed_speedup": scan.speedup}
-        _progress(f"found {len(scan.sightings)} pieces; centring over each", quiet)
-        motion.phase = "centre"
-        views = [perception.centre_over(s.xy) for s in scan.sightings]
-        movers = [v for v in views if v.has_handle]
-        still = [v for v in views if not v.has_handle]
-        if len(movers) != 1 or len(still) != 1:
-            raise JigsawbotError(
-                f"expected one piece with a handle and one without, saw {len(movers)} with and {len(still)} without"
-            )
-        images["piece-1.png"], images["piece-2.png"] = still[0].image, movers[0].image
-        motion.phase = "match"
-        plan, tm = plan_from_views(still[0], movers[0], cam, clearance_m=mm(clearance_mm))
-        best = tm.result.best
-        images["overlay-1.png"] = draw_features(still[0].image, tm.a, highlight_side=best.side_a)
-        images["overlay-2.png"] = draw_features(movers[0].image, tm.b, highlight_side=best.side_b)
-        result["vision"] = _score_vision(cell, plan, tm)
+        seen = perceive(cell, motion, mm(clearance_mm), quiet)
+        result.update(seen.report)
+        images.update(seen.images)
+        plan = seen.plan
         rng = np.random.default_rng([seed, 7])
         direction = rng.uniform(-math.pi, math.pi)
         trans = mm(trans_error_mm) * np.array([math.cos(direction), math.sin(direction)])
         used = plan.with_errors(deg(rot_error_deg), trans)
         result["plan"] = used.to_dict()
         _progress("assembling", quiet)
-        assembler = TwoPieceAssembler(cell.robot, cell.gripper, cell.sensors, tool, cfg)
-        assembler.motion = motion  # one force history for the whole run
-        assembler.monitor = motion.monitor
-        log = assembler.run(used)
+        log = TwoPieceAssembler(cell.robot, cell.gripper, cell.sensors, tool, cfg, motion=motion).run(used)
     except JigsawbotError as exc:
         result["failure_reason"] = getattr(exc, "reason", type(exc).__name__)
         result["message"] = str(exc)
@@ -185,24 +224,56 @@ def run_assembly(
     return result
 
 
-def _score_vision(cell, plan, tm) -> dict:
+def _score_vision(cell, plan: MatePlan, tm: TableMatch) -> dict:
+    """MATCH against ground truth: the rotation and handle-target errors, and whether the
+    chosen sides are the ones that really mate (their centres within 3 mm of the true
+    shared side's on each piece)."""
     truth = cell.truth
     p1, p2 = truth.piece2world("piece1"), truth.piece2world("piece2")
     mated = truth.mated_pose()
     true_theta = wrap_angle(mated.theta - p2.theta)
     stationary, moving = (p.piece.id for p in cell.placements)
-    piece_b = cell.puzzle.pieces[moving]
-    # The true handle target: piece 2's centre of gravity at the mated pose.
-    target_err = float(np.linalg.norm(plan.handle_target_xy - np.array([mated.x, mated.y])))
+    shared = next(s for s in cell.puzzle.pieces[moving].sides if s.neighbour and s.neighbour[0] == stationary)
+    true_p1 = p2.apply(shared.centroid)
+    true_p2 = p1.apply(cell.puzzle.pieces[stationary].sides[shared.neighbour[1]].centroid)
+    true_pair = bool(
+        np.linalg.norm(plan.moving_side_xy - true_p1) < 3e-3 and np.linalg.norm(plan.stationary_side_xy - true_p2) < 3e-3
+    )
     return {
         "rotation_deg": math.degrees(plan.rotation_rad),
         "rotation_error_deg": math.degrees(wrap_angle(plan.rotation_rad - true_theta)),
-        "target_error_mm": target_err * 1e3,
+        "target_error_mm": 1e3 * float(np.linalg.norm(plan.handle_target_xy - np.array([mated.x, mated.y]))),
         "handle_error_mm": 1e3 * float(np.linalg.norm(plan.handle_xy - np.array([p2.x, p2.y]))),
+        "true_pair_chosen": true_pair,
         "scores": [[None if not np.isfinite(v) else float(v) for v in row] for row in tm.result.scores],
-        "best_pair": [int(tm.result.best.side_a), int(tm.result.best.side_b)],
-        "piece_b_sides": [s.kind.value for s in piece_b.sides],
+        "best_pair": {"side_a": int(tm.result.best.side_a), "side_b": int(tm.result.best.side_b), "score": float(tm.result.best.score)},
+        "theta_deg": math.degrees(tm.theta_rad),
+        "handle_target_xy_m": plan.handle_target_xy.tolist(),
     }
+
+
+def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: float = 0.762, quiet: bool = True) -> dict:
+    """The vision steps alone in the cell (`jigsawbot scan`): calibrate, scan, centre,
+    SHAPE/CORNER/MATCH; writes the views and overlays into `out_dir`."""
+    import cv2
+
+    wall0 = time.perf_counter()
+    cell = build_two_piece_cell(seed, clearance_mm)
+    motion = Motion(cell.robot, ForceMonitor(cell.sensors))
+    motion.tare()
+    try:
+        seen = perceive(cell, motion, mm(clearance_mm), quiet)
+    finally:
+        cell.close()
+    result = {"seed": seed, **seen.report, "sim_time_s": cell.time_s, "wall_time_s": time.perf_counter() - wall0}
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        for name, img in seen.images.items():
+            cv2.imwrite(str(out / name), img)
+        result["files"] = sorted(seen.images)
+        (out / "scan.json").write_text(json.dumps(result, indent=1, default=float))
+    return result
 
 
 def _score_assembly(cell, log, motion) -> dict:

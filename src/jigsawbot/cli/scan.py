@@ -1,0 +1,32 @@
+"""`jigsawbot scan`: the vision steps of Section 3 in the simulated cell."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from jigsawbot.cli import app
+
+
+@app.command()
+def scan(
+    seed: int = typer.Option(0, help="Seed of the cell (puzzle, placement, sensors)."),
+    out: Path = typer.Option(Path("out/scan"), help="Folder for piece-*.png, overlay-*.png and scan.json."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
+) -> None:
+    """Calibrate, scan the table on compressed images, centre over each piece, run
+    SHAPE/CORNER/MATCH, and score the result against the simulator's truth."""
+    from jigsawbot.experiments.run import run_scan
+
+    result = run_scan(seed=seed, out_dir=out, quiet=as_json)
+    if as_json:
+        typer.echo(json.dumps(result, default=float))
+    else:
+        v = result["vision"]
+        typer.echo(
+            f"{result['scan']['pieces_found']} pieces; best pair {v['best_pair']} "
+            f"({'true' if v['true_pair_chosen'] else 'WRONG'} pair), theta {v['theta_deg']:.2f} deg, "
+            f"rotation error {v['rotation_error_deg']:.3f} deg, target error {v['target_error_mm']:.3f} mm; files in {out}"
+        )
