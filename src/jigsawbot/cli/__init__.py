@@ -36,6 +36,7 @@ from jigsawbot.cli import vision as _vision  # noqa: E402,F401  (registers its c
 from jigsawbot.cli import experiments as _experiments  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import assemble as _assemble  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import scan as _scan  # noqa: E402,F401  (registers its commands)
+from jigsawbot.cli import tolerance as _tolerance  # noqa: E402,F401  (registers its commands)
 
 
 def main() -> None:

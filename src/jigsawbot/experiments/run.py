@@ -58,8 +58,12 @@ def _progress(msg: str, quiet: bool) -> None:
 
 def tool_geometry_of(cell) -> ToolGeometry:
     """The cell's tool drawing: gripper length, handle size, where we grasp."""
-    cfg = cell.config
-    thickness = cell.placements[1].piece.thickness_m
+    return tool_geometry(cell.config, cell.placements[1].piece.thickness_m)
+
+
+def tool_geometry(cfg, thickness: float) -> ToolGeometry:
+    """The tool drawing of a cell configured by `cfg` (a `jigsawbot.sim.config.CellConfig`)
+    holding pieces `thickness` thick; the grasp is a third of the way up the handle."""
     handle_len = cfg.piece.handle_height_m - thickness
     return ToolGeometry(
         gripper_length_m=cfg.gripper.length_m,
