@@ -240,6 +240,40 @@ class Motion:
 
         return self._stream(path, n, until, comply, settle=False)
 
+    def yaw_comply(
+        self,
+        pivot_in_gripper: np.ndarray,
+        *,
+        gain_rad_per_n_s: float,
+        deadband_n: float,
+        max_rate_rad_s: float,
+        duration_s: float,
+        settle_s: float = 0.3,
+    ) -> float:
+        """Hold the set-point's position but let the wrist yaw give way to the twist the
+        fingers feel (their side-force difference, `GripperForce.side_difference_n`),
+        turning about a point fixed to the tool. Ends when the twist has stayed inside
+        the deadband for `settle_s`, or after `duration_s`. Returns the yaw turned."""
+        cfg = self.config
+        start = self.target
+        pivot = tool_point_in_world(start, pivot_in_gripper)
+        yaw, quiet = start.yaw, 0.0
+        for _ in range(max(1, round(duration_s / cfg.control_period_s))):
+            force = self._tick()
+            self._watch(force, start)
+            twist = force.side_difference_n
+            if abs(twist) <= deadband_n:
+                quiet += cfg.control_period_s
+                if quiet >= settle_s:
+                    break
+                continue
+            quiet = 0.0
+            rate = float(np.clip(gain_rad_per_n_s * (abs(twist) - deadband_n), 0.0, max_rate_rad_s))
+            yaw += math.copysign(rate * cfg.control_period_s, twist)
+            angles = ArmPose(yaw=yaw, pitch=start.pitch, roll=start.roll)
+            self.command(ArmPose(*link_for_tool_point(pivot, pivot_in_gripper, angles), yaw, start.pitch, start.roll))
+        return yaw - start.yaw
+
     def _stream(self, path, n: int, until: Condition | None, comply: Compliance | None, settle: bool) -> MoveResult:
         """Send path(i / n) for i = 1..n, one per control tick, watching the protective
         stop and the guard; a compliant stream adds the accumulated give-way offset."""

@@ -626,27 +626,32 @@ class TwoPieceAssembler:
             rec.detail[f"shift_x{tag}_mm"] = float(np.linalg.norm(shift) * 1e3)
 
     def _align_rotation(self, plan: MatePlan, rec: PhaseRecord) -> bool:
-        """Beyond the paper: turn the hovering piece about the middle of its convexity
-        both ways until the seam's shoulders touch Piece 1, and stop half-way. The
-        convexity's round head barely resists this turn; the 40 mm seam does, a
-        clearance away on each side, so the half-way yaw is the mated one."""
+        """Beyond the paper: press the hovering piece lightly against Piece 1 across the
+        seam and let the wrist's yaw give way to the twist the fingers feel. A seam
+        touching at one end twists the piece until both ends bear equally, i.e. until
+        the seams are parallel: the mated yaw, whatever error the elbow hit left."""
         cfg = self.config
-        pivot = np.array([0.0, -self._s * (plan.a_m + 0.5 * plan.tab_depth_m), -(self._bf + 0.5 * self.tool.piece_thickness_m)])
+        y_obj = plan.y_obj()
+        self.motion.tare()
         start = self.motion.target
-        touched = lambda f, m, c: math.hypot(*f.in_world(m)[:2]) > self._contact_n or abs(f.side_difference_n) > self._contact_n
-        limits = []
-        for sgn in (+1.0, -1.0):
-            r = self.motion.rotate_about(pivot, yaw=start.yaw + sgn * cfg.max_alpha_rad, until=touched)
-            reached = self.motion.target.yaw
-            self.motion.rotate_about(pivot, yaw=start.yaw)
-            if not r.stopped_by_condition:
-                rec.detail["align"] = "no_contact"
-                return False
-            limits.append(reached)
-        mid = 0.5 * (limits[0] + limits[1])
-        self.motion.rotate_about(pivot, yaw=mid)
-        rec.detail["align_deg"] = math.degrees(mid - start.yaw)
-        rec.detail["align_play_deg"] = math.degrees(limits[0] - limits[1])
+        touch = self.motion.move(self._offset_xy(start, -mm(3.0) * y_obj), until=self._touch_against(-y_obj))
+        if not touch.stopped_by_condition:
+            rec.detail["align"] = "no_seam_contact"
+            self.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s)
+            return False
+        # Lean on the seam with about the preload, through the servo's compliance.
+        lean = cfg.preload_n / cfg.motion.arm_stiffness_n_per_m
+        self.motion.move(self._offset_xy(self.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+        turned = self.motion.yaw_comply(
+            self._p1_bottom(plan),
+            gain_rad_per_n_s=deg(4.0),
+            deadband_n=2 * self.monitor.noise_n * math.sqrt(2),
+            max_rate_rad_s=deg(2.0),
+            duration_s=4.0,
+        )
+        rec.detail["align_deg"] = math.degrees(turned)
+        back = self.motion.target
+        self.motion.move(self._offset_xy(back, (lean + cfg.clearance_m) * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
         return True
 
     # -- release -------------------------------------------------------------------------
