@@ -136,7 +136,7 @@ def _otsu_threshold(values: np.ndarray) -> float:
     return float(t) / 255.0
 
 
-def _fit_surface(gray: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -> np.ndarray:
+def _fit_surface(gray: np.ndarray, mask: np.ndarray, max_samples: int = 6000) -> np.ndarray:
     """Least-squares quadratic surface a + bu + cv + du^2 + euv + fv^2 through the pixels
     of `mask`, in coordinates normalised to the frame (so the same coefficients describe
     the frame at any resolution): a smooth model of uneven light. A quadratic is enough
@@ -149,8 +149,9 @@ def _fit_surface(gray: np.ndarray, mask: np.ndarray, max_samples: int = 20000) -
         vv, uu = vv[::step], uu[::step]
     un, vn = (uu + 0.5) / cols - 0.5, (vv + 0.5) / rows - 0.5
     design = np.stack([np.ones_like(un), un, vn, un * un, un * vn, vn * vn], axis=1)
-    coef, *_ = np.linalg.lstsq(design, gray[vv, uu], rcond=None)
-    return coef
+    # Normal equations (6x6): well conditioned in normalised coordinates, and much
+    # cheaper than an SVD-based lstsq on thousands of rows.
+    return np.linalg.solve(design.T @ design + 1e-9 * np.eye(6), design.T @ gray[vv, uu])
 
 
 def _eval_surface(coef: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
