@@ -2,8 +2,10 @@
 
 Names: every element carries a prefix, "table/", "robot/", "piece1/", "piece2/".
 Classes (Menagerie convention): "visual" geoms (group 2, no contact, no mass) and
-"collision" geoms (group 3, hidden in renders). Contact bits: pieces, handle and table
-are contype 1 / conaffinity 1 (they touch each other); the gripper's fingers and palm are
+"collision" geoms (group 3, hidden in renders). Contact bits: the pieces' convex parts
+and the handle are contype 1 / conaffinity 1 (they touch each other); each piece rests on
+the table through a thin skid (its outline's convex hull, contype 4 / conaffinity 0) that
+touches the table alone (contype 4 / conaffinity 6); the gripper's fingers and palm are
 contype 2 / conaffinity 1, so they touch pieces and table but never each other; every
 other robot geom is visual only.
 
@@ -36,8 +38,11 @@ PIECE_NAMES = ("piece1", "piece2")
 """piece1 is the stationary piece, piece2 the moving one (it carries the handle)."""
 
 _SOLREF_TIMECONST_S = 0.002  # contacts, joint limits and the finger coupling
-_CONTACT_WORLD = (1, 1)  # contype, conaffinity: pieces, handle, table
-_CONTACT_GRIPPER = (2, 1)  # fingers and palm: touch the world, never each other
+_CONTACT_WORLD = (1, 1)  # contype, conaffinity: pieces' convex parts, handle
+_CONTACT_GRIPPER = (2, 1)  # fingers and palm: touch the pieces and the table, never each other
+_CONTACT_TABLE = (4, 4 | 2)  # the table: touches the pieces' skids and the fingers
+_CONTACT_SKID = (4, 0)  # a piece's table-contact skid: touches the table only
+_SKID_HEIGHT_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -113,8 +118,8 @@ def _add_table(spec, config: CellConfig) -> None:
         size=[cx, cy, 0.01],
         pos=[cx, cy, 0.0],
         friction=[t.friction, 0.005, 0.0001],
-        contype=_CONTACT_WORLD[0],
-        conaffinity=_CONTACT_WORLD[1],
+        contype=_CONTACT_TABLE[0],
+        conaffinity=_CONTACT_TABLE[1],
     )
     _geom(
         world,
@@ -176,6 +181,29 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
             conaffinity=_CONTACT_WORLD[1],
         )
         _geom(body, spec, "visual", name=f"{name}/visual{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, rgba=rgba)
+    # The piece rests on the table through one thin skid, the convex hull of its
+    # outline, instead of through every convex part: the same support and friction with
+    # a handful of contacts instead of a hundred, which is most of the step's cost
+    # (noslip scales with the contact count). The convex parts still collide with the
+    # other piece and the gripper exactly; the hull's overhang at the blanks touches
+    # nothing but the table plane, which the outline rests on anyway.
+    verts, faces = prism(piece.outline.convex_hull, _SKID_HEIGHT_M)
+    skid = spec.add_mesh()
+    skid.name = f"{name}/skid"
+    skid.uservert = verts.ravel().tolist()
+    skid.userface = faces.ravel().tolist()
+    _geom(
+        body,
+        spec,
+        "collision",
+        name=f"{name}/skid",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=skid.name,
+        density=0.0,
+        friction=[pc.friction, 0.005, 0.0001],
+        contype=_CONTACT_SKID[0],
+        conaffinity=_CONTACT_SKID[1],
+    )
     if handle:
         h = pc.handle_height_m - piece.thickness_m
         pos = [0.0, 0.0, piece.thickness_m + h / 2]
