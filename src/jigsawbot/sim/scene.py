@@ -152,6 +152,16 @@ def _add_calibration_target(spec, config: CellConfig, thickness_m: float) -> Non
     _geom(spec.worldbody, spec, "visual", name="table/calibration_target_visual", rgba=[*config.piece.top_rgb, 1.0], **kw)
 
 
+def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
+    """A mesh asset: the convex `polygon` extruded from z = 0 to `height_m`; returns its name."""
+    verts, faces = prism(polygon, height_m)
+    mesh = spec.add_mesh()
+    mesh.name = name
+    mesh.uservert = verts.ravel().tolist()
+    mesh.userface = faces.ravel().tolist()
+    return mesh.name
+
+
 def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
     piece, pose = placement.piece, placement.piece2world
     pc = config.piece
@@ -163,42 +173,33 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
     fj.name = f"{name}/free"
     rgba = [*pc.top_rgb, 1.0]
     for k, part in enumerate(convex_partition(piece.outline)):
-        verts, faces = prism(part, piece.thickness_m)
-        mesh = spec.add_mesh()
-        mesh.name = f"{name}/part{k}"
-        mesh.uservert = verts.ravel().tolist()
-        mesh.userface = faces.ravel().tolist()
+        mesh = _prism_mesh(spec, f"{name}/part{k}", part, piece.thickness_m)
         _geom(
             body,
             spec,
             "collision",
             name=f"{name}/part{k}",
             type=mujoco.mjtGeom.mjGEOM_MESH,
-            meshname=mesh.name,
+            meshname=mesh,
             density=pc.density_kg_m3,
             friction=[pc.friction, 0.005, 0.0001],
             contype=_CONTACT_WORLD[0],
             conaffinity=_CONTACT_WORLD[1],
         )
-        _geom(body, spec, "visual", name=f"{name}/visual{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, rgba=rgba)
+        _geom(body, spec, "visual", name=f"{name}/visual{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh, rgba=rgba)
     # The piece rests on the table through one thin skid, the convex hull of its
     # outline, instead of through every convex part: the same support and friction with
     # a handful of contacts instead of a hundred, which is most of the step's cost
     # (noslip scales with the contact count). The convex parts still collide with the
     # other piece and the gripper exactly; the hull's overhang at the blanks touches
     # nothing but the table plane, which the outline rests on anyway.
-    verts, faces = prism(piece.outline.convex_hull, _SKID_HEIGHT_M)
-    skid = spec.add_mesh()
-    skid.name = f"{name}/skid"
-    skid.uservert = verts.ravel().tolist()
-    skid.userface = faces.ravel().tolist()
     _geom(
         body,
         spec,
         "collision",
         name=f"{name}/skid",
         type=mujoco.mjtGeom.mjGEOM_MESH,
-        meshname=skid.name,
+        meshname=_prism_mesh(spec, f"{name}/skid", piece.outline.convex_hull, _SKID_HEIGHT_M),
         density=0.0,
         friction=[pc.friction, 0.005, 0.0001],
         contype=_CONTACT_SKID[0],
