@@ -58,6 +58,9 @@ class AssemblyConfig:
     hover_m: float = mm(1.2)
     """Height of the piece above the table for the final centring: below the
     convexity's full depth, above the magnets' reach."""
+    retry_offsets_m: tuple[float, ...] = (mm(2.0), -mm(2.0), mm(4.0), -mm(4.0))
+    """Lateral (X_obj) shifts of the approach for the retries after a failed search; the
+    number of entries is the retry limit."""
     grasp_force_n: float = 6.0
     """Wanted grasp force; the pick-up uses min(this, eq. 1)."""
     k_mag_n_per_m2: float = 1.4 / SQ_INCH_M2
@@ -216,9 +219,7 @@ class TwoPieceAssembler:
         self._plan = plan
         try:
             self.pick(plan)
-            contact = self.raw_positioning(plan)
-            centre = self.transition(plan, contact)
-            self.fine_assembly(plan, centre)
+            self._nest_with_retries(plan)
             self.release()
         except (AssemblyFailed, SafetyStop) as exc:
             self.log.failure_reason = exc.reason
@@ -228,6 +229,39 @@ class TwoPieceAssembler:
                     self._end(rec, "failed", reason=exc.reason)
             self._safe_retreat()
         return self.log
+
+    def _nest_with_retries(self, plan: MatePlan) -> None:
+        """Raw positioning, transition and fine assembly, tried again from the top when a
+        search comes up empty: each retry aims the approach off to one side of P1G1 and
+        then the other, further each time (`retry_offsets_m`), for a convexity that
+        vision placed beside the concavity. A protective stop is not retried."""
+        cfg = self.config
+        offsets = (0.0, *cfg.retry_offsets_m)
+        for attempt, lateral in enumerate(offsets):
+            try:
+                contact = self.raw_positioning(plan, lateral_m=lateral)
+                centre = self.transition(plan, contact)
+                self.fine_assembly(plan, centre)
+                return
+            except AssemblyFailed as exc:
+                for rec in self.log.phases:
+                    if rec.outcome == "running":
+                        self._end(rec, "failed", reason=exc.reason)
+                if attempt == len(offsets) - 1:
+                    raise AssemblyFailed(exc.reason, f"{exc} (gave up after {len(offsets)} attempts)") from exc
+                self.log.events.append({"name": f"retry_{attempt + 1}", "time_s": self.robot.time_s()})
+                self._lift_clear(plan)
+
+    def _lift_clear(self, plan: MatePlan) -> None:
+        """Back up to the safe height, level, ready for a new approach."""
+        rec = self._begin("retreat")
+        here = self.motion.target
+        safe_z = self._link_z_for_piece_bottom(self.config.safe_height_m + self.tool.piece_thickness_m)
+        self.motion.move(pose_offset(here, dz=mm(8.0)), speed_m_s=self.config.motion.contact_speed_m_s * 2)
+        up = self.motion.target
+        self.motion.move(ArmPose(up.x, up.y, max(up.z, safe_z), up.yaw, 0.0, 0.0))
+        self.motion.tare()
+        self._end(rec)
 
     def _safe_retreat(self) -> None:
         try:
@@ -298,15 +332,16 @@ class TwoPieceAssembler:
 
     # -- raw positioning (4.1) -------------------------------------------------------------
 
-    def raw_positioning(self, plan: MatePlan) -> MoveResult:
-        """Approach (6)-(7) with overshoot, tilt (8)-(11), guarded lowering (12)."""
+    def raw_positioning(self, plan: MatePlan, lateral_m: float = 0.0) -> MoveResult:
+        """Approach (6)-(7) with overshoot, tilt (8)-(11), guarded lowering (12).
+        `lateral_m` shifts the approach along X_obj (a retry's search)."""
         cfg, tool = self.config, self.tool
         rec = self._begin("approach")
         beta = wrap_angle(plan.beta_rad)
         y_obj = plan.y_obj()
         a = plan.a_m
         safe_z = self._link_z_for_piece_bottom(cfg.safe_height_m + tool.piece_thickness_m)
-        target_xy = plan.handle_target_xy - cfg.overshoot_m * y_obj
+        target_xy = plan.handle_target_xy - cfg.overshoot_m * y_obj + lateral_m * plan.x_obj()
         self.motion.move(self._pose_at(target_xy, safe_z, self._yaw_mate))
         self._end(rec)
 
