@@ -75,6 +75,8 @@ class AssemblyConfig:
     centre_in_clearance: bool = True
     """Beyond the paper: after tilt back, find the walls of the concavity on both sides
     of both axes and centre the piece in its clearance."""
+    align_lean_n: float = 0.4
+    """How hard the yaw alignment leans on the seam."""
     align_rotation: bool = True
     """Beyond the paper: before centring, find the yaw play of the nested piece both ways
     and turn it to the middle (removes the rotation error the elbow hit leaves)."""
@@ -674,15 +676,16 @@ class TwoPieceAssembler:
             rec.detail["align"] = "no_seam_contact"
             self.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s)
             return False
-        # Lean on the seam with about the preload, through the servo's compliance.
-        lean = cfg.preload_n / cfg.motion.arm_stiffness_n_per_m
+        # Lean on the seam lightly, through the servo's compliance: enough for the twist
+        # to stand out of the noise, little enough that Piece 1 does not creep.
+        lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
         self.motion.move(self._offset_xy(self.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
         turned = self.motion.yaw_comply(
             self._p1_bottom(plan),
             gain_rad_per_n_s=deg(4.0),
             deadband_n=2 * self.monitor.noise_n * math.sqrt(2),
             max_rate_rad_s=deg(2.0),
-            duration_s=4.0,
+            duration_s=3.0,
         )
         rec.detail["align_deg"] = math.degrees(turned)
         back = self.motion.target
