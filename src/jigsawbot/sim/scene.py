@@ -386,12 +386,23 @@ def _add_robot(spec, config: CellConfig) -> None:
 def _add_overview(spec, config: CellConfig) -> None:
     # Aimed at the middle of the placement area, close enough that 40 mm pieces read.
     (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
-    target = np.array([(x0 + x1) / 2, (y0 + y1) / 2 + 0.03, 0.0])
-    pos = target + np.array([0.0, -0.20, 0.30])
-    z = pos - target
+    target = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+    pos = target + np.array([0.22, -0.30, 0.26])  # a three-quarter view from the front right
+    z = pos - target  # MuJoCo cameras look along their -z
     z /= np.linalg.norm(z)
-    x = np.array([1.0, 0.0, 0.0])
+    x = np.cross([0.0, 0.0, 1.0], z)  # image right stays horizontal
+    x /= np.linalg.norm(x)
     y = np.cross(z, x)
+    # A pale gradient sky, so pictures do not float in black.
+    spec.add_texture(
+        name="overview/sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.85, 0.88, 0.92],
+        rgb2=[0.55, 0.6, 0.68],
+        width=64,
+        height=64,
+    )
     cam = spec.worldbody.add_camera()
     cam.name = OVERVIEW_CAMERA
     cam.pos = pos.tolist()
@@ -399,7 +410,7 @@ def _add_overview(spec, config: CellConfig) -> None:
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, mat.ravel())
     cam.quat = quat.tolist()
-    cam.fovy = 42.0
+    cam.fovy = 38.0
 
 
 def piece_polygon_world(placement: PiecePlacement) -> shapely.Polygon:
