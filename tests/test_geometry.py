@@ -2,7 +2,6 @@
 exact convex partition, side kinds, determinism, configuration errors and the CLI."""
 
 import json
-import math
 import xml.etree.ElementTree as ET
 
 import numpy as np

@@ -590,7 +590,7 @@ class TwoPieceAssembler:
         """Eq. (17)-(20): rotate about the contact point J until the elbow comes free. A
         right (+X_obj) elbow on Piece 1 means that side reaches too far along -Y_obj; a
         counter-clockwise alpha moves it back along +Y_obj."""
-        cfg, tool = self.config, self.tool
+        cfg = self.config
         rec = self._begin("rotate")
         sign = 1.0 if side == "right" else -1.0
         here = self.motion.target
@@ -605,7 +605,7 @@ class TwoPieceAssembler:
         """Beyond the paper: with the piece horizontal, just above the table (out of the
         magnets' reach), touch the concavity's walls on both sides along and across P1G1
         and stop half-way, removing the clearance offset left by pushing against edge 1."""
-        cfg, tool = self.config, self.tool
+        cfg = self.config
         rec = self._begin("centre")
         here = self.motion.target
         table_link_z = self.robot.measured().z  # set_down left the piece resting on the table

@@ -24,7 +24,7 @@ from jigsawbot.assembly.perception import Perception, ScanConfig, calibrate_came
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.assembly.two_piece import AssemblyConfig, TwoPieceAssembler
 from jigsawbot.errors import JigsawbotError, VisionError
-from jigsawbot.frames import rot2, wrap_angle
+from jigsawbot.frames import wrap_angle
 from jigsawbot.geometry import PuzzleConfig, SideKind, generate_puzzle
 from jigsawbot.hardware import ToolGeometry
 from jigsawbot.units import deg, mm

@@ -17,7 +17,6 @@ Sides are numbered counter-clockwise from the bottom: 0 bottom (-y), 1 right (+x
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import Enum
 

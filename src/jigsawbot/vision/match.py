@@ -35,7 +35,6 @@ from scipy.spatial import cKDTree
 
 from jigsawbot.errors import VisionError
 from jigsawbot.frames import Pose2
-from jigsawbot.geometry import SideKind
 from jigsawbot.paper import CameraModel, image_to_robot, robot_to_image, rotated_cog_target
 from jigsawbot.units import INCH_M
 from jigsawbot.vision.corner import PieceFeatures, find_corners
