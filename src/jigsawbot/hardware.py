@@ -94,7 +94,9 @@ class Robot(Protocol):
         ...
 
     def commanded(self) -> ArmPose:
-        """The current set-point."""
+        """The servo's current set-point, the x_c of eq. (12). It can lag the last
+        `command` while the robot's own speed and acceleration limits ramp towards it,
+        so a controller that plans moves keeps its own copy of what it commanded."""
         ...
 
     def measured(self) -> ArmPose:
