@@ -597,6 +597,14 @@ class TwoPieceAssembler:
         r = self.motion.rotate_about(self._tip_top(plan), yaw=here.yaw + sign * cfg.max_alpha_rad, until=self._lost_up())
         now = self.motion.target
         alpha = now.yaw - here.yaw
+        # The streamed arc is the rigid rotation eq. (17)-(20) describes: J = the tip on
+        # the top face, l = a + the convexity's depth, at the tilt theta.
+        eq = paper.rotation_target(
+            here.x, here.y, here.z, here.yaw, self._tab_reach_m(plan), self.tool.handle_length_m, self.tool.f_m,
+            cfg.tilt_rad, alpha, wrap_angle(plan.beta_rad),
+        )
+        if not np.allclose([now.x, now.y, now.z], [eq.x, eq.y, eq.z], atol=1e-6):
+            raise AssertionError("rotation arc does not end on eq. (17)-(20)")
         self.log.rotation_removed_rad = alpha
         self.log.rotation_error_removed = bool(r.stopped_by_condition)
         self._end(rec, "ok" if r.stopped_by_condition else "not_freed", alpha_deg=math.degrees(alpha))
