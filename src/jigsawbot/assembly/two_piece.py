@@ -55,6 +55,8 @@ class AssemblyConfig:
     max_slide_m: float = mm(25.0)
     max_edge_search_m: float = mm(12.0)
     max_alpha_rad: float = deg(6.0)
+    elbow_margin_m: float = mm(0.5)
+    """A push-in stopped this far short of its end counts as an elbow hit."""
     hover_m: float = mm(1.2)
     """Height of the piece above the table for the final centring: below the
     convexity's full depth, above the magnets' reach."""
@@ -540,13 +542,21 @@ class TwoPieceAssembler:
         push = self.motion.move(
             ArmPose(target.x, target.y, target.z, here.yaw, here.pitch, here.roll), until=self._pushed_up(), comply=cfg.compliance
         )
-        if push.stopped_by_condition and abs(push.force.tip_difference_n) > self._contact_n:
-            # Finger 1 sits on the gripper's +x side, which is +X_obj when s = +1.
-            side = "right" if self._s * push.force.tip_difference_n > 0 else "left"
-            self.log.elbow_hit = side
-            self._event(f"elbow_hit_{side}", push)
-            self._end(rec, "elbow_hit", side=side)
-            self._remove_rotation_error(plan, side)
+        # The push ends with the tip still clear of the table, so being stopped short of
+        # it means an elbow landed on Piece 1: a rotation error (Section 4.3.1).
+        if push.stopped_by_condition and push.measured.z - target.z > cfg.elbow_margin_m:
+            diff = self._s * push.force.tip_difference_n  # finger 1 sits on +X_obj when s = +1
+            if abs(diff) > self._contact_n:
+                sides = ["right" if diff > 0 else "left"]
+            else:
+                sides = ["right", "left"]  # too close to the grip axis to tell: try both ways
+            self.log.elbow_hit = sides[0] if len(sides) == 1 else "unclear"
+            self._event(f"elbow_hit_{self.log.elbow_hit}", push)
+            self._end(rec, "elbow_hit", side=self.log.elbow_hit)
+            for side in sides:
+                if self._remove_rotation_error(plan, side):
+                    self.log.elbow_hit = side
+                    break
             rec = self._begin("push_in")
             here = self.motion.target
             remaining = max(0.0, (here.z - target.z) / math.cos(theta))
@@ -574,7 +584,11 @@ class TwoPieceAssembler:
         if not down.stopped_by_condition:
             self._end(rec, "no_table")
             raise AssemblyFailed("no_table_contact", "lowering the horizontal piece found no support")
-        self._end(rec, height_above_goal_mm=(down.measured.z - here.z + hinge_goal_z) * 1e3)
+        above = down.measured.z - here.z + hinge_goal_z
+        if above > 0.5 * tool.piece_thickness_m:
+            self._end(rec, "not_seated", height_above_goal_mm=above * 1e3)
+            raise AssemblyFailed("not_seated", f"the piece came to rest {above * 1e3:.1f} mm above the table: it sits on Piece 1")
+        self._end(rec, height_above_goal_mm=above * 1e3)
 
         if cfg.centre_in_clearance:
             self._centre_in_clearance(plan)
@@ -586,15 +600,23 @@ class TwoPieceAssembler:
         them apart)."""
         return lambda f, m, c: self._up_force(f, m) > 2 * self._contact_n
 
-    def _remove_rotation_error(self, plan: MatePlan, side: str) -> None:
+    def _remove_rotation_error(self, plan: MatePlan, side: str) -> bool:
         """Eq. (17)-(20): rotate about the contact point J until the elbow comes free. A
         right (+X_obj) elbow on Piece 1 means that side reaches too far along -Y_obj; a
-        counter-clockwise alpha moves it back along +Y_obj."""
+        counter-clockwise alpha moves it back along +Y_obj. Returns whether the elbow
+        came free; if not, the wrist turns back to where it was."""
         cfg = self.config
         rec = self._begin("rotate")
         sign = 1.0 if side == "right" else -1.0
         here = self.motion.target
-        r = self.motion.rotate_about(self._tip_top(plan), yaw=here.yaw + sign * cfg.max_alpha_rad, until=self._lost_up())
+        pressed = self._up_force(self.motion.monitor.sample(), self.robot.measured())
+        lost = self._lost_up()
+        # Turning the wrong way drives the elbow harder into Piece 1: stop at once.
+        harder = lambda f, m, c: self._up_force(f, m) > pressed + self._contact_n
+        r = self.motion.rotate_about(
+            self._tip_top(plan), yaw=here.yaw + sign * cfg.max_alpha_rad, until=lambda f, m, c: lost(f, m, c) or harder(f, m, c)
+        )
+        freed_now = r.stopped_by_condition and lost(r.force, r.measured, r.commanded)
         now = self.motion.target
         alpha = now.yaw - here.yaw
         # The streamed arc is the rigid rotation eq. (17)-(20) describes: J = the tip on
@@ -605,9 +627,14 @@ class TwoPieceAssembler:
         )
         if not np.allclose([now.x, now.y, now.z], [eq.x, eq.y, eq.z], atol=1e-6):
             raise AssertionError("rotation arc does not end on eq. (17)-(20)")
-        self.log.rotation_removed_rad = alpha
-        self.log.rotation_error_removed = bool(r.stopped_by_condition)
-        self._end(rec, "ok" if r.stopped_by_condition else "not_freed", alpha_deg=math.degrees(alpha))
+        freed = bool(freed_now)
+        self.log.rotation_error_removed = freed
+        if freed:
+            self.log.rotation_removed_rad = alpha
+        else:
+            self.motion.rotate_about(self._tip_top(plan), yaw=here.yaw)
+        self._end(rec, "ok" if freed else "not_freed", side=side, alpha_deg=math.degrees(alpha))
+        return freed
 
     def _centre_in_clearance(self, plan: MatePlan) -> None:
         """Beyond the paper: with the piece horizontal, just above the table (out of the
