@@ -1,7 +1,11 @@
 """Benchmark: physics steps per second and render milliseconds per frame of the
 two-piece cell. Median over several runs; one JSON object on stdout.
 
-    python benchmarks/bench_cell.py [--runs 5] [--steps 3000]
+    python benchmarks/bench_cell.py [--runs 5] [--steps 3000] [--puzzle 1x2|3x3]
+
+`--puzzle 3x3` (the default) benchmarks the cell the assembly runs: two neighbours from
+inside a 3 x 3 puzzle, whose pieces have tabs and blanks on most sides and so more
+convex parts; `1x2` the smallest cell (one tab and one blank).
 """
 
 from __future__ import annotations
@@ -23,10 +27,16 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--puzzle", choices=("1x2", "3x3"), default="3x3")
     args = ap.parse_args()
 
     t = time.perf_counter()
-    cell = build_cell(seed=args.seed)
+    if args.puzzle == "3x3":
+        from jigsawbot.experiments.run import build_two_piece_cell
+
+        cell = build_two_piece_cell(args.seed)
+    else:
+        cell = build_cell(seed=args.seed)
     build_s = time.perf_counter() - t
     idle, moving, grasped, cam_ms, overview_ms = [], [], [], [], []
     cell.camera.capture()  # the first frame creates the GL context
@@ -65,6 +75,7 @@ def main() -> None:
             {
                 "benchmark": "cell",
                 "seed": args.seed,
+                "puzzle": args.puzzle,
                 "runs": args.runs,
                 "steps_per_run": args.steps,
                 "timestep_s": cell.model.opt.timestep,
