@@ -63,3 +63,33 @@ def test_more_seeds(seed):
 def test_three_degree_vision_error_is_tolerated(seed):
     """The paper's experiment (eq. 25): nesting succeeded at 3 degrees."""
     _check_success(run_assembly(seed=seed, rot_error_deg=3.0))
+
+
+@pytest.mark.slow
+def test_retries_find_the_concavity_after_a_translation_error():
+    """4 mm off to the side: the first edge searches come up empty, and the retries' lateral
+    search of the approach finds the concavity (the paper's proposed recovery, extended)."""
+    result = run_assembly(seed=1, trans_error_mm=4.0)
+    _check_success(result)
+    assert any(e["name"].startswith("retry_") for e in result["events"])
+
+
+def test_assemble_command_rejects_an_impossible_configuration():
+    from typer.testing import CliRunner
+
+    from jigsawbot.cli import app
+
+    out = CliRunner().invoke(app, ["assemble", "--clearance-mm", "-1"])
+    assert out.exit_code != 0
+    assert "clearance" in str(out.exception or out.output)
+
+
+def test_command_line_prints_one_line_and_exits_non_zero():
+    import subprocess
+    import sys
+
+    code = "import sys; from jigsawbot.cli import main; sys.argv[0] = 'jigsawbot'; main()"
+    out = subprocess.run([sys.executable, "-c", code, "assemble", "--clearance-mm", "-1"], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().startswith("error: clearance_m must be >= 0")
+    assert "Traceback" not in out.stderr
