@@ -41,6 +41,8 @@ class ScanConfig:
     merge_distance_m: float = 0.035
     """Sightings closer than this are one piece (the cell keeps pieces 15 mm apart, so
     their centres are over 50 mm apart; a partial blob's centre can be 20 mm off)."""
+    same_piece_m: float = 0.010
+    """Centred views closer than this are of one piece."""
     centring_iterations: int = 2
     centring_tolerance_m: float = 0.5e-3
     travel_z_m: float = 0.12
@@ -137,14 +139,29 @@ class Perception:
                     near = [k for k, (s, _) in enumerate(found) if np.linalg.norm(sighting.xy - s.xy) < cfg.merge_distance_m]
                     if not near:
                         found.append((sighting, whole))
-                    elif whole and not found[near[0]][1]:
-                        found[near[0]] = (sighting, True)  # a whole view beats a partial one
+                        continue
+                    kept, kept_whole = found[near[0]]
+                    # A whole view beats a partial one; of two partial views the bigger
+                    # blob gives the better centre.
+                    if (whole and not kept_whole) or (not whole and not kept_whole and sighting.area_m2 > kept.area_m2):
+                        found[near[0]] = (sighting, whole)
         report.sightings = [s for s, whole in found if whole or s.area_m2 >= cfg.min_piece_area_m2 / 2]
         if not report.sightings:
             raise NoPieceFound(
                 f"the table scan over {cfg.area_min_m}..{cfg.area_max_m} m ({report.images} images) found no piece"
             )
         return report
+
+    def centre_over_each(self, sightings: list[Sighting]) -> list[CentredView]:
+        """`centre_over` every sighting, dropping views that centred on a piece already
+        seen: two rough sightings of one piece (partial blobs far apart) end on the same
+        centre of gravity."""
+        views: list[CentredView] = []
+        for s in sightings:
+            v = self.centre_over(s.xy)
+            if all(np.linalg.norm(v.centroid_xy - w.centroid_xy) > self.config.same_piece_m for w in views):
+                views.append(v)
+        return views
 
     def centre_over(self, xy) -> CentredView:
         """Move the camera over a piece until its centre of gravity is at the image

@@ -142,7 +142,7 @@ def perceive(cell, motion: Motion, clearance_m: float, quiet: bool = True) -> Pe
     }
     _progress(f"found {len(scan.sightings)} pieces; centring over each", quiet)
     motion.phase = "centre"
-    views = [perception.centre_over(s.xy) for s in scan.sightings]
+    views = perception.centre_over_each(scan.sightings)
     movers = [v for v in views if v.has_handle]
     still = [v for v in views if not v.has_handle]
     if len(movers) != 1 or len(still) != 1:
