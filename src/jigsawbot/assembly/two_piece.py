@@ -7,9 +7,10 @@ multiples of their noise) and the arm's own encoders.
 
 Frames: the object frame of Fig. 4 has its origin at P1, Y_obj from P1 towards G1, and
 X_obj = (cos beta, sin beta) along the pitch axis. The gripper is yawed to beta, so its
-x axis is X_obj (closing perpendicular to P1G1, Section 5) and its y axis is Y_obj. In
-the gripper frame the held piece's top face is b + f below the link point and P1 is at
-(0, -a, -(b + f)).
+x axis is X_obj (closing perpendicular to P1G1, Section 5) and its y axis is Y_obj; when
+the wrist's yaw limits ask for it, it is yawed half a turn further (s = -1), and pitch
+and tool points change sign. In the gripper frame the held piece's top face is b + f
+below the link point and P1 is at (0, -s a, -(b + f)).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from jigsawbot import paper
 from jigsawbot.assembly.forces import ForceMonitor, GripperForce, SensorCalibration
 from jigsawbot.assembly.motion import Compliance, Motion, MotionConfig, MoveResult, pose_offset, tool_point_in_world
 from jigsawbot.assembly.plan import MatePlan
-from jigsawbot.errors import AssemblyFailed, SafetyStop
+from jigsawbot.errors import AssemblyFailed, ConfigError, SafetyStop
 from jigsawbot.frames import wrap_angle
 from jigsawbot.hardware import ArmPose, ForceSensors, Gripper, Robot, ToolGeometry
 from jigsawbot.units import SQ_INCH_M2, deg, inch, mm
@@ -75,19 +76,25 @@ class AssemblyConfig:
     tip_clearance_m: float = mm(0.4)
     """Height of the tilted convexity's tip above the table when the tilt back starts."""
     centre_in_clearance: bool = True
-    """Beyond the paper: after tilt back, find the walls of the concavity on both sides
-    of both axes and centre the piece in its clearance."""
+    """Beyond the paper: after tilt back, with the piece hovering just clear of the
+    magnets, stand it off the seam by the clearance and centre it between the
+    concavity's side walls."""
     align_lean_n: float = 0.4
     """How hard the yaw alignment leans on the seam."""
     align_rotation: bool = True
-    """Beyond the paper: before centring, find the yaw play of the nested piece both ways
-    and turn it to the middle (removes the rotation error the elbow hit leaves)."""
+    """Beyond the paper: between two centring passes, lean the piece on the seam with the
+    wrist's yaw free to give way, so the seams turn parallel (removes the rotation error
+    the elbow hit leaves)."""
 
     def __post_init__(self):
         if not 0 < self.tilt_rad < deg(45):
-            raise ValueError(f"tilt_rad must be within (0, 45 deg), got {math.degrees(self.tilt_rad):.1f} deg")
+            raise ConfigError(f"AssemblyConfig.tilt_rad must be within (0, 45 deg), got {math.degrees(self.tilt_rad):.1f} deg")
         if self.loss_sigmas >= self.contact_sigmas:
-            raise ValueError("loss_sigmas must be below contact_sigmas (hysteresis)")
+            raise ConfigError(
+                f"AssemblyConfig.loss_sigmas={self.loss_sigmas} must be below contact_sigmas={self.contact_sigmas} (hysteresis)"
+            )
+        if self.clearance_m < 0 or self.overshoot_m < 0:
+            raise ConfigError(f"AssemblyConfig: clearance_m={self.clearance_m} and overshoot_m={self.overshoot_m} must be >= 0")
 
 
 @dataclass
@@ -637,9 +644,10 @@ class TwoPieceAssembler:
         return freed
 
     def _centre_in_clearance(self, plan: MatePlan) -> None:
-        """Beyond the paper: with the piece horizontal, just above the table (out of the
-        magnets' reach), touch the concavity's walls on both sides along and across P1G1
-        and stop half-way, removing the clearance offset left by pushing against edge 1."""
+        """Beyond the paper: lift the horizontal piece just out of the magnets' reach,
+        centre it (`_centre_xy`), align its yaw on the seam (`_align_rotation`), centre it
+        again, and set it down: this removes the clearance offset left by working
+        against edge 1 and the rotation error the elbow hit left."""
         cfg = self.config
         rec = self._begin("centre")
         here = self.motion.target
