@@ -209,8 +209,9 @@ def build_report(out_dir: Path, summary: Summary) -> list:
         blocks.append(Code("\n".join(later)))
     if grid:
         clr = ["default" if c is None else f"{c:g}" for c in grid.get("clearances_mm", [None])]
+        several = len(sweep.get("invocations", [])) > 1
         blocks.append(Para(
-            f"Grid: rotation errors {', '.join(f'{v:g}' for v in grid['rot_errors_deg'])} °; "
+            ("Grid of the last invocation" if several else "Grid") + f": rotation errors {', '.join(f'{v:g}' for v in grid['rot_errors_deg'])} °; "
             f"translation errors {', '.join(f'{v:g}' for v in grid.get('trans_errors_mm', [0]))} mm; "
             f"clearances {', '.join(clr)} mm; {grid.get('trials')} seeds per cell from seed {grid.get('seed_base', 0)}."))
     blocks.append(Heading("Throughput"))
