@@ -122,3 +122,15 @@ def test_injected_rotation_error_follows_eq_25_and_keeps_the_contact_side():
     turned = plan.with_errors(deg(3.0))
     chord = 2 * plan.a_m * math.sin(deg(3.0) / 2)
     assert np.linalg.norm(turned.handle_target_xy - plan.handle_target_xy) == pytest.approx(chord, rel=1e-9)
+
+
+def test_assembly_configuration_is_validated():
+    from jigsawbot.assembly.two_piece import AssemblyConfig
+    from jigsawbot.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="tilt_rad"):
+        AssemblyConfig(tilt_rad=deg(50.0))
+    with pytest.raises(ConfigError, match="loss_sigmas"):
+        AssemblyConfig(loss_sigmas=7.0)
+    with pytest.raises(ConfigError, match="clearance_m"):
+        AssemblyConfig(clearance_m=-1e-3)
