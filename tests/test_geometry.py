@@ -295,3 +295,13 @@ def test_cli_puzzle_bad_config_is_a_config_error(tmp_path):
     assert result.exit_code != 0
     assert isinstance(result.exception, ConfigError)
     assert not (tmp_path / "p").exists()
+
+
+def test_shared_side_names_the_mating_side_and_refuses_strangers():
+    from jigsawbot.errors import GeometryError
+
+    pz = generate_puzzle(PuzzleConfig(rows=2, cols=2, seed=1))
+    a, sa, b, sb = pz.neighbours()[0]
+    assert pz.shared_side(a, b).index == sa and pz.shared_side(b, a).index == sb
+    with pytest.raises(GeometryError):
+        pz.shared_side(0, 3)  # diagonal pieces share no side

@@ -93,6 +93,7 @@ class ForceMonitor:
         self.offset = np.zeros((2, 3))
         self._window: deque[np.ndarray] = deque(maxlen=calibration.window)
         self.last_raw: FingerForces | None = None
+        self.last_compensated = np.zeros((2, 3))
 
     @property
     def noise_n(self) -> float:
@@ -113,12 +114,9 @@ class ForceMonitor:
         raw = self.sensors.read()
         self.last_raw = raw
         compensated = (raw.values - self.offset) / self.calibration.gains()
+        self.last_compensated = compensated  # unfiltered, for the force history
         self._window.append(compensated)
         fingers = np.mean(self._window, axis=0)
         # Columns are (tip, side, pitch) = gripper (z, y, x); reorder to (x, y, z).
         resultant = fingers.sum(axis=0)[[2, 1, 0]]
         return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=resultant)
-
-    def compensated(self, raw: FingerForces) -> np.ndarray:
-        """One unfiltered reading with offset and gains removed (for the force history)."""
-        return (raw.values - self.offset) / self.calibration.gains()

@@ -151,7 +151,7 @@ class Motion:
         self.robot.wait(self.config.control_period_s)
         force = self.monitor.sample()
         measured = self.robot.measured()
-        self.history.append(force.time_s, self.phase, self.monitor.compensated(self.monitor.last_raw), measured)
+        self.history.append(force.time_s, self.phase, self.monitor.last_compensated, measured)
         self._last_force = force
         return force
 

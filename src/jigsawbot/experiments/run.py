@@ -32,16 +32,6 @@ from jigsawbot.vision.match import TableMatch
 from jigsawbot.vision.overlay import draw_features
 
 
-@dataclass(frozen=True)
-class RunOptions:
-    seed: int = 0
-    rot_error_deg: float = 0.0
-    trans_error_mm: float = 0.0
-    clearance_mm: float = 0.762
-    video: bool = False
-    assembly: AssemblyConfig = AssemblyConfig()
-
-
 SUCCESS_POSITION_MM = 0.5
 SUCCESS_ROTATION_DEG = 0.5
 SUCCESS_TILT_DEG = 0.5
@@ -237,7 +227,7 @@ def _score_vision(cell, plan: MatePlan, tm: TableMatch) -> dict:
     mated = truth.mated_pose()
     true_theta = wrap_angle(mated.theta - p2.theta)
     stationary, moving = (p.piece.id for p in cell.placements)
-    shared = next(s for s in cell.puzzle.pieces[moving].sides if s.neighbour and s.neighbour[0] == stationary)
+    shared = cell.puzzle.shared_side(moving, stationary)
     true_p1 = p2.apply(shared.centroid)
     true_p2 = p1.apply(cell.puzzle.pieces[stationary].sides[shared.neighbour[1]].centroid)
     true_pair = bool(

@@ -32,7 +32,7 @@ def cell_geometry(puzzle: Puzzle, stationary: int, moving: int, tilt_rad: float,
     shared side, l = a (J at P1, as in the paper), b and f from the tool, theta the
     controller's tilt."""
     piece = puzzle.pieces[moving]
-    side = next(s for s in piece.sides if s.neighbour and s.neighbour[0] == stationary)
+    side = puzzle.shared_side(moving, stationary)
     blank = puzzle.pieces[stationary].sides[side.neighbour[1]]
     a = float(np.linalg.norm(side.centroid))  # the piece frame's origin is G1
     g = replace(paper.PaperGeometry(), a_m=a, l_m=a, b_m=handle_length_m, f_m=f_m, t_m=piece.thickness_m, theta_rad=tilt_rad)

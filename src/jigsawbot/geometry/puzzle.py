@@ -169,6 +169,13 @@ class Puzzle:
                     out.append((p.id, s.index, *s.neighbour))
         return out
 
+    def shared_side(self, piece: int, neighbour: int) -> Side:
+        """The side of `piece` that mates with piece `neighbour`."""
+        for side in self.pieces[piece].sides:
+            if side.neighbour is not None and side.neighbour[0] == neighbour:
+                return side
+        raise GeometryError(f"pieces {piece} and {neighbour} are not neighbours")
+
     def relative_pose(self, moving: int, stationary: int) -> Pose2:
         """Pose of piece `moving` in the frame of piece `stationary` when solved."""
         return self.pieces[stationary].solved_pose.inverse().compose(self.pieces[moving].solved_pose)
