@@ -18,7 +18,7 @@ import sys
 import time
 
 from jigsawbot.hardware import ArmPose
-from jigsawbot.sim import build_cell
+from jigsawbot.sim import Truth, build_cell
 
 
 def main() -> None:
@@ -41,7 +41,7 @@ def main() -> None:
     idle, moving, grasped, cam_ms, overview_ms = [], [], [], [], []
     cell.camera.capture()  # the first frame creates the GL context
     cell.render_overview()
-    p2 = cell.truth.piece2world("piece2")
+    p2 = Truth(cell).piece2world("piece2")
     for run in range(args.runs):
         print(f"run {run + 1}/{args.runs}", file=sys.stderr)
         t = time.perf_counter()

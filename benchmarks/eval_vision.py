@@ -130,6 +130,7 @@ def calibrate_in_cell(cell, steps_m=(-0.012, 0.0, 0.012)) -> tuple:
     grid of known displacements, take SHAPE's centroid of the target each time, and fit
     eq. (2)-(3) with the target's surveyed position as the known point."""
     from jigsawbot.hardware import ArmPose
+    from jigsawbot.sim import Truth
     from jigsawbot.vision import Observation, calibrate
 
     cc = cell.config.camera
@@ -143,7 +144,7 @@ def calibrate_in_cell(cell, steps_m=(-0.012, 0.0, 0.012)) -> tuple:
             u, v = extract_shape(cell.camera.capture()).centroid_px
             obs.append(Observation(0, u, v, arm.x, arm.y))
     fit = calibrate(obs, known_points={0: (tx, ty)}, center_px=(cc.cols / 2.0, cc.rows / 2.0))
-    true = cell.truth.camera_model(cell.puzzle.config.thickness_m)  # scoring only
+    true = Truth(cell).camera_model(cell.puzzle.config.thickness_m)  # scoring only
     score = {
         "projection_error_pct": 100 * (fit.camera.projection / true.projection - 1),
         "xscale_error_pct": 100 * (fit.camera.xscale / true.xscale - 1),
@@ -157,7 +158,7 @@ def calibrate_in_cell(cell, steps_m=(-0.012, 0.0, 0.012)) -> tuple:
 def evaluate_cell(n: int, seed: int) -> dict:
     """MATCH on frames rendered by the cell camera (needs MuJoCo; slow)."""
     from jigsawbot.geometry import PuzzleConfig, generate_puzzle
-    from jigsawbot.sim import build_cell
+    from jigsawbot.sim import Truth, build_cell
     from jigsawbot.sim.checks import camera_over
 
     rng = np.random.default_rng(seed)
@@ -176,7 +177,7 @@ def evaluate_cell(n: int, seed: int) -> dict:
             arm_a = cell.robot.measured()
             image_b = camera_over(cell, "piece2")
             arm_b = cell.robot.measured()
-            pose_a, pose_b = cell.truth.piece2world("piece1"), cell.truth.piece2world("piece2")
+            pose_a, pose_b = Truth(cell).piece2world("piece1"), Truth(cell).piece2world("piece2")
         try:
             t0 = time.perf_counter()
             a = find_corners(extract_shape(image_a))
@@ -194,7 +195,7 @@ def evaluate_cell(n: int, seed: int) -> dict:
         # Which detected side is which: nearest true corner, projected with the true model.
         from jigsawbot.vision.synthetic import piece_view
 
-        true_cam = cell.truth.camera_model(puzzle.config.thickness_m)
+        true_cam = Truth(cell).camera_model(puzzle.config.thickness_m)
         view_a = piece_view(puzzle.pieces[a_id], pose_a, true_cam, (arm_a.x, arm_a.y))
         view_b = piece_view(puzzle.pieces[b_id], pose_b, true_cam, (arm_b.x, arm_b.y))
         chosen = (

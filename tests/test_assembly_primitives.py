@@ -125,12 +125,21 @@ def test_injected_rotation_error_follows_eq_25_and_keeps_the_contact_side():
 
 
 def test_assembly_configuration_is_validated():
-    from jigsawbot.assembly.two_piece import AssemblyConfig
+    from jigsawbot.assembly.config import AssemblyConfig
     from jigsawbot.errors import ConfigError
 
     with pytest.raises(ConfigError, match="tilt_rad"):
         AssemblyConfig(tilt_rad=deg(50.0))
     with pytest.raises(ConfigError, match="loss_sigmas"):
         AssemblyConfig(loss_sigmas=7.0)
-    with pytest.raises(ConfigError, match="clearance_m"):
-        AssemblyConfig(clearance_m=-1e-3)
+    with pytest.raises(ConfigError, match="overshoot_m"):
+        AssemblyConfig(overshoot_m=-1e-3)
+
+
+def test_the_drawing_refuses_an_impossible_clearance():
+    from jigsawbot.errors import ConfigError
+    from jigsawbot.sim.config import CellConfig
+
+    for bad in (-1e-3, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="clearance_m"):
+            CellConfig().drawing(thickness_m=0.004, clearance_m=bad)

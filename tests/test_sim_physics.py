@@ -6,13 +6,13 @@ import pytest
 
 from jigsawbot import paper
 from jigsawbot.hardware import ArmPose
-from jigsawbot.sim import SensorModel, build_cell, checks
+from jigsawbot.sim import SensorModel, Truth, build_cell, checks
 
 
 def test_slip_force_matches_magnet_and_friction(cell):
     r = checks.slip_force(cell, "piece1")
     assert r.detail["slipped"]
-    assert cell.truth.slipped("piece1")
+    assert Truth(cell).slipped("piece1")
     assert 2.0 < r.configured < 4.0  # the paper's ~3 N envelope
     assert r.rel_error < checks.TOLERANCE, r.as_dict()
 
@@ -34,7 +34,7 @@ def test_blocked_move_stiffness(cell):
 def test_same_seed_same_run():
     def run():
         c = build_cell(seed=5)
-        p = c.truth.piece2world("piece2")
+        p = Truth(c).piece2world("piece2")
         c.robot.command(ArmPose(p.x, p.y, 0.12, yaw=0.3))
         c.robot.wait(0.5)
         c.gripper.close(3.0)
@@ -49,7 +49,7 @@ def test_same_seed_same_run():
 
 def test_different_seed_different_cell():
     a, b = build_cell(seed=1), build_cell(seed=2)
-    assert a.truth.piece2world("piece1") != b.truth.piece2world("piece1")
+    assert Truth(a).piece2world("piece1") != Truth(b).piece2world("piece1")
     assert not np.array_equal(a.sensor_unit.offsets_n, b.sensor_unit.offsets_n)
 
 
@@ -78,10 +78,10 @@ def test_camera_orientation_and_projection():
     assert c_x[0] == pytest.approx(-px_per_10mm, rel=0.05) and abs(c_x[1]) < 0.5  # +x world -> left
     assert c_y[1] == pytest.approx(px_per_10mm * cam.xscale, rel=0.05) and abs(c_y[0]) < 0.5  # +y world -> down
     # The true eq. (2)-(3) model maps the blob centre back onto the piece.
-    model = c0.truth.camera_model(plane_z_m=0.004)
+    model = Truth(c0).camera_model(plane_z_m=0.004)
     arm = c0.robot.measured()
-    top = np.array(c0.truth.outline_world("piece1").exterior.coords)
-    uv = c0.truth.project(np.c_[top, np.full(len(top), 0.004)])
+    top = np.array(Truth(c0).outline_world("piece1").exterior.coords)
+    uv = Truth(c0).project(np.c_[top, np.full(len(top), 0.004)])
     import shapely
 
     assert np.allclose(_blob_centroid(img0), np.array(shapely.Polygon(uv).centroid.coords[0]), atol=0.5)
@@ -94,7 +94,7 @@ def test_camera_orientation_and_projection():
 
 def test_grasp_holds_the_piece_when_lifted(cell):
     cfg = cell.config
-    p = cell.truth.piece2world("piece2")
+    p = Truth(cell).piece2world("piece2")
     piece = cell.placements[1].piece
     length = cfg.gripper.length_m
     z_grasp = length + 0.006  # finger tips 6 mm above the table, on the handle
@@ -107,15 +107,15 @@ def test_grasp_holds_the_piece_when_lifted(cell):
     cell.gripper.close(min(6.0, 0.8 * f_max))
     # soft contacts: the pads sink about 0.15 mm each into the handle at this pinch
     assert cell.gripper.opening_m() == pytest.approx(2 * cfg.piece.handle_radius_m, abs=5e-4)
-    assert not cell.truth.slipped("piece2")  # the grasp neither pushed nor turned it
+    assert not Truth(cell).slipped("piece2")  # the grasp neither pushed nor turned it
     pinch = cell.finger_forces_true()[:, 2]
     assert pinch[0] < -1.0 and pinch[1] > 1.0  # the pinch is on the pitch channel
-    held = cell.truth.handle_in_gripper()
+    held = Truth(cell).handle_in_gripper()
     assert cell.robot.move_to(ArmPose(p.x + 0.03, p.y, z_grasp + 0.03))
     cell.robot.wait(1.0)
-    assert cell.truth.piece_height_m("piece2") == pytest.approx(0.03, abs=5e-4)
-    assert not cell.truth.on_table("piece2")
-    np.testing.assert_allclose(cell.truth.handle_in_gripper(), held, atol=5e-5)  # no creep
+    assert Truth(cell).piece_height_m("piece2") == pytest.approx(0.03, abs=5e-4)
+    assert not Truth(cell).on_table("piece2")
+    np.testing.assert_allclose(Truth(cell).handle_in_gripper(), held, atol=5e-5)  # no creep
 
 
 def test_sensor_model_range_sign_and_offset():

@@ -16,6 +16,7 @@ from jigsawbot.sim import (
     RobotConfig,
     SensorModel,
     TableConfig,
+    Truth,
     build_cell,
 )
 
@@ -32,9 +33,9 @@ def test_scene_steps_without_warnings(cell):
     assert _warnings(cell.data) == {}
     assert np.all(np.isfinite(cell.data.qpos))
     for name in ("piece1", "piece2"):
-        assert cell.truth.on_table(name)
-        assert abs(cell.truth.piece_height_m(name)) < 1e-4  # seated by the magnets
-    assert not cell.truth.slipped()
+        assert Truth(cell).on_table(name)
+        assert abs(Truth(cell).piece_height_m(name)) < 1e-4  # seated by the magnets
+    assert not Truth(cell).slipped()
 
 
 def test_names_are_prefixed(cell):
@@ -55,7 +56,7 @@ def test_arm_pose_is_the_wrist_link_point(cell):
     pose = cell.robot.measured()
     home = cell.config.robot.home
     assert np.allclose(pose.as_array(), home.as_array(), atol=1e-6)
-    p, r = cell.truth.gripper2world()
+    p, r = Truth(cell).gripper2world()
     assert np.allclose(p, [home.x, home.y, home.z], atol=1e-6)
     assert np.allclose(r, np.eye(3), atol=1e-9)  # fingers down, closing along world x
 

@@ -24,10 +24,13 @@ Conventions (SI, right-handed, world z up, origin at a table corner on its surfa
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from jigsawbot.errors import ConfigError
 
 AXES = ("x", "y", "z", "yaw", "pitch", "roll")
 """Axis names in the order of `ArmPose.as_array()`."""
@@ -183,3 +186,46 @@ class ToolGeometry:
     def link_above_piece_top_m(self) -> float:
         """The paper's b + f: the link point's height above the held piece's top face."""
         return self.handle_length_m + self.f_m
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """The arm camera's mount drawing: eq. (2)-(3)'s parameters as designed, before
+    calibration. Only good enough to bring the calibration target into view;
+    `jigsawbot.vision.calibrate` measures the real ones."""
+
+    projection_m_per_px: float
+    xscale: float
+    x_offset_m: float
+    """X_offset of eq. (2): wrist axis minus optical axis, world x (m)."""
+    y_offset_m: float
+
+
+@dataclass(frozen=True)
+class CellDrawing:
+    """What a real installation's drawings tell the controller, and nothing measured:
+    its tool, where the calibration target was surveyed, the work areas, the camera's
+    mount and the pieces' thickness and designed fit clearance. SI units.
+
+    `staging_min_m`/`staging_max_m` bound where loose pieces may lie (the area the table
+    scan covers); `assembly_min_m`/`assembly_max_m` is kept free for building a puzzle
+    (None when the job assembles in place, as the two-piece job does).
+    """
+
+    tool: ToolGeometry
+    calibration_target_xy_m: tuple[float, float]
+    staging_min_m: tuple[float, float]
+    staging_max_m: tuple[float, float]
+    camera: CameraMount
+    clearance_m: float
+    """The puzzle's designed gap between mated neighbours (the paper: 0.03 in)."""
+    assembly_min_m: tuple[float, float] | None = None
+    assembly_max_m: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        if not (math.isfinite(self.clearance_m) and 0 <= self.clearance_m < 0.01):
+            raise ConfigError(f"CellDrawing.clearance_m={self.clearance_m} must be a gap between 0 and 10 mm")
+
+    @property
+    def piece_thickness_m(self) -> float:
+        return self.tool.piece_thickness_m

@@ -16,6 +16,10 @@ import numpy as np
 
 from jigsawbot.units import deg, inch, mm
 
+FIT_TOLERANCE_M = inch(0.03)
+"""The paper's average fit tolerance between mated pieces, 0.03 in (0.762 mm): the
+puzzle's designed clearance wherever jigsawbot needs a default."""
+
 # --- Section 2.2: grasping -------------------------------------------------------------
 
 

@@ -202,10 +202,10 @@ def plan_from_views(stationary: CentredView, moving: CentredView, cam: paper.Cam
     best = tm.result.best
     side_a = tm.a.sides[best.side_a]
     side_b = tm.b.sides[best.side_b]
-    if not (side_b.kind == SideKind.TAB and side_a.kind == SideKind.BLANK):
+    if {side_a.kind, side_b.kind} != {SideKind.TAB, SideKind.BLANK}:
         raise VisionError(
             f"the best match pairs the moving piece's {side_b.kind.value} with the stationary piece's "
-            f"{side_a.kind.value}; the strategy of Section 4 needs the moving piece's convexity (tab)"
+            f"{side_a.kind.value}; a seam needs a tab and a blank"
         )
     frame_a = PlaneFrame(cam, stationary.arm_xy)
     frame_b = PlaneFrame(cam, moving.arm_xy)

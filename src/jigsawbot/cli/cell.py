@@ -28,7 +28,7 @@ def cell(
     stiffness, physics speed; write the arm camera's view of piece 1 and an overview."""
     import cv2
 
-    from jigsawbot.sim import build_cell, checks
+    from jigsawbot.sim import Truth, build_cell, checks
 
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -71,7 +71,7 @@ def cell(
             "checks": {r.name: r.as_dict() for r in results},
             "pieces": {
                 name: {"x_m": p.x, "y_m": p.y, "yaw_rad": p.theta}
-                for name, p in ((n, cell_.truth.piece2world(n)) for n in ("piece1", "piece2"))
+                for name, p in ((n, Truth(cell_).piece2world(n)) for n in ("piece1", "piece2"))
             },
             "sim_time_s": cell_.time_s,
             "wall_time_s": time.perf_counter() - t_start,

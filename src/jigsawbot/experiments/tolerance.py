@@ -39,21 +39,34 @@ def cell_geometry(puzzle: Puzzle, stationary: int, moving: int, tilt_rad: float,
     return g, pseudo_radius_m(blank)
 
 
+def tab_into_blank_pair(puzzle) -> tuple[int, int]:
+    """(stationary, moving) neighbours whose seam is a tab on the moving piece, the case
+    eq. (26)-(27) describe, with the most tabs and blanks between them."""
+    candidates = []
+    for a, sa, b, sb in puzzle.neighbours():
+        for stationary, moving, side in ((a, b, sb), (b, a, sa)):
+            if puzzle.pieces[moving].sides[side].kind == SideKind.TAB:
+                shaped = sum(s.kind != SideKind.FLAT for p in (stationary, moving) for s in puzzle.pieces[p].sides)
+                candidates.append((-shaped, stationary, moving))
+    _, stationary, moving = min(candidates)
+    return stationary, moving
+
+
 def tolerance_table(pseudo_radius_in: float = 0.25, seeds: range = range(10)) -> dict:
     """The paper's prediction, and the same condition for the simulated cell's pieces
     over `seeds` (median and range), in degrees."""
-    from jigsawbot.assembly.two_piece import AssemblyConfig
-    from jigsawbot.experiments.run import mating_pair, tool_geometry
+    from jigsawbot.assembly.config import AssemblyConfig
     from jigsawbot.sim.config import CellConfig
 
     paper_deg = math.degrees(paper.max_rotation_error(pseudo_radius_in * INCH_M))
     tilt = AssemblyConfig().tilt_rad
-    tool = tool_geometry(CellConfig(), PuzzleConfig().thickness_m)
+    pc = PuzzleConfig()
+    tool = CellConfig().drawing(pc.thickness_m, pc.clearance_m).tool
     handle, f = tool.handle_length_m, tool.f_m
     cell = []
     for seed in seeds:
         puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed))
-        g, radius = cell_geometry(puzzle, *mating_pair(puzzle), tilt, handle, f)
+        g, radius = cell_geometry(puzzle, *tab_into_blank_pair(puzzle), tilt, handle, f)
         cell.append({"seed": seed, "a_mm": g.a_m * 1e3, "pseudo_radius_mm": radius * 1e3, "max_rotation_error_deg": math.degrees(paper.max_rotation_error(radius, g))})
     values = [c["max_rotation_error_deg"] for c in cell]
     return {

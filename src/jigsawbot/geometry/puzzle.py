@@ -26,7 +26,8 @@ from shapely.geometry import Polygon
 
 from jigsawbot.errors import ConfigError, GeometryError
 from jigsawbot.frames import Pose2
-from jigsawbot.units import inch, mm
+from jigsawbot.paper import FIT_TOLERANCE_M
+from jigsawbot.units import mm
 
 # Side index -> (row offset, col offset) of the neighbour it faces, and the neighbour's
 # side that faces back.
@@ -54,7 +55,7 @@ class PuzzleConfig:
     """Grid cell side. 40 mm gives a piece of about 2.5 sq in (the paper: 2-3 sq in)."""
     thickness_m: float = mm(4.0)
     """Wooden piece thickness (the paper: a few mm)."""
-    clearance_m: float = inch(0.03)
+    clearance_m: float = FIT_TOLERANCE_M
     """Gap between neighbouring outlines: the paper's 0.03 in average fit tolerance."""
     tab_size: float = 0.20
     """jigsaw.js tab size (fraction of the edge length; t = tab_size / 2)."""

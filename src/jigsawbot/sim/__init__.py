@@ -1,4 +1,4 @@
-"""The simulated work cell (MuJoCo): table with magnetic hold-down, two puzzle pieces,
+"""The simulated work cell (MuJoCo): table with magnetic hold-down, puzzle pieces,
 an IBM 7565-like Cartesian arm with a two-finger gripper, finger force sensors and an
 arm camera. It implements the `jigsawbot.hardware` protocols; `jigsawbot.sim.truth` is
 ground truth for scoring only (the controller and the vision never import it).
@@ -25,7 +25,9 @@ from jigsawbot.sim.config import (  # noqa: E402
     TableConfig,
 )
 from jigsawbot.sim.sensors import SensorModel  # noqa: E402
-from jigsawbot.sim.cell import Cell, SimCamera, SimForceSensors, SimGripper, SimRobot, build_cell  # noqa: E402
+from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, SimRobot  # noqa: E402
+from jigsawbot.sim.cell import Cell, build_cell  # noqa: E402
+from jigsawbot.sim.truth import Truth  # noqa: E402
 
 __all__ = [
     "CameraConfig",
@@ -41,5 +43,6 @@ __all__ = [
     "SimGripper",
     "SimRobot",
     "TableConfig",
+    "Truth",
     "build_cell",
 ]

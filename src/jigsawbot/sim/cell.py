@@ -1,127 +1,93 @@
-"""The simulated cell at run time: stepping, servo set-point ramps, magnetic hold-down,
-and the `jigsawbot.hardware` implementations (`SimRobot`, `SimGripper`, `SimCamera`,
-`SimForceSensors`). Build one with `build_cell`.
+"""The simulated cell: the built scene, its physics and the `jigsawbot.hardware` front
+ends. Build one with `build_cell`.
 
-Hand the controller `cell.robot`, `cell.gripper`, `cell.camera` and `cell.sensors` only;
-`cell.truth` is for scoring.
+Hand the controller `cell.robot`, `cell.gripper`, `cell.camera` and `cell.sensors` only:
+they hold the physics they act on and nothing of the cell. Ground truth for scoring is
+`jigsawbot.sim.truth.Truth(cell)`, built by whoever scores the run, from the cell's
+public state.
 """
 
 from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import shapely
 
 from jigsawbot.errors import ConfigError
 from jigsawbot.frames import Pose2
 from jigsawbot.geometry import Puzzle, PuzzleConfig, generate_puzzle
-from jigsawbot.hardware import ArmPose, FingerForces
+from jigsawbot.hardware import CellDrawing
 from jigsawbot.sim.config import CellConfig
-from jigsawbot.sim.scene import (
-    ARM_CAMERA,
-    ARM_JOINTS,
-    FINGER_JOINTS,
-    FORCE_SENSORS,
-    OVERVIEW_CAMERA,
-    PIECE_NAMES,
-    PiecePlacement,
-    build_spec,
-)
-
-_TRUTH_EVERY_STEPS = 10  # ground-truth slip monitor period (10 ms at the default step)
+from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, SimRobot
+from jigsawbot.sim.physics import CellPhysics
+from jigsawbot.sim.scene import PiecePlacement, build_spec, piece_name
 
 
 class Cell:
-    """One simulated work cell: MuJoCo `model` and `data`, the hardware front ends and the
-    ground truth. Time advances only through `step` (which the front ends call)."""
+    """One simulated work cell: the puzzle, where its pieces were placed, the MuJoCo
+    `physics` and the hardware front ends. Time advances only through `step` (which the
+    front ends call)."""
 
     def __init__(self, config: CellConfig, puzzle: Puzzle, placements: list[PiecePlacement], rng: np.random.Generator):
         self.config = config
         self.puzzle = puzzle
-        self.placements = placements
-        self.spec = build_spec(placements, config)
+        self.placements = list(placements)
+        self.piece_names = [piece_name(k) for k in range(len(self.placements))]
+        """Scene name of each placement, in order."""
+        self.spec = build_spec(self.placements, config)
         self.model = self.spec.compile()
-        self.data = mujoco.MjData(self.model)
-        m = self.model
+        mag = config.magnet
+        pulls = [mag.k_mag_n_per_m2 * p.piece.area_m2 for p in self.placements]
+        self.physics = CellPhysics(self.model, config, self.piece_names, pulls)
+        self.data = self.physics.data
         sensor_rng, camera_rng = rng.spawn(2)
         self.sensor_unit = config.sensor.draw(sensor_rng)
-        self._camera_rng = camera_rng
+        self.robot = SimRobot(self.physics, config.robot)
+        self.gripper = SimGripper(self.physics, config.gripper)
+        self.camera = SimCamera(self.physics, config.camera, camera_rng)
+        self.sensors = SimForceSensors(self.physics, self.sensor_unit, config.sensor.noise_std_n)
+        self.step(int(round(0.2 / self.model.opt.timestep)))  # let the magnets seat the pieces
+        self.physics.reset_slip()
+        self.start_poses = {n: self.piece2world(n) for n in self.piece_names}
+        """Every piece's pose once seated (for scoring how far it was pushed)."""
 
-        self._arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
-        self._arm_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
-        self._arm_act = np.array([m.actuator(f"{n}_servo").id for n in ARM_JOINTS])
-        self._finger_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in FINGER_JOINTS])
-        self._finger_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in FINGER_JOINTS])
-        self._finger_act = np.array([m.actuator(f"{n}_motor").id for n in FINGER_JOINTS])
-        self._sensor_adr = np.array([m.sensor_adr[m.sensor(n).id] for n in FORCE_SENSORS])
-        self._piece_body = np.array([m.body(n).id for n in PIECE_NAMES])
-        self._gripper_body = m.body("robot/gripper").id
-        self._lo = config.robot.lower.as_array()
-        self._hi = config.robot.upper.as_array()
-        rc = config.robot
-        self._vmax = np.array([rc.max_speed_m_s] * 3 + [rc.max_rot_speed_rad_s] * 3)
-        self._amax = np.array([rc.max_accel_m_s2] * 3 + [rc.max_rot_accel_rad_s2] * 3)
-        mag = config.magnet
-        self._pull_n = np.array([mag.k_mag_n_per_m2 * p.piece.area_m2 for p in placements])
-        self._release_m = mag.release_height_m
-        self._table_xy = (config.table.size_x_m, config.table.size_y_m)
-        self._magnet_scale = np.zeros(len(placements))
-        self._body_ids = [int(b) for b in self._piece_body]
-        self._pull_list = [float(f) for f in self._pull_n]
+    def name_of(self, piece_id: int) -> str:
+        """The scene name of the puzzle piece `piece_id`."""
+        for name, p in zip(self.piece_names, self.placements):
+            if p.piece.id == piece_id:
+                return name
+        raise KeyError(f"piece {piece_id} is not in the cell")
 
-        home = rc.home.as_array()
-        self._target = home.copy()
-        self._setpoint = home.copy()
-        self._setvel = np.zeros(6)
-        self.data.ctrl[self._arm_act] = home
-        self.data.ctrl[self._finger_act] = -config.gripper.open_force_n
-        mujoco.mj_forward(m, self.data)
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-
-        from jigsawbot.sim.truth import Truth  # truth watches the cell; the cell does not depend on it
-
-        self.truth = Truth(self)
-        self.robot = SimRobot(self)
-        self.gripper = SimGripper(self)
-        self.camera = SimCamera(self)
-        self.sensors = SimForceSensors(self)
-        self.steps = 0
-        self._hooks: list[list] = []  # [callback, period_s, next_time_s]
-        self.step(int(round(0.2 / m.opt.timestep)))  # let the magnets seat the pieces
-        self.truth.reset_slip()
-        self.truth.mark_start()
+    def piece2world(self, name: str) -> Pose2:
+        """Planar pose of a piece on the table now (its yaw from the body's x axis)."""
+        d = self.data
+        b = self.model.body(name).id
+        mat = d.xmat[b].reshape(3, 3)
+        return Pose2(float(d.xpos[b, 0]), float(d.xpos[b, 1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
 
     # --- time ----------------------------------------------------------------------------
     @property
     def time_s(self) -> float:
-        return float(self.data.time)
+        return self.physics.time_s
+
+    @property
+    def steps(self) -> int:
+        return self.physics.steps
 
     def step(self, n: int = 1) -> None:
-        """Advance `n` physics steps: ramp the servo set-points, apply the magnets, step."""
-        m, d = self.model, self.data
-        dt = m.opt.timestep
-        for _ in range(n):
-            self._ramp(dt)
-            d.ctrl[self._arm_act] = self._setpoint
-            self._apply_magnets()
-            mujoco.mj_step(m, d)
-            self.steps += 1
-            if self.steps % _TRUTH_EVERY_STEPS == 0:
-                self.truth._monitor()
-            if self._hooks:
-                for hook in self._hooks:
-                    if d.time >= hook[2]:
-                        hook[2] += hook[1]
-                        hook[0]()
+        """Advance `n` physics steps (see `CellPhysics.step`)."""
+        self.physics.step(n)
 
     def add_frame_hook(self, callback, every_s: float) -> None:
-        """Call `callback()` every `every_s` seconds of simulated time (e.g. to record
-        video frames with `render_overview`)."""
-        if not every_s > 0:
-            raise ConfigError(f"frame hook period every_s={every_s} must be positive")
-        self._hooks.append([callback, float(every_s), self.time_s])
+        """Call `callback()` every `every_s` seconds of simulated time."""
+        self.physics.add_frame_hook(callback, every_s)
+
+    def drawing(self) -> CellDrawing:
+        """The cell's drawings (`CellConfig.drawing`) for its puzzle's pieces: what a
+        controller may be handed besides the hardware."""
+        pc = self.puzzle.config
+        return self.config.drawing(pc.thickness_m, pc.clearance_m)
 
     def calibration_target_xy(self) -> tuple[float, float]:
         """The surveyed table position (m) of the calibration target: a dark disc whose top
@@ -129,66 +95,21 @@ class Cell:
         known to a real controller as well)."""
         return tuple(self.config.calibration_target_xy_m)
 
-    def _ramp(self, dt: float) -> None:
-        """Move the set-point toward the target within the axis speed and acceleration limits."""
-        err = self._target - self._setpoint
-        if not err.any() and not self._setvel.any():
-            return
-        v_stop = np.sign(err) * np.minimum(self._vmax, np.sqrt(2.0 * self._amax * np.abs(err)))
-        self._setvel += np.clip(v_stop - self._setvel, -self._amax * dt, self._amax * dt)
-        new = self._setpoint + self._setvel * dt
-        done = (np.sign(self._target - new) != np.sign(err)) | (np.abs(err) < 1e-12)
-        new[done] = self._target[done]
-        self._setvel[done] = 0.0
-        self._setpoint = new
-
     def magnet_scale(self, height_m: np.ndarray) -> np.ndarray:
-        """Fraction of the full magnetic pull at underside height `height_m` above the table."""
-        s = np.clip(1.0 - np.asarray(height_m) / self._release_m, 0.0, 1.0)
-        return s * s
+        return self.physics.magnet_scale_at(height_m)
 
-    def _apply_magnets(self) -> None:
-        """Pull each piece toward the table at its underside (scalar code: this runs every
-        step and numpy's per-call overhead would dominate for two bodies)."""
-        d = self.data
-        xpos, xipos, xfrc = d.xpos, d.xipos, d.xfrc_applied
-        sx, sy = self._table_xy
-        release = self._release_m
-        for k, b in enumerate(self._body_ids):
-            # piece frame origin: centre of gravity projected on the underside
-            ox, oy, oz = xpos[b]
-            if 0.0 < ox < sx and 0.0 < oy < sy and oz < release:
-                s = 1.0 - oz / release if oz > 0.0 else 1.0
-                s *= s
-            else:
-                s = 0.0
-            self._magnet_scale[k] = s
-            fz = -self._pull_list[k] * s
-            cx, cy, _ = xipos[b]
-            # force at the underside point = force at the centre of mass + (r x F), r from COM
-            xfrc[b] = (0.0, 0.0, fz, (oy - cy) * fz, -(ox - cx) * fz, 0.0)
+    def finger_forces_true(self) -> np.ndarray:
+        return self.physics.finger_forces_true()
 
     # --- rendering -----------------------------------------------------------------------
-    def renderer(self, cols: int, rows: int) -> mujoco.Renderer:
-        key = (cols, rows)
-        if key not in self._renderers:
-            self._renderers[key] = mujoco.Renderer(self.model, height=rows, width=cols)
-        return self._renderers[key]
-
     def render(self, camera: str, cols: int, rows: int) -> np.ndarray:
-        """An RGB frame (rows, cols, 3) uint8 from the named camera."""
-        r = self.renderer(cols, rows)
-        r.update_scene(self.data, camera=camera)
-        return r.render()
+        return self.physics.render(camera, cols, rows)
 
     def render_overview(self) -> np.ndarray:
-        c = self.config.camera
-        return self.render(OVERVIEW_CAMERA, c.overview_cols, c.overview_rows)
+        return self.physics.render_overview()
 
     def close(self) -> None:
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
+        self.physics.close()
 
     def __enter__(self):
         return self
@@ -196,157 +117,37 @@ class Cell:
     def __exit__(self, *exc):
         self.close()
 
-    # --- raw state used by the front ends ------------------------------------------------
-    def finger_forces_true(self) -> np.ndarray:
-        """(2, 3) the force the environment exerts on each finger, gripper frame, channels
-        (tip, side, pitch) = (+z, y, x), noise-free (for the sensor model and for truth)."""
-        raw = np.stack([self.data.sensordata[a : a + 3] for a in self._sensor_adr])
-        # MuJoCo's force sensor gives the force the parent (gripper) exerts on the finger
-        # body, in the site frame; at rest that balances the environment's force on the
-        # finger, hence the minus sign (checked in tests/test_sim_cell.py).
-        f = -raw
-        return f[:, [2, 1, 0]]
-
-
-class SimRobot:
-    """`jigsawbot.hardware.Robot` on the simulated arm. `command` sets the target; each
-    physics step the servo set-point moves toward it within the axis speed and
-    acceleration limits. `commanded()` is the servo set-point the position error (eq. 12)
-    is measured against."""
-
-    def __init__(self, cell: Cell):
-        self._cell = cell
-
-    def time_s(self) -> float:
-        return self._cell.time_s
-
-    def wait(self, duration_s: float) -> None:
-        if duration_s < 0:
-            raise ValueError(f"wait duration must be >= 0, got {duration_s}")
-        self._cell.step(int(round(duration_s / self._cell.model.opt.timestep)))
-
-    def command(self, target: ArmPose) -> None:
-        c = self._cell
-        c._target = np.clip(target.as_array(), c._lo, c._hi)
-
-    def commanded(self) -> ArmPose:
-        return ArmPose.from_array(self._cell._setpoint)
-
-    def target(self) -> ArmPose:
-        """The last commanded target after clamping to the axis limits."""
-        return ArmPose.from_array(self._cell._target)
-
-    def measured(self) -> ArmPose:
-        return ArmPose.from_array(self._cell.data.qpos[self._cell._arm_qpos])
-
-    def limits(self) -> tuple[ArmPose, ArmPose]:
-        return self._cell.config.robot.lower, self._cell.config.robot.upper
-
-    def move_to(self, target: ArmPose, timeout_s: float = 10.0, tol_m: float = 1e-4) -> bool:
-        """Convenience for checks and scripts: command `target` and wait until the set-point
-        arrives and the axes are within `tol_m` (or `tol_m` rad) of it. Returns success."""
-        self.command(target)
-        c = self._cell
-        dt = c.model.opt.timestep
-        for _ in range(int(timeout_s / 0.01)):
-            c.step(int(round(0.01 / dt)))
-            if np.allclose(c._setpoint, c._target) and np.all(np.abs(c.data.qpos[c._arm_qpos] - c._target) < tol_m):
-                return True
-        return False
-
-
-class SimGripper:
-    """`jigsawbot.hardware.Gripper`: two coupled fingers closed by force-limited motors."""
-
-    def __init__(self, cell: Cell):
-        self._cell = cell
-
-    def _settle(self) -> None:
-        c = self._cell
-        dt = c.model.opt.timestep
-        still = 0
-        for _ in range(int(c.config.gripper.settle_timeout_s / dt)):
-            c.step(1)
-            if np.all(np.abs(c.data.qvel[c._finger_dof]) < 1e-3):
-                still += 1
-                if still >= 20:
-                    return
-            else:
-                still = 0
-
-    def open(self) -> None:
-        c = self._cell
-        c.data.ctrl[c._finger_act] = -c.config.gripper.open_force_n
-        self._settle()
-
-    def close(self, force_n: float) -> None:
-        c = self._cell
-        fmax = c.config.gripper.max_force_n
-        if not 0 < force_n <= fmax:
-            raise ConfigError(f"grasp force {force_n} N is outside the gripper's range (0, {fmax}] N")
-        c.data.ctrl[c._finger_act] = force_n
-        self._settle()
-
-    def opening_m(self) -> float:
-        c = self._cell
-        return float(c.config.gripper.max_opening_m - c.data.qpos[c._finger_qpos].sum())
-
-    def max_opening_m(self) -> float:
-        return float(self._cell.config.gripper.max_opening_m)
-
-
-class SimCamera:
-    """`jigsawbot.hardware.Camera`: the arm camera, rendered by MuJoCo, grey, with noise."""
-
-    def __init__(self, cell: Cell):
-        self._cell = cell
-
-    def capture(self) -> np.ndarray:
-        c = self._cell
-        cc = c.config.camera
-        rgb = c.render(ARM_CAMERA, cc.cols, cc.rows).astype(np.float32)
-        gray = rgb @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
-        if cc.noise_std_gray > 0:
-            gray = gray + c._camera_rng.normal(0.0, cc.noise_std_gray, size=gray.shape).astype(np.float32)
-        return np.clip(np.rint(gray), 0, 255).astype(np.uint8)
-
-    def resolution(self) -> tuple[int, int]:
-        cc = self._cell.config.camera
-        return cc.cols, cc.rows
-
-
-class SimForceSensors:
-    """`jigsawbot.hardware.ForceSensors`: the finger sensors through `SensorModel`."""
-
-    def __init__(self, cell: Cell):
-        self._cell = cell
-
-    def read(self) -> FingerForces:
-        c = self._cell
-        return FingerForces(time_s=c.time_s, values=c.sensor_unit.reading(c.finger_forces_true()))
-
-    def noise_std_n(self) -> float:
-        return float(self._cell.config.sensor.noise_std_n)
-
 
 # --- building ------------------------------------------------------------------------------
 
 
-def place_pieces(puzzle: Puzzle, ids: tuple[int, int], config: CellConfig, rng: np.random.Generator) -> list[PiecePlacement]:
-    """Random non-overlapping poses (random yaw too) for pieces `ids`, centres of gravity
-    inside the placement area, outlines at least `min_gap_m` apart and on the table."""
+def place_pieces(
+    puzzle: Puzzle, ids: list[int], config: CellConfig, rng: np.random.Generator, handles: list[bool] | None = None
+) -> list[PiecePlacement]:
+    """Random non-overlapping poses (random yaw too) for pieces `ids`, in that order: each
+    centre of gravity inside the placement area, each outline on the table and at least
+    `min_gap_m` from the pieces placed before it."""
     (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
     table = shapely.box(0.0, 0.0, config.table.size_x_m, config.table.size_y_m)
-    for _ in range(1000):
-        placements = []
-        for pid in ids:
-            pose = Pose2(float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)), float(rng.uniform(-math.pi, math.pi)))
-            placements.append(PiecePlacement(puzzle.pieces[pid], pose))
-        polys = [p.piece.outline_in(p.piece2world) for p in placements]
-        if all(table.contains(p) for p in polys) and polys[0].distance(polys[1]) >= config.piece.min_gap_m:
+    handles = list(handles) if handles is not None else [False] * len(ids)
+    gap = config.piece.min_gap_m
+    for _ in range(100):
+        placements: list[PiecePlacement] = []
+        polys: list[shapely.Polygon] = []
+        for pid, handle in zip(ids, handles):
+            for _ in range(300):
+                pose = Pose2(float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)), float(rng.uniform(-math.pi, math.pi)))
+                poly = puzzle.pieces[pid].outline_in(pose)
+                if table.contains(poly) and all(poly.distance(q) >= gap for q in polys):
+                    placements.append(PiecePlacement(puzzle.pieces[pid], pose, handle))
+                    polys.append(poly)
+                    break
+            else:
+                break  # this piece found no room: start over
+        if len(placements) == len(ids):
             return placements
     raise ConfigError(
-        f"could not place two pieces {config.piece.min_gap_m} m apart in the placement area "
+        f"could not place {len(ids)} pieces {gap} m apart in the placement area "
         f"{config.placement_min_m}..{config.placement_max_m}; enlarge it or lower PieceConfig.min_gap_m"
     )
 
@@ -357,31 +158,40 @@ def build_cell(
     seed: int = 0,
     pair: tuple[int, int] | None = None,
     placements: list[tuple[float, float, float]] | None = None,
+    handles: tuple[bool, ...] | None = None,
 ) -> Cell:
-    """A two-piece cell. `puzzle` defaults to `generate_puzzle(PuzzleConfig(seed=seed))`
-    (1 x 2); `pair` is (stationary piece id, moving piece id), by default the first
-    neighbouring pair; the two become "piece1" and "piece2" (with the handle). Poses are
-    random from `seed` unless `placements` gives (x, y, yaw) per piece (m, rad). Same
-    arguments, same cell, same run."""
+    """A cell holding the pieces `pair` of `puzzle` (any number of piece ids, despite the
+    name; by default the first neighbouring pair), placed in that order as "piece1",
+    "piece2", ... `handles` says which carry a handle; by default the last one, so a
+    pair is (stationary, moving). `puzzle` defaults to
+    `generate_puzzle(PuzzleConfig(seed=seed))` (1 x 2). Poses are random from `seed`
+    unless `placements` gives (x, y, yaw) per piece (m, rad). Same arguments, same cell,
+    same run."""
     config = config or CellConfig()
     puzzle = puzzle or generate_puzzle(PuzzleConfig(seed=seed))
     if pair is None:
         a, _, b, _ = puzzle.neighbours()[0]
         pair = (a, b)
-    if pair[0] == pair[1] or not all(0 <= i < len(puzzle.pieces) for i in pair):
-        raise ConfigError(f"pair={pair} must name two different pieces of the {len(puzzle.pieces)}-piece puzzle")
+    ids = [int(i) for i in pair]
+    if len(set(ids)) != len(ids) or not all(0 <= i < len(puzzle.pieces) for i in ids) or not ids:
+        raise ConfigError(f"pieces {tuple(pair)} must be different pieces of the {len(puzzle.pieces)}-piece puzzle")
+    handles = list(handles) if handles is not None else [k == len(ids) - 1 for k in range(len(ids))]
+    if len(handles) != len(ids):
+        raise ConfigError(f"handles={tuple(handles)} must give one flag per piece ({len(ids)})")
     rng = np.random.default_rng(seed)
     place_rng, cell_rng = rng.spawn(2)
     if placements is None:
-        placed = place_pieces(puzzle, pair, config, place_rng)
+        placed = place_pieces(puzzle, ids, config, place_rng, handles)
     else:
-        placed = [PiecePlacement(puzzle.pieces[i], Pose2(*map(float, p))) for i, p in zip(pair, placements)]
+        if len(placements) != len(ids):
+            raise ConfigError(f"{len(placements)} placements given for {len(ids)} pieces")
+        placed = [PiecePlacement(puzzle.pieces[i], Pose2(*map(float, p)), h) for i, p, h in zip(ids, placements, handles)]
         (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
-        for name, p in zip(PIECE_NAMES, placed):
+        for k, p in enumerate(placed):
             q = p.piece2world
             if not (x0 <= q.x <= x1 and y0 <= q.y <= y1):
                 raise ConfigError(
-                    f"{name} at ({q.x:.3f}, {q.y:.3f}) m is outside the work envelope's placement area "
+                    f"{piece_name(k)} at ({q.x:.3f}, {q.y:.3f}) m is outside the work envelope's placement area "
                     f"{config.placement_min_m}..{config.placement_max_m}"
                 )
     return Cell(config, puzzle, placed, cell_rng)

@@ -15,6 +15,7 @@ import shapely
 from jigsawbot.frames import rot2
 from jigsawbot.hardware import CHANNELS, ArmPose
 from jigsawbot.sim.cell import Cell
+from jigsawbot.sim.truth import Truth
 from jigsawbot.units import GRAVITY_M_S2
 
 TOLERANCE = 0.10
@@ -62,7 +63,7 @@ def _goto(cell: Cell, x: float, y: float, yaw: float, tip_height_m: float) -> No
 
 def configured_slip_force_n(cell: Cell, name: str = "piece1") -> float:
     """mu (k_mag A + m g): the horizontal push at which a magnet-held piece slides."""
-    i = ("piece1", "piece2").index(name)
+    i = cell.piece_names.index(name)
     piece = cell.placements[i].piece
     mass = float(cell.model.body_mass[cell.model.body(name).id])
     pull = cell.config.magnet.k_mag_n_per_m2 * piece.area_m2
@@ -74,10 +75,12 @@ def slip_force(cell: Cell, name: str = "piece1", onset_m: float = 1e-4) -> Check
     its centre of gravity against one of its flat sides, until it moves `onset_m`; the
     slip force is the largest horizontal finger force before that."""
     cfg = cell.config
-    i = ("piece1", "piece2").index(name)
+    truth = Truth(cell)
+    i = cell.piece_names.index(name)
     piece = cell.placements[i].piece
-    pose = cell.truth.piece2world(name)
-    other = cell.truth.outline_world("piece2" if name == "piece1" else "piece1")
+    pose = truth.piece2world(name)
+    others = [truth.outline_world(n) for n in cell.piece_names if n != name]
+    other = shapely.union_all(others)
     outward = {0: (0.0, -1.0), 1: (1.0, 0.0), 2: (0.0, 1.0), 3: (-1.0, 0.0)}
     lead = cfg.gripper.max_opening_m / 2 + cfg.gripper.finger_thickness_m  # finger 1's outer face
     best = None
@@ -101,8 +104,8 @@ def slip_force(cell: Cell, name: str = "piece1", onset_m: float = 1e-4) -> Check
     z = _tip_z(cell, tip)
     cell.robot.wait(0.1)
     rest = np.mean([cell.sensors.read().values for _ in range(20)], axis=0)  # offset at rest
-    p0 = cell.truth.piece2world(name)
-    cell.truth.reset_slip()
+    p0 = truth.piece2world(name)
+    truth.reset_slip()
     v = cfg.robot.contact_speed_m_s
     t0 = cell.time_s
     peak, peak_reading, moved = 0.0, 0.0, 0.0
@@ -111,7 +114,7 @@ def slip_force(cell: Cell, name: str = "piece1", onset_m: float = 1e-4) -> Check
         cell.robot.command(ArmPose(s[0], s[1], z, yaw))
         cell.step(2)
         f = cell.finger_forces_true()[1]
-        p = cell.truth.piece2world(name)
+        p = truth.piece2world(name)
         moved = math.hypot(p.x - p0.x, p.y - p0.y)
         if moved > onset_m:
             break
@@ -119,7 +122,7 @@ def slip_force(cell: Cell, name: str = "piece1", onset_m: float = 1e-4) -> Check
         if fh > peak:
             peak = fh
             peak_reading = float(cell.sensors.read().values[1, CHANNELS.index("pitch")] - rest[1, CHANNELS.index("pitch")])
-    slipped = cell.truth.slipped(name) or moved > onset_m
+    slipped = truth.slipped(name) or moved > onset_m
     here = cell.robot.measured()
     cell.robot.move_to(ArmPose(here.x - 0.005 * push[0], here.y - 0.005 * push[1], here.z, yaw))
     _goto(cell, here.x, here.y, yaw, _SAFE_CLEARANCE_M)
@@ -134,7 +137,7 @@ def slip_force(cell: Cell, name: str = "piece1", onset_m: float = 1e-4) -> Check
             "slipped": bool(slipped),
             "push_speed_m_s": v,
             "sensor_estimate_n": abs(peak_reading) / gain,
-            "truth_slip_events": len(cell.truth.slip_events),
+            "truth_slip_events": len(truth.slip_events),
         },
     )
 
@@ -158,7 +161,8 @@ def sensor_noise(cell: Cell, readings: int = 400) -> CheckResult:
 def _free_spot(cell: Cell, clearance_m: float = 0.04) -> tuple[float, float]:
     """A point of the placement area at least `clearance_m` from both pieces."""
     (x0, y0), (x1, y1) = cell.config.placement_min_m, cell.config.placement_max_m
-    pieces = shapely.union(cell.truth.outline_world("piece1"), cell.truth.outline_world("piece2"))
+    truth = Truth(cell)
+    pieces = shapely.union_all([truth.outline_world(n) for n in cell.piece_names])
     best = None
     for x in np.linspace(x0, x1, 12):
         for y in np.linspace(y0, y1, 12):
@@ -206,7 +210,7 @@ def steps_per_s(cell: Cell, steps: int = 2000) -> float:
 def camera_over(cell: Cell, name: str = "piece1") -> np.ndarray:
     """Centre the arm camera over a piece (using the true camera offset) and capture."""
     cc = cell.config.camera
-    p = cell.truth.piece2world(name)
+    p = Truth(cell).piece2world(name)
     here = cell.robot.measured()
     x, y = p.x - cc.offset_x_m, p.y - cc.offset_y_m  # optical axis over the piece
     lo, hi = cell.robot.limits()

@@ -12,7 +12,7 @@ import math
 from dataclasses import asdict, dataclass, field
 
 from jigsawbot.errors import ConfigError
-from jigsawbot.hardware import AXES, ArmPose
+from jigsawbot.hardware import AXES, ArmPose, CameraMount, CellDrawing, ToolGeometry
 from jigsawbot.sim.sensors import SensorModel
 from jigsawbot.units import SQ_INCH_M2, deg, inch, mm
 
@@ -187,6 +187,12 @@ class CameraConfig:
     offset_x_m: float = mm(90.0)  # optical axis minus wrist axis, world x (choice: keeps the gripper out of view)
     offset_y_m: float = mm(40.0)  # optical axis minus wrist axis, world y (choice)
     noise_std_gray: float = 2.0  # additive Gaussian image noise, grey levels (choice: mild)
+    mount_offset_m: tuple[float, float] = (mm(87.0), mm(43.0))
+    """The camera mount's drawing: optical axis minus wrist axis as designed (x, y). The
+    as-built offsets above miss it by a few millimetres, as a real mount does; only
+    calibration finds them. Choice."""
+    mount_projection_m_per_px: float = mm(0.5)
+    """PROJECTION as the lens and mount drawing give it (calibration measures the real one)."""
     overview_cols: int = 640
     overview_rows: int = 480
 
@@ -257,6 +263,32 @@ class CellConfig:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    def drawing(self, thickness_m: float, clearance_m: float) -> CellDrawing:
+        """What the installation's drawings tell a controller about this cell, for pieces
+        `thickness_m` thick cut with the fit clearance `clearance_m`: the tool (grasp a
+        third of the way up the handle), the calibration target's surveyed position, the
+        staging area, the camera mount as designed (square pixels, the mount's offsets).
+        Nothing in it is the simulator's true state."""
+        handle_len = self.piece.handle_height_m - thickness_m
+        tool = ToolGeometry(
+            gripper_length_m=self.gripper.length_m,
+            handle_length_m=handle_len,
+            handle_radius_m=self.piece.handle_radius_m,
+            grasp_height_m=min(mm(6.0), handle_len / 3),
+            piece_thickness_m=thickness_m,
+            max_opening_m=self.gripper.max_opening_m,
+        )
+        mx, my = self.camera.mount_offset_m
+        camera = CameraMount(projection_m_per_px=self.camera.mount_projection_m_per_px, xscale=1.0, x_offset_m=-mx, y_offset_m=-my)
+        return CellDrawing(
+            tool=tool,
+            calibration_target_xy_m=tuple(self.calibration_target_xy_m),
+            staging_min_m=tuple(self.placement_min_m),
+            staging_max_m=tuple(self.placement_max_m),
+            camera=camera,
+            clearance_m=clearance_m,
+        )
 
 
 __all__ = ["CameraConfig", "CellConfig", "GripperConfig", "MagnetConfig", "PieceConfig", "RobotConfig", "TableConfig"]

@@ -1,6 +1,7 @@
 """Build the cell's MuJoCo model with `mujoco.MjSpec` (no XML strings).
 
-Names: every element carries a prefix, "table/", "robot/", "piece1/", "piece2/".
+Names: every element carries a prefix, "table/", "robot/", "piece1/", "piece2/", ...
+(`piece_name(k)` for the k-th placement).
 Classes (Menagerie convention): "visual" geoms (group 2, no contact, no mass) and
 "collision" geoms (group 3, hidden in renders). Contact bits: the pieces' convex parts
 and the handle are contype 1 / conaffinity 1 (they touch each other); each piece rests on
@@ -34,8 +35,12 @@ FINGER_SITES = ("robot/finger0_site", "robot/finger1_site")
 FORCE_SENSORS = ("robot/finger0_force", "robot/finger1_force")
 ARM_CAMERA = "robot/camera"
 OVERVIEW_CAMERA = "overview"
-PIECE_NAMES = ("piece1", "piece2")
-"""piece1 is the stationary piece, piece2 the moving one (it carries the handle)."""
+
+
+def piece_name(k: int) -> str:
+    """The scene name of the k-th placed piece (0-based): "piece1", "piece2", ..."""
+    return f"piece{k + 1}"
+
 
 _SOLREF_TIMECONST_S = 0.002  # contacts, joint limits and the finger coupling
 _CONTACT_WORLD = (1, 1)  # contype, conaffinity: pieces' convex parts, handle
@@ -52,6 +57,8 @@ class PiecePlacement:
 
     piece: Piece
     piece2world: Pose2
+    handle: bool = False
+    """Whether a handle stands at the piece's centre of gravity (the gripper's grasp)."""
 
 
 def _quat_z(theta: float) -> list[float]:
@@ -80,8 +87,9 @@ def _geom(body, spec, cls: str, **kw):
 
 
 def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.MjSpec:
-    """The whole cell as an `MjSpec`: table, two pieces (the second with its handle),
-    the robot with gripper, sensors and cameras, lights and options."""
+    """The whole cell as an `MjSpec`: table, the placed pieces (named `piece_name(k)`,
+    each with its handle if the placement says so), the robot with gripper, sensors and
+    cameras, lights and options."""
     spec = mujoco.MjSpec()
     spec.modelname = "jigsawbot_cell"
     spec.compiler.degree = False  # every angle in radians (joint ranges included)
@@ -97,8 +105,8 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
     _add_classes(spec)
     _add_table(spec, config)
-    for name, placement in zip(PIECE_NAMES, placements):
-        _add_piece(spec, name, placement, config, handle=(name == "piece2"))
+    for k, placement in enumerate(placements):
+        _add_piece(spec, piece_name(k), placement, config, handle=placement.handle)
     _add_calibration_target(spec, config, thickness_m=placements[0].piece.thickness_m)
     _add_robot(spec, config)
     _add_overview(spec, config)

@@ -7,47 +7,51 @@ piece's centre of gravity on its underside) to world; world is the table frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from jigsawbot.frames import Pose2, wrap_angle
 from jigsawbot.paper import CameraModel
-from jigsawbot.sim.scene import PIECE_NAMES
+from jigsawbot.sim.physics import SLIP_TOLERANCE_M, SlipEvent
 
-if TYPE_CHECKING:
-    from jigsawbot.sim.cell import Cell
-
-
-@dataclass(frozen=True)
-class SlipEvent:
-    """A piece held by its magnet moved on the table by more than the slip tolerance."""
-
-    time_s: float
-    piece: str
-    distance_m: float
+__all__ = ["SlipEvent", "Truth"]
 
 
 class Truth:
-    """Read-only views of the simulator state plus a slip monitor (updated by the cell
-    every 10 ms). `slip_tolerance_m` is how far a magnet-held piece may move on the table
-    before it counts as a slip."""
+    """Read-only views of a cell's simulator state for scoring, built by the scorer from
+    the cell's public state (`physics`, `placements`, `puzzle`, `config`, `piece_names`,
+    `start_poses`): Truth(cell). The cell neither builds nor holds one.
 
-    slip_tolerance_m = 2e-4
+    For a pair (the two-piece job) the stationary piece is the one without a handle and
+    the moving one the piece with it (`stationary`, `moving`)."""
 
-    def __init__(self, cell: "Cell"):
-        self._cell = cell
-        self._anchor: dict[str, Pose2 | None] = {n: None for n in PIECE_NAMES}
-        self.slip_events: list[SlipEvent] = []
-        self._start: dict[str, Pose2] = {}
+    slip_tolerance_m = SLIP_TOLERANCE_M
 
-    def mark_start(self) -> None:
-        """Remember every piece's pose as its start pose (the cell does this once seated)."""
-        self._start = {n: self.piece2world(n) for n in PIECE_NAMES}
+    def __init__(self, cell):
+        self._physics = cell.physics
+        self._placements = list(cell.placements)
+        self._puzzle = cell.puzzle
+        self._config = cell.config
+        self._names = list(cell.piece_names)
+        self._start: dict[str, Pose2] = dict(cell.start_poses)
+        movers = [n for n, p in zip(self._names, self._placements) if p.handle]
+        still = [n for n, p in zip(self._names, self._placements) if not p.handle]
+        self.moving = movers[0] if len(movers) == 1 else None
+        """Scene name of the piece with the handle, when exactly one has it."""
+        self.stationary = still[0] if len(still) == 1 else None
+
+    @property
+    def piece_names(self) -> list[str]:
+        return list(self._names)
+
+    def placement(self, name: str):
+        return self._placements[self._names.index(name)]
 
     def start_pose(self, name: str) -> Pose2:
         return self._start[name]
+
+    def mark_start(self) -> None:
+        """Take every piece's pose now as its start pose."""
+        self._start = {n: self.piece2world(n) for n in self._names}
 
     def displacement_from_start_m(self, name: str) -> float:
         """How far a piece's centre of gravity has moved on the table since the start."""
@@ -57,79 +61,72 @@ class Truth:
     # --- pieces -------------------------------------------------------------------------
     def piece2world(self, name: str) -> Pose2:
         """Planar pose of a piece on the table (its yaw from the body's x axis)."""
-        d = self._cell.data
-        b = self._cell.model.body(name).id
+        d = self._physics.data
+        b = self._physics.model.body(name).id
         mat = d.xmat[b].reshape(3, 3)
         return Pose2(float(d.xpos[b, 0]), float(d.xpos[b, 1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
 
     def piece_height_m(self, name: str) -> float:
         """Height of the piece's underside (at its centre of gravity) above the table."""
-        return float(self._cell.data.xpos[self._cell.model.body(name).id, 2])
+        return float(self._physics.data.xpos[self._physics.model.body(name).id, 2])
 
     def piece_tilt_rad(self, name: str) -> float:
         """Angle between the piece's z axis and world z."""
-        b = self._cell.model.body(name).id
-        return float(np.arccos(np.clip(self._cell.data.xmat[b, 8], -1.0, 1.0)))
+        b = self._physics.model.body(name).id
+        return float(np.arccos(np.clip(self._physics.data.xmat[b, 8], -1.0, 1.0)))
 
     def on_table(self, name: str) -> bool:
         """The piece lies on the table with its magnet engaged (at least half the pull)."""
-        return bool(self._cell._magnet_scale[PIECE_NAMES.index(name)] > 0.5)
+        return bool(self._physics.magnet_scale[self._names.index(name)] > 0.5)
 
     def outline_world(self, name: str):
         """The piece's outline placed at its current pose (shapely polygon)."""
-        i = PIECE_NAMES.index(name)
-        return self._cell.placements[i].piece.outline_in(self.piece2world(name))
+        return self.placement(name).piece.outline_in(self.piece2world(name))
 
-    def mated_pose(self) -> Pose2:
-        """Where piece2 must be for the two pieces to sit as in the solved puzzle, given
-        where piece1 is now."""
-        c = self._cell
-        stationary, moving = (p.piece.id for p in c.placements)
-        return self.piece2world("piece1").compose(c.puzzle.relative_pose(moving, stationary))
+    def mated_pose(self, moving: str | None = None, stationary: str | None = None) -> Pose2:
+        """Where `moving` (by default the piece with the handle) must be for it to sit
+        against `stationary` (by default the other one) as in the solved puzzle, given
+        where `stationary` is now."""
+        moving, stationary = moving or self.moving, stationary or self.stationary
+        m_id, s_id = self.placement(moving).piece.id, self.placement(stationary).piece.id
+        return self.piece2world(stationary).compose(self._puzzle.relative_pose(m_id, s_id))
 
     def mating_error(self) -> tuple[float, float]:
-        """(distance m, angle rad) of piece2 from its mated pose."""
-        target, now = self.mated_pose(), self.piece2world("piece2")
+        """(distance m, angle rad) of the moving piece from its mated pose."""
+        target, now = self.mated_pose(), self.piece2world(self.moving)
         return float(np.hypot(now.x - target.x, now.y - target.y)), abs(wrap_angle(now.theta - target.theta))
 
+    def shared_side(self):
+        """(moving piece's side, stationary piece's side) of the pair's seam."""
+        m_id, s_id = self.placement(self.moving).piece.id, self.placement(self.stationary).piece.id
+        side = self._puzzle.shared_side(m_id, s_id)
+        return side, self._puzzle.pieces[s_id].sides[side.neighbour[1]]
+
     # --- slip -----------------------------------------------------------------------------
+    @property
+    def slip_events(self) -> list[SlipEvent]:
+        return list(self._physics.slip_events)
+
     def reset_slip(self) -> None:
         """Forget slip history and re-anchor pieces at their current poses."""
-        self.slip_events.clear()
-        for n in PIECE_NAMES:
-            self._anchor[n] = self.piece2world(n) if self.on_table(n) else None
-
-    def _monitor(self) -> None:
-        for n in PIECE_NAMES:
-            if not self.on_table(n):
-                self._anchor[n] = None
-                continue
-            pose = self.piece2world(n)
-            a = self._anchor[n]
-            if a is None:
-                self._anchor[n] = pose
-                continue
-            dist = float(np.hypot(pose.x - a.x, pose.y - a.y))
-            if dist > self.slip_tolerance_m:
-                self.slip_events.append(SlipEvent(self._cell.time_s, n, dist))
-                self._anchor[n] = pose
+        self._physics.reset_slip()
 
     def slipped(self, name: str | None = None) -> bool:
         """Whether `name` (or any piece) has slipped on the table since the last reset.
         A piece pushed or placed on the table by the gripper while held counts too."""
-        return any(e.piece == name or name is None for e in self.slip_events)
+        return any(e.piece == name or name is None for e in self._physics.slip_events)
 
     # --- robot and grasp --------------------------------------------------------------
     def gripper2world(self) -> tuple[np.ndarray, np.ndarray]:
         """(position of the wrist link point, 3x3 rotation of the gripper frame) in world."""
-        d = self._cell.data
-        b = self._cell._gripper_body
+        d = self._physics.data
+        b = self._physics.gripper_body
         return d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
 
     def handle_in_gripper(self) -> np.ndarray:
-        """Top of piece2's handle in the gripper frame (m): constant while the grasp holds."""
-        d = self._cell.data
-        s = self._cell.model.site("piece2/handle_top").id
+        """Top of the moving piece's handle in the gripper frame (m): constant while the grasp holds."""
+        d = self._physics.data
+        s = self._physics.model.site(f"{self.moving}/handle_top").id
         p, r = self.gripper2world()
         return r.T @ (d.site_xpos[s] - p)
 
@@ -137,7 +134,7 @@ class Truth:
         """Total contact force (world, N) on geoms whose name starts with `geom_prefix`."""
         import mujoco
 
-        m, d = self._cell.model, self._cell.data
+        m, d = self._physics.model, self._physics.data
         total = np.zeros(3)
         f6 = np.zeros(6)
         for i in range(d.ncon):
@@ -157,7 +154,7 @@ class Truth:
         z = `plane_z_m` (the table by default; the pieces' top faces are at their
         thickness), for scoring a calibration. Pixel coordinates are OpenCV's (pixel
         centres at integers)."""
-        cc = self._cell.config.camera
+        cc = self._config.camera
         p = cc.projection_m_per_px * (cc.height_m - plane_z_m) / cc.height_m
         cx, cy = cc.cols / 2.0, cc.rows / 2.0
         # The optical axis falls at pixel (cols/2 - 0.5, rows/2 - 0.5) in OpenCV's
@@ -175,9 +172,9 @@ class Truth:
     def project(self, points_world: np.ndarray) -> np.ndarray:
         """Exact pinhole projection of world points (n, 3) into the arm camera's current
         image: (n, 2) pixel (column, row), OpenCV convention."""
-        cc = self._cell.config.camera
-        d = self._cell.data
-        cid = self._cell.model.camera("robot/camera").id
+        cc = self._config.camera
+        d = self._physics.data
+        cid = self._physics.model.camera("robot/camera").id
         pos, mat = d.cam_xpos[cid], d.cam_xmat[cid].reshape(3, 3)
         pc = (np.asarray(points_world, float) - pos) @ mat  # camera frame: x right, y up, looking -z
         fx = cc.height_m / cc.projection_m_per_px

@@ -1,0 +1,160 @@
+"""Raw positioning (Section 4.1: approach with overshoot, tilt of eq. 8-11, guarded
+lowering of eq. 12) and the transition moves over the four edges (Section 4.2), one
+seam at a time."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jigsawbot import paper
+from jigsawbot.assembly.context import Context, Seam
+from jigsawbot.assembly.motion import MoveResult, pose_offset
+from jigsawbot.errors import AssemblyFailed
+from jigsawbot.frames import wrap_angle
+from jigsawbot.hardware import ArmPose
+from jigsawbot.units import mm
+
+
+def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveResult:
+    """Approach (6)-(7) with overshoot, tilt (8)-(11), guarded lowering (12).
+    `lateral_m` shifts the approach along X_obj (a retry's search)."""
+    plan = seam.plan
+    cfg, tool = ctx.config, ctx.tool
+    rec = ctx.begin("approach")
+    beta = wrap_angle(plan.beta_rad)
+    y_obj = plan.y_obj()
+    a = plan.a_m
+    safe_z = ctx.safe_link_z()
+    target_xy = plan.handle_target_xy - cfg.overshoot_m * y_obj + lateral_m * plan.x_obj()
+    ctx.motion.move(ctx.pose_at(target_xy, safe_z, seam.grasp.yaw_mate_rad))
+    ctx.end(rec)
+
+    rec = ctx.begin("tilt")
+    here = ctx.motion.target
+    tilt = paper.tilt_target(here.x, here.y, here.z, a, tool.handle_length_m, tool.f_m, cfg.tilt_rad, beta)
+    p1_gripper = np.array([0.0, -seam.s * a, -ctx.bf])
+    ctx.motion.rotate_about(p1_gripper, pitch=seam.s * cfg.tilt_rad)
+    end = ctx.motion.target
+    # The streamed arc must end on eq. (8)-(11)'s target.
+    if not np.allclose([end.x, end.y, end.z, seam.s * end.pitch], [tilt.x, tilt.y, tilt.z, tilt.pitch], atol=1e-6):
+        raise AssertionError("tilt arc does not end on eq. (8)-(11)")
+    ctx.motion.tare()
+    ctx.end(rec, target=[tilt.x, tilt.y, tilt.z, tilt.pitch])
+
+    rec = ctx.begin("lower")
+    # Lowest point of the tilted piece: the convexity's far bottom edge. Expected
+    # contact with Piece 1's top (z = thickness) at this link height; start the
+    # guarded part a few millimetres above it.
+    expected = _expected_contact_link_z(ctx, seam, top_z=tool.piece_thickness_m)
+    start = ArmPose(end.x, end.y, expected + mm(5.0), end.yaw, end.pitch, end.roll)
+    ctx.motion.move(start)
+    ctx.motion.tare()
+    result = ctx.motion.move(
+        ArmPose(end.x, end.y, expected - mm(8.0), end.yaw, end.pitch, end.roll), until=ctx.touch_up()
+    )
+    if not result.stopped_by_condition:
+        raise AssemblyFailed("no_contact", "lowering onto Piece 1 found no contact")
+    ctx.event("end_of_raw_positioning", result)
+    below_expected = expected - result.measured.z
+    ctx.end(rec, contact_z_m=result.measured.z, expected_z_m=expected)
+    if below_expected > tool.piece_thickness_m * 0.6:
+        # Landed on the table, not on Piece 1: the overshoot did not put the convexity
+        # over Piece 1's top (large vision error).
+        raise AssemblyFailed("landed_off_piece", f"contact {below_expected * 1e3:.1f} mm below Piece 1's top")
+    return result
+
+
+def _expected_contact_link_z(ctx: Context, seam: Seam, top_z: float) -> float:
+    tip_depth = seam.tab_reach_m
+    h = ctx.bf + ctx.tool.piece_thickness_m
+    th = ctx.config.tilt_rad
+    return top_z + tip_depth * math.sin(th) + h * math.cos(th)
+
+
+def transition(ctx: Context, seam: Seam, contact: MoveResult) -> ArmPose:
+    """Edges 1 and 2 along P1G1, 3 and 4 across it; returns the averaged pose."""
+    plan = seam.plan
+    cfg = ctx.config
+    y_obj, x_obj = plan.y_obj(), plan.x_obj()
+    rec = ctx.begin("edge1")
+    start = ctx.preloaded(ctx.motion.target)
+    ctx.motion.move(start, until=None, speed_m_s=cfg.motion.contact_speed_m_s)
+    e1 = ctx.motion.move(ctx.offset_xy(start, cfg.max_slide_m * y_obj), until=ctx.lost_up())
+    if not e1.stopped_by_condition:
+        ctx.end(rec, "not_found")
+        e1 = _recover_edge1(ctx, seam, start)
+    else:
+        ctx.end(rec)
+    ctx.event("edge1", e1)
+
+    rec = ctx.begin("edge2")
+    here = ctx.motion.target
+    sunk = ArmPose(here.x, here.y, e1.measured.z - cfg.transition_depth_m, here.yaw, here.pitch, here.roll)
+    ctx.motion.move(sunk, until=ctx.touch_up())
+    down = ctx.motion.target
+    ahead = ctx.touch_against(y_obj)
+    e2 = ctx.motion.move(
+        ctx.offset_xy(down, cfg.max_edge_search_m * y_obj),
+        until=lambda f, m, c: ahead(f, m, c) or ctx.up_force(f, m) > ctx.contact_n,
+    )
+    if not e2.stopped_by_condition:
+        ctx.end(rec, "not_found")
+        raise AssemblyFailed("edge2_not_found", "no wall found along P1G1 after edge 1")
+    ctx.event("edge2", e2)
+    ctx.end(rec)
+    mid_y = 0.5 * (ctx.xy(e1.measured) + ctx.xy(e2.measured))
+    centre = ctx.at_xy(down, mid_y)
+    ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+
+    rec = ctx.begin("edges34")
+    e3 = ctx.motion.move(ctx.offset_xy(centre, cfg.max_edge_search_m * x_obj), until=ctx.touch_against(x_obj))
+    ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+    e4 = ctx.motion.move(ctx.offset_xy(centre, -cfg.max_edge_search_m * x_obj), until=ctx.touch_against(-x_obj))
+    if not (e3.stopped_by_condition and e4.stopped_by_condition):
+        ctx.end(rec, "not_found")
+        raise AssemblyFailed("edges34_not_found", "the concavity's side walls were not both found")
+    ctx.event("edge3", e3)
+    ctx.event("edge4", e4)
+    pts = np.array([ctx.xy(r.measured) for r in (e1, e2, e3, e4)])
+    # Along Y_obj the mean of edges 1-2, across it the mean of edges 3-4: together
+    # the mean of the four contact points, as the paper does, per axis.
+    mid = ctx.xy(centre) + x_obj * (0.5 * (pts[2] + pts[3]) - ctx.xy(centre)) @ x_obj
+    mid = mid + y_obj * ((0.5 * (pts[0] + pts[1]) - mid) @ y_obj)
+    centre = ctx.at_xy(centre, mid)
+    ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+    ctx.end(rec, centre=[centre.x, centre.y, centre.z])
+    return centre
+
+
+def _recover_edge1(ctx: Context, seam: Seam, start: ArmPose) -> MoveResult:
+    """The paper's proposal: if edge 1 is not found, scan across P1G1 first (edges 3
+    and 4), then along it."""
+    plan = seam.plan
+    cfg = ctx.config
+    rec = ctx.begin("recover_edge1")
+    x_obj, y_obj = plan.x_obj(), plan.y_obj()
+    ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
+    for side in (+1.0, -1.0):
+        r = ctx.motion.move(ctx.offset_xy(start, side * cfg.max_edge_search_m * x_obj), until=ctx.lost_up())
+        if r.stopped_by_condition:
+            # Over the concavity across P1G1: back along -Y_obj onto Piece 1 and slide again.
+            over = ctx.motion.target
+            lifted = pose_offset(over, dz=mm(2.0))
+            ctx.motion.move(lifted)
+            back = ctx.offset_xy(lifted, -cfg.overshoot_m * y_obj)
+            ctx.motion.move(back)
+            land = ctx.motion.move(pose_offset(back, dz=-mm(6.0)), until=ctx.touch_up())
+            if not land.stopped_by_condition:
+                break
+            slide_from = ctx.preloaded(ctx.motion.target)
+            ctx.motion.move(slide_from)
+            e1 = ctx.motion.move(ctx.offset_xy(slide_from, cfg.max_slide_m * y_obj), until=ctx.lost_up())
+            if e1.stopped_by_condition:
+                ctx.end(rec, "ok", side=side)
+                return e1
+            break
+        ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
+    ctx.end(rec, "failed")
+    raise AssemblyFailed("edge1_not_found", "edge 1 not found along P1G1 nor after scanning across it")

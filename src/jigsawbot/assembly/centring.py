@@ -1,0 +1,111 @@
+"""Beyond the paper: centring the nested piece in its fit clearance and aligning its yaw
+on the seam."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jigsawbot.assembly.context import Context, Seam
+from jigsawbot.assembly.log import PhaseRecord
+from jigsawbot.assembly.motion import pose_offset
+from jigsawbot.hardware import ArmPose
+from jigsawbot.units import deg, mm
+
+
+def centre_in_clearance(ctx: Context, seam: Seam) -> None:
+    """Beyond the paper: lift the horizontal piece just out of the magnets' reach,
+    centre it (`_centre_xy`), align its yaw on the seam (`_align_rotation`), centre it
+    again, and set it down: this removes the clearance offset left by working
+    against edge 1 and the rotation error the elbow hit left."""
+    cfg = ctx.config
+    rec = ctx.begin("centre")
+    here = ctx.motion.target
+    table_link_z = ctx.robot.measured().z  # set_down left the piece resting on the table
+    # Break the magnets' hold: command well above the hover height until the piece
+    # comes up (the servo pulls k * error against the pull), then settle at the hover.
+    freed = ctx.motion.move(
+        ArmPose(here.x, here.y, table_link_z + mm(4.0), here.yaw, 0.0, 0.0),
+        until=lambda f, m, c: m.z > table_link_z + cfg.hover_m,
+        speed_m_s=cfg.motion.contact_speed_m_s,
+    )
+    if not freed.stopped_by_condition:
+        ctx.end(rec, "held_down")
+        return
+    hover = ArmPose(here.x, here.y, table_link_z + cfg.hover_m, here.yaw, 0.0, 0.0)
+    ctx.motion.move(hover, speed_m_s=cfg.motion.contact_speed_m_s)
+    ctx.motion.tare()
+    _centre_xy(ctx, seam, rec, "1")
+    if cfg.align_rotation and _align_rotation(ctx, seam, rec):
+        _centre_xy(ctx, seam, rec, "2")
+    centre = ctx.motion.target
+    # Back down onto the table before letting go, so the piece does not drop.
+    ctx.motion.move(pose_offset(centre, dz=-(cfg.hover_m + mm(1.0))), until=ctx.touch_up())
+    ctx.end(rec)
+
+
+def _centre_xy(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> None:
+    """One centring pass of the hovering piece: along Y_obj against the seam, then
+    across it between the concavity's side walls."""
+    plan = seam.plan
+    cfg = ctx.config
+    centre = ctx.motion.target
+    # Along Y_obj the seam is the reference: touch Piece 1 (-Y_obj), then stand off by
+    # the designed clearance, which is the mated gap across the seam. The way out
+    # (+Y_obj) is held only by the convexity's shallow undercut, no wall to centre on.
+    y_obj, x_obj = plan.y_obj(), plan.x_obj()
+    r = ctx.motion.move(ctx.offset_xy(centre, -mm(3.0) * y_obj), until=ctx.touch_against(-y_obj))
+    if r.stopped_by_condition:
+        seam = ctx.xy(r.measured)
+        goal = seam + ctx.clearance_m * y_obj
+        shift = ((goal - ctx.xy(centre)) @ y_obj) * y_obj
+        centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
+        rec.detail[f"shift_y{tag}_mm"] = float(((goal - ctx.xy(r.measured)) @ y_obj) * 1e3)
+    ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+    # Across Y_obj the convexity's sides meet the concavity's on both sides: centre.
+    hits = []
+    for sgn in (+1.0, -1.0):
+        d = sgn * x_obj
+        r = ctx.motion.move(ctx.offset_xy(centre, mm(3.0) * d), until=ctx.touch_against(d))
+        ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+        if r.stopped_by_condition:
+            hits.append(ctx.xy(r.measured))
+    if len(hits) == 2:
+        mid = 0.5 * (hits[0] + hits[1])
+        shift = ((mid - ctx.xy(centre)) @ x_obj) * x_obj
+        centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
+        ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
+        rec.detail[f"shift_x{tag}_mm"] = float(np.linalg.norm(shift) * 1e3)
+
+
+def _align_rotation(ctx: Context, seam: Seam, rec: PhaseRecord) -> bool:
+    """Beyond the paper: press the hovering piece lightly against Piece 1 across the
+    seam and let the wrist's yaw give way to the twist the fingers feel. A seam
+    touching at one end twists the piece until both ends bear equally, i.e. until
+    the seams are parallel: the mated yaw, whatever error the elbow hit left."""
+    plan = seam.plan
+    cfg = ctx.config
+    y_obj = plan.y_obj()
+    ctx.motion.tare()
+    start = ctx.motion.target
+    touch = ctx.motion.move(ctx.offset_xy(start, -mm(3.0) * y_obj), until=ctx.touch_against(-y_obj))
+    if not touch.stopped_by_condition:
+        rec.detail["align"] = "no_seam_contact"
+        ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s)
+        return False
+    # Lean on the seam lightly, through the servo's compliance: enough for the twist
+    # to stand out of the noise, little enough that Piece 1 does not creep.
+    lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
+    ctx.motion.move(ctx.offset_xy(ctx.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+    turned = ctx.motion.yaw_comply(
+        seam.p1_bottom(),
+        gain_rad_per_n_s=deg(4.0),
+        deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
+        max_rate_rad_s=deg(2.0),
+        duration_s=3.0,
+    )
+    rec.detail["align_deg"] = math.degrees(turned)
+    back = ctx.motion.target
+    ctx.motion.move(ctx.offset_xy(back, (lean + ctx.clearance_m) * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+    return True

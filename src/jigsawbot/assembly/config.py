@@ -1,0 +1,80 @@
+"""The insertion strategy's parameters (Section 4 and the steps beyond it).
+
+The puzzle's fit clearance is not here: it is the pieces' drawing
+(`jigsawbot.hardware.CellDrawing.clearance_m`), held once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from jigsawbot.assembly.forces import SensorCalibration
+from jigsawbot.assembly.motion import Compliance, MotionConfig
+from jigsawbot.errors import ConfigError
+from jigsawbot.units import SQ_INCH_M2, deg, mm
+
+
+@dataclass(frozen=True)
+class AssemblyConfig:
+    """The strategy's parameters. Force thresholds are multiples of the filtered sensor
+    noise (`ForceMonitor.noise_n`), so they follow the sensor, not the seed."""
+
+    motion: MotionConfig = MotionConfig()
+    sensors: SensorCalibration = SensorCalibration()
+    tilt_rad: float = deg(15.0)
+    """The paper's theta of eq. (8)-(11). Enough to widen the tolerance to the concavity's
+    size; more lifts the elbows further and lengthens every move."""
+    overshoot_m: float = mm(4.0)
+    """Raw positioning aims this far beyond the mated pose along -Y_obj, so the convexity
+    lands on Piece 1's top rather than anywhere near the concavity (Section 4)."""
+    safe_height_m: float = mm(20.0)
+    """Clearance of the held piece's lowest point above the table for free moves."""
+    contact_sigmas: float = 6.0
+    """Contact when a force rises this many noise standard deviations above zero."""
+    loss_sigmas: float = 2.5
+    """Contact lost when it falls below this many."""
+    preload_n: float = 0.8
+    """Downward force kept while sliding on Piece 1 (set through eq. 12's compliance)."""
+    transition_depth_m: float = mm(1.5)
+    """How far the convexity is lowered into the concavity after edge 1."""
+    max_slide_m: float = mm(25.0)
+    max_edge_search_m: float = mm(12.0)
+    max_alpha_rad: float = deg(6.0)
+    elbow_margin_m: float = mm(0.5)
+    """A push-in stopped this far short of its end counts as an elbow hit."""
+    hover_m: float = mm(1.2)
+    """Height of the piece above the table for the final centring: below the
+    convexity's full depth, above the magnets' reach."""
+    retry_offsets_m: tuple[float, ...] = (mm(2.0), -mm(2.0), mm(4.0), -mm(4.0))
+    """Lateral (X_obj) shifts of the approach for the retries after a failed search; the
+    number of entries is the retry limit."""
+    grasp_force_n: float = 6.0
+    """Wanted grasp force; the pick-up uses min(this, eq. 1)."""
+    k_mag_n_per_m2: float = 1.4 / SQ_INCH_M2
+    """The magnetic strip's specific pull, from its datasheet (the paper: 1.4 N/sq in)."""
+    compliance: Compliance | None = Compliance()
+    """Active horizontal give-way during push-in and tilt back (None: the arm's servo
+    stiffness only, as on the paper's robot)."""
+    tip_clearance_m: float = mm(0.4)
+    """Height of the tilted convexity's tip above the table when the tilt back starts."""
+    centre_in_clearance: bool = True
+    """Beyond the paper: after tilt back, with the piece hovering just clear of the
+    magnets, stand it off the seam by the clearance and centre it between the
+    concavity's side walls."""
+    align_lean_n: float = 0.4
+    """How hard the yaw alignment leans on the seam."""
+    align_rotation: bool = True
+    """Beyond the paper: between two centring passes, lean the piece on the seam with the
+    wrist's yaw free to give way, so the seams turn parallel (removes the rotation error
+    the elbow hit leaves)."""
+
+    def __post_init__(self):
+        if not 0 < self.tilt_rad < deg(45):
+            raise ConfigError(f"AssemblyConfig.tilt_rad must be within (0, 45 deg), got {math.degrees(self.tilt_rad):.1f} deg")
+        if self.loss_sigmas >= self.contact_sigmas:
+            raise ConfigError(
+                f"AssemblyConfig.loss_sigmas={self.loss_sigmas} must be below contact_sigmas={self.contact_sigmas} (hysteresis)"
+            )
+        if self.overshoot_m < 0:
+            raise ConfigError(f"AssemblyConfig: overshoot_m={self.overshoot_m} must be >= 0")

@@ -1,0 +1,149 @@
+"""Fine assembly (Section 4.3): back to edge 1, push in (eq. 13-16) with elbow-hit
+detection and rotation about J (eq. 17-20), tilt back (eq. 21-24), set down."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jigsawbot import paper
+from jigsawbot.assembly.centring import centre_in_clearance
+from jigsawbot.assembly.context import Context, Seam
+from jigsawbot.assembly.motion import pose_offset, tool_point_in_world
+from jigsawbot.errors import AssemblyFailed
+from jigsawbot.frames import wrap_angle
+from jigsawbot.hardware import ArmPose
+from jigsawbot.units import mm
+
+
+def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
+    """Back to edge 1, push in (13)-(16) with elbow-hit detection and rotation about J
+    (17)-(20), tilt back (21)-(24), then down onto the table.
+
+    Where the push-in ends is chosen from the edge 1 contact: the tilt back turns the
+    piece about its seam's bottom edge, so that edge is brought to where it sits in
+    the mated pose (the tip's wall contact plus the convexity's depth and the fit
+    clearance along Y_obj), at a height where the tilted tip still clears the table.
+    Turning about that edge, nothing of the piece moves towards Piece 1 by more than
+    a(1 - cos theta) of the tip, so the pieces do not jam.
+    """
+    plan = seam.plan
+    cfg, tool = ctx.config, ctx.tool
+    y_obj = plan.y_obj()
+    beta = wrap_angle(plan.beta_rad)
+    theta = cfg.tilt_rad
+
+    rec = ctx.begin("back_to_edge1")
+    back = ctx.motion.move(ctx.offset_xy(centre, -cfg.max_edge_search_m * y_obj), until=ctx.touch_against(-y_obj))
+    if not back.stopped_by_condition:
+        ctx.end(rec, "not_found")
+        raise AssemblyFailed("edge1_lost", "moving back along G1P1 found no wall at edge 1")
+    ctx.event("edge1_again", back)
+    wall = tool_point_in_world(back.measured, seam.tip_top())[:2]
+    hinge_goal_xy = wall + (plan.tab_depth_m + ctx.clearance_m) * y_obj
+    hinge_goal_z = plan.tab_depth_m * math.sin(theta) + cfg.tip_clearance_m
+    ctx.end(rec, wall_xy=wall.tolist())
+
+    rec = ctx.begin("push_in")
+    here = ctx.motion.target
+    hinge_now = tool_point_in_world(here, seam.p1_bottom())
+    # Eq. (13)-(16) moves the piece a distance t along its own normal; choose t so the
+    # hinge ends at its goal height, and slide along Y_obj first for the rest.
+    t_push = max(0.0, (hinge_now[2] - hinge_goal_z) / math.cos(theta))
+    along = (hinge_goal_xy - hinge_now[:2]) @ y_obj - t_push * math.sin(theta)
+    ctx.motion.move(ctx.offset_xy(here, along * y_obj), speed_m_s=cfg.motion.contact_speed_m_s, until=ctx.touch_against(-y_obj) if along < 0 else None)
+    here = ctx.motion.target
+    target = paper.push_in_target(here.x, here.y, here.z, t_push, theta, beta)
+    # Eq. (16): the pitch stays theta (s * theta in the wrist's own sign).
+    push = ctx.motion.move(
+        ArmPose(target.x, target.y, target.z, here.yaw, here.pitch, here.roll), until=ctx.pushed_up(), comply=cfg.compliance
+    )
+    # The push ends with the tip still clear of the table, so being stopped short of
+    # it means an elbow landed on Piece 1: a rotation error (Section 4.3.1).
+    if push.stopped_by_condition and push.measured.z - target.z > cfg.elbow_margin_m:
+        diff = seam.s * push.force.tip_difference_n  # finger 1 sits on +X_obj when s = +1
+        if abs(diff) > ctx.contact_n:
+            sides = ["right" if diff > 0 else "left"]
+        else:
+            sides = ["right", "left"]  # too close to the grip axis to tell: try both ways
+        ctx.log.elbow_hit = sides[0] if len(sides) == 1 else "unclear"
+        ctx.event(f"elbow_hit_{ctx.log.elbow_hit}", push)
+        ctx.end(rec, "elbow_hit", side=ctx.log.elbow_hit)
+        for side in sides:
+            if _remove_rotation_error(ctx, seam, side):
+                ctx.log.elbow_hit = side
+                break
+        rec = ctx.begin("push_in")
+        here = ctx.motion.target
+        remaining = max(0.0, (here.z - target.z) / math.cos(theta))
+        t2 = paper.push_in_target(here.x, here.y, here.z, remaining, theta, beta + ctx.log.rotation_removed_rad)
+        push = ctx.motion.move(
+            ArmPose(t2.x, t2.y, t2.z, here.yaw, here.pitch, here.roll), until=ctx.pushed_up(), comply=cfg.compliance
+        )
+    ctx.end(rec, "blocked" if push.stopped_by_condition else "ok", t_push_mm=t_push * 1e3)
+
+    rec = ctx.begin("tilt_back")
+    here = ctx.motion.target
+    # Eq. (21)-(24) about J = P1 on the bottom face (l = a; its depth below the link is
+    # b + f + t, so f is passed as f + t), after the rotation alpha of eq. (17)-(20).
+    expected = paper.tilt_back_target(
+        here.x, here.y, here.z, theta, plan.a_m, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
+        theta, ctx.log.rotation_removed_rad, beta,
+    )
+    ctx.motion.rotate_about(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance)
+    end = ctx.motion.target
+    ctx.end(rec, target=[expected.x, expected.y, expected.z], reached=[end.x, end.y, end.z])
+
+    rec = ctx.begin("set_down")
+    here = ctx.motion.target
+    down = ctx.motion.move(pose_offset(here, dz=-(hinge_goal_z + mm(2.0))), until=ctx.touch_up(), comply=cfg.compliance)
+    if not down.stopped_by_condition:
+        ctx.end(rec, "no_table")
+        raise AssemblyFailed("no_table_contact", "lowering the horizontal piece found no support")
+    above = down.measured.z - here.z + hinge_goal_z
+    if above > 0.5 * tool.piece_thickness_m:
+        ctx.end(rec, "not_seated", height_above_goal_mm=above * 1e3)
+        raise AssemblyFailed("not_seated", f"the piece came to rest {above * 1e3:.1f} mm above the table: it sits on Piece 1")
+    ctx.end(rec, height_above_goal_mm=above * 1e3)
+
+    if cfg.centre_in_clearance:
+        centre_in_clearance(ctx, seam)
+
+
+def _remove_rotation_error(ctx: Context, seam: Seam, side: str) -> bool:
+    """Eq. (17)-(20): rotate about the contact point J until the elbow comes free. A
+    right (+X_obj) elbow on Piece 1 means that side reaches too far along -Y_obj; a
+    counter-clockwise alpha moves it back along +Y_obj. Returns whether the elbow
+    came free; if not, the wrist turns back to where it was."""
+    plan = seam.plan
+    cfg = ctx.config
+    rec = ctx.begin("rotate")
+    sign = 1.0 if side == "right" else -1.0
+    here = ctx.motion.target
+    pressed = ctx.up_force(ctx.motion.monitor.sample(), ctx.robot.measured())
+    lost = ctx.lost_up()
+    # Turning the wrong way drives the elbow harder into Piece 1: stop at once.
+    harder = lambda f, m, c: ctx.up_force(f, m) > pressed + ctx.contact_n
+    r = ctx.motion.rotate_about(
+        seam.tip_top(), yaw=here.yaw + sign * cfg.max_alpha_rad, until=lambda f, m, c: lost(f, m, c) or harder(f, m, c)
+    )
+    freed_now = r.stopped_by_condition and lost(r.force, r.measured, r.commanded)
+    now = ctx.motion.target
+    alpha = now.yaw - here.yaw
+    # The streamed arc is the rigid rotation eq. (17)-(20) describes: J = the tip on
+    # the top face, l = a + the convexity's depth, at the tilt theta.
+    eq = paper.rotation_target(
+        here.x, here.y, here.z, here.yaw, seam.tab_reach_m, ctx.tool.handle_length_m, ctx.tool.f_m,
+        cfg.tilt_rad, alpha, wrap_angle(plan.beta_rad),
+    )
+    if not np.allclose([now.x, now.y, now.z], [eq.x, eq.y, eq.z], atol=1e-6):
+        raise AssertionError("rotation arc does not end on eq. (17)-(20)")
+    freed = bool(freed_now)
+    ctx.log.rotation_error_removed = freed
+    if freed:
+        ctx.log.rotation_removed_rad = alpha
+    else:
+        ctx.motion.rotate_about(seam.tip_top(), yaw=here.yaw)
+    ctx.end(rec, "ok" if freed else "not_freed", side=side, alpha_deg=math.degrees(alpha))
+    return freed

@@ -1,0 +1,95 @@
+"""One seam nested by force: pick, raw positioning, transition, fine assembly, release,
+with the paper's recovery (retries with a lateral search, a protective stop that backs
+off). The whole-puzzle job runs it once per seam; the two-piece job once.
+
+The moving side may be a tab or a blank: the same moves do both. With a tab the tilted
+piece's lowest point is its convexity's tip (Section 4); with a blank it is the seam's
+own bottom edge either side of the notch (vision's `tab_depth_m` is then about 0). Edge
+1 is where that point drops off Piece 1's top, edge 2 the wall the sunk piece meets
+moving on along P1G1 (for a blank: the tab's undercut), edges 3 and 4 the side walls.
+"""
+
+from __future__ import annotations
+
+from jigsawbot.assembly.approach import raw_positioning, transition
+from jigsawbot.assembly.config import AssemblyConfig
+from jigsawbot.assembly.context import Context, Seam
+from jigsawbot.assembly.fine import fine_assembly
+from jigsawbot.assembly.grasp import pick, release
+from jigsawbot.assembly.log import AssemblyLog
+from jigsawbot.assembly.motion import Motion, pose_offset
+from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.errors import AssemblyFailed, SafetyStop
+from jigsawbot.hardware import ArmPose, CellDrawing, Gripper, Robot
+from jigsawbot.units import mm
+
+__all__ = ["AssemblyConfig", "AssemblyLog", "SeamInsertion"]
+
+
+class SeamInsertion:
+    """Nests the piece with the handle into the stationary one along the seam `plan`
+    describes."""
+
+    def __init__(self, robot: Robot, gripper: Gripper, drawing: CellDrawing, config: AssemblyConfig, motion: Motion):
+        """`motion`: the job's motion layer (one force history for the whole run)."""
+        self.ctx = Context(robot, gripper, motion, drawing.tool, drawing.clearance_m, config)
+
+    @property
+    def log(self) -> AssemblyLog:
+        return self.ctx.log
+
+    def run(self, plan: MatePlan) -> AssemblyLog:
+        """Pick, raw positioning, transition, fine assembly, release. Never raises for an
+        assembly that goes wrong: the reason is in the returned log."""
+        ctx = self.ctx
+        try:
+            seam = Seam(plan, pick(ctx, plan), ctx.tool)
+            self._nest_with_retries(seam)
+            release(ctx)
+        except (AssemblyFailed, SafetyStop) as exc:
+            ctx.log.failure_reason = exc.reason
+            ctx.log.message = str(exc)
+            ctx.end_running(exc.reason)
+            self._safe_retreat()
+        return ctx.log
+
+    def _nest_with_retries(self, seam: Seam) -> None:
+        """Raw positioning, transition and fine assembly, tried again from the top when a
+        search comes up empty: each retry aims the approach off to one side of P1G1 and
+        then the other, further each time (`retry_offsets_m`), for a piece that vision
+        placed beside its mate. A protective stop is not retried."""
+        ctx = self.ctx
+        offsets = (0.0, *ctx.config.retry_offsets_m)
+        for attempt, lateral in enumerate(offsets):
+            try:
+                contact = raw_positioning(ctx, seam, lateral_m=lateral)
+                centre = transition(ctx, seam, contact)
+                fine_assembly(ctx, seam, centre)
+                return
+            except AssemblyFailed as exc:
+                ctx.end_running(exc.reason)
+                if attempt == len(offsets) - 1:
+                    raise AssemblyFailed(exc.reason, f"{exc} (gave up after {len(offsets)} attempts)") from exc
+                ctx.log.events.append({"name": f"retry_{attempt + 1}", "time_s": ctx.robot.time_s()})
+                self._lift_clear()
+
+    def _lift_clear(self) -> None:
+        """Back up to the safe height, level, ready for a new approach."""
+        ctx = self.ctx
+        rec = ctx.begin("retreat")
+        here = ctx.motion.target
+        ctx.motion.move(pose_offset(here, dz=mm(8.0)), speed_m_s=ctx.config.motion.contact_speed_m_s * 2)
+        up = ctx.motion.target
+        ctx.motion.move(ArmPose(up.x, up.y, max(up.z, ctx.safe_link_z()), up.yaw, 0.0, 0.0))
+        ctx.motion.tare()
+        ctx.end(rec)
+
+    def _safe_retreat(self) -> None:
+        motion = self.ctx.motion
+        try:
+            motion.protect = False
+            motion.move(pose_offset(motion.target, dz=mm(10.0)), speed_m_s=self.ctx.config.motion.contact_speed_m_s * 4)
+        except Exception:  # retreat is best effort after a failure; the failure is already logged
+            pass
+        finally:
+            motion.protect = True

@@ -1,0 +1,215 @@
+"""The cell's physics at run time: the MuJoCo model and data, stepping, the servo
+set-point ramps, the magnetic hold-down and a slip recorder.
+
+`CellPhysics` is all the simulator state the hardware front ends (`jigsawbot.sim.hardware`)
+hold: it knows bodies and actuators by index, not the puzzle, the cell or its ground truth.
+Scoring (`jigsawbot.sim.truth`) reads it from outside, dm_control-style.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from jigsawbot.errors import ConfigError
+from jigsawbot.sim.config import CellConfig
+from jigsawbot.sim.scene import ARM_JOINTS, FINGER_JOINTS, FORCE_SENSORS, OVERVIEW_CAMERA
+
+SLIP_RECORD_EVERY_STEPS = 10
+"""Period of the slip recorder (10 ms at the default 1 ms step)."""
+SLIP_TOLERANCE_M = 2e-4
+"""How far a magnet-held piece may move on the table before it counts as a slip."""
+
+
+@dataclass(frozen=True)
+class SlipEvent:
+    """A piece held by its magnet moved on the table by more than the slip tolerance."""
+
+    time_s: float
+    piece: str
+    distance_m: float
+
+
+class CellPhysics:
+    """MuJoCo `model` and `data` with the cell's per-step physics. Time advances only
+    through `step`. `piece_names[k]` is the body of the k-th piece, `pull_n[k]` its
+    magnet's full pull."""
+
+    def __init__(self, model: mujoco.MjModel, config: CellConfig, piece_names: list[str], pull_n: list[float]):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.config = config
+        m = model
+        self.piece_names = list(piece_names)
+        self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
+        self.arm_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._arm_act = np.array([m.actuator(f"{n}_servo").id for n in ARM_JOINTS])
+        self.finger_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in FINGER_JOINTS])
+        self.finger_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in FINGER_JOINTS])
+        self.finger_act = np.array([m.actuator(f"{n}_motor").id for n in FINGER_JOINTS])
+        self._sensor_adr = np.array([m.sensor_adr[m.sensor(n).id] for n in FORCE_SENSORS])
+        self.piece_body = np.array([m.body(n).id for n in self.piece_names], dtype=int)
+        self.gripper_body = m.body("robot/gripper").id
+        rc = config.robot
+        self.lower = rc.lower.as_array()
+        self.upper = rc.upper.as_array()
+        self._vmax = np.array([rc.max_speed_m_s] * 3 + [rc.max_rot_speed_rad_s] * 3)
+        self._amax = np.array([rc.max_accel_m_s2] * 3 + [rc.max_rot_accel_rad_s2] * 3)
+        self._release_m = config.magnet.release_height_m
+        self._table_xy = (config.table.size_x_m, config.table.size_y_m)
+        self.magnet_scale = np.zeros(len(self.piece_names))
+        """Fraction of each piece's full pull acting now (read-only for users)."""
+        self._body_ids = [int(b) for b in self.piece_body]
+        self._pull_list = [float(f) for f in pull_n]
+
+        home = rc.home.as_array()
+        self.target = home.copy()
+        """The servo target after clamping to the axis limits (the last command)."""
+        self.setpoint = home.copy()
+        """The servo set-point, ramped towards `target` within the speed and acceleration limits."""
+        self._setvel = np.zeros(6)
+        self.data.ctrl[self._arm_act] = home
+        self.data.ctrl[self.finger_act] = -config.gripper.open_force_n
+        mujoco.mj_forward(m, self.data)
+        self.steps = 0
+        self._hooks: list[list] = []  # [callback, period_s, next_time_s]
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._anchor: list[np.ndarray | None] = [None] * len(self.piece_names)
+        self.slip_events: list[SlipEvent] = []
+
+    # --- time ----------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def step(self, n: int = 1) -> None:
+        """Advance `n` physics steps: ramp the servo set-points, apply the magnets, step."""
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        for _ in range(n):
+            self._ramp(dt)
+            d.ctrl[self._arm_act] = self.setpoint
+            self._apply_magnets()
+            mujoco.mj_step(m, d)
+            self.steps += 1
+            if self.steps % SLIP_RECORD_EVERY_STEPS == 0:
+                self._record_slip()
+            if self._hooks:
+                for hook in self._hooks:
+                    if d.time >= hook[2]:
+                        hook[2] += hook[1]
+                        hook[0]()
+
+    def add_frame_hook(self, callback, every_s: float) -> None:
+        """Call `callback()` every `every_s` seconds of simulated time (e.g. to record
+        video frames with `render_overview`)."""
+        if not every_s > 0:
+            raise ConfigError(f"frame hook period every_s={every_s} must be positive")
+        self._hooks.append([callback, float(every_s), self.time_s])
+
+    def _ramp(self, dt: float) -> None:
+        """Move the set-point toward the target within the axis speed and acceleration limits."""
+        err = self.target - self.setpoint
+        if not err.any() and not self._setvel.any():
+            return
+        v_stop = np.sign(err) * np.minimum(self._vmax, np.sqrt(2.0 * self._amax * np.abs(err)))
+        self._setvel += np.clip(v_stop - self._setvel, -self._amax * dt, self._amax * dt)
+        new = self.setpoint + self._setvel * dt
+        done = (np.sign(self.target - new) != np.sign(err)) | (np.abs(err) < 1e-12)
+        new[done] = self.target[done]
+        self._setvel[done] = 0.0
+        self.setpoint = new
+
+    def set_target(self, pose_array: np.ndarray) -> None:
+        """Command the servos towards `pose_array` (six axes), clamped to the axis limits."""
+        self.target = np.clip(pose_array, self.lower, self.upper)
+
+    def magnet_scale_at(self, height_m: np.ndarray) -> np.ndarray:
+        """Fraction of the full magnetic pull at underside height `height_m` above the table."""
+        s = np.clip(1.0 - np.asarray(height_m) / self._release_m, 0.0, 1.0)
+        return s * s
+
+    def _apply_magnets(self) -> None:
+        """Pull each piece toward the table at its underside (scalar code: this runs every
+        step and numpy's per-call overhead would dominate for a few bodies)."""
+        d = self.data
+        xpos, xipos, xfrc = d.xpos, d.xipos, d.xfrc_applied
+        sx, sy = self._table_xy
+        release = self._release_m
+        for k, b in enumerate(self._body_ids):
+            # piece frame origin: centre of gravity projected on the underside
+            ox, oy, oz = xpos[b]
+            if 0.0 < ox < sx and 0.0 < oy < sy and oz < release:
+                s = 1.0 - oz / release if oz > 0.0 else 1.0
+                s *= s
+            else:
+                s = 0.0
+            self.magnet_scale[k] = s
+            fz = -self._pull_list[k] * s
+            cx, cy, _ = xipos[b]
+            # force at the underside point = force at the centre of mass + (r x F), r from COM
+            xfrc[b] = (0.0, 0.0, fz, (oy - cy) * fz, -(ox - cx) * fz, 0.0)
+
+    # --- slip recorder -----------------------------------------------------------------
+    def piece_xy(self, k: int) -> np.ndarray:
+        return self.data.xpos[self.piece_body[k], :2].copy()
+
+    def reset_slip(self) -> None:
+        """Forget slip history and re-anchor the pieces held by their magnets."""
+        self.slip_events.clear()
+        for k in range(len(self.piece_names)):
+            self._anchor[k] = self.piece_xy(k) if self.magnet_scale[k] > 0.5 else None
+
+    def _record_slip(self) -> None:
+        for k, name in enumerate(self.piece_names):
+            if self.magnet_scale[k] <= 0.5:
+                self._anchor[k] = None
+                continue
+            xy = self.piece_xy(k)
+            a = self._anchor[k]
+            if a is None:
+                self._anchor[k] = xy
+                continue
+            dist = float(np.hypot(*(xy - a)))
+            if dist > SLIP_TOLERANCE_M:
+                self.slip_events.append(SlipEvent(self.time_s, name, dist))
+                self._anchor[k] = xy
+
+    # --- sensing -------------------------------------------------------------------------
+    def finger_forces_true(self) -> np.ndarray:
+        """(2, 3) the force the environment exerts on each finger, gripper frame, channels
+        (tip, side, pitch) = (+z, y, x), noise-free (for the sensor model and for truth)."""
+        raw = np.stack([self.data.sensordata[a : a + 3] for a in self._sensor_adr])
+        # MuJoCo's force sensor gives the force the parent (gripper) exerts on the finger
+        # body, in the site frame; at rest that balances the environment's force on the
+        # finger, hence the minus sign (checked in tests/test_sim_cell.py).
+        f = -raw
+        return f[:, [2, 1, 0]]
+
+    # --- rendering -----------------------------------------------------------------------
+    def renderer(self, cols: int, rows: int) -> mujoco.Renderer:
+        key = (cols, rows)
+        if key not in self._renderers:
+            self._renderers[key] = mujoco.Renderer(self.model, height=rows, width=cols)
+        return self._renderers[key]
+
+    def render(self, camera: str, cols: int, rows: int) -> np.ndarray:
+        """An RGB frame (rows, cols, 3) uint8 from the named camera."""
+        r = self.renderer(cols, rows)
+        r.update_scene(self.data, camera=camera)
+        return r.render()
+
+    def render_overview(self) -> np.ndarray:
+        c = self.config.camera
+        return self.render(OVERVIEW_CAMERA, c.overview_cols, c.overview_rows)
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()

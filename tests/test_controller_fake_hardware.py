@@ -1,0 +1,143 @@
+"""The controller against small scripted hardware, no MuJoCo: the guarded move, the
+protective stop and the edge search need nothing but the `jigsawbot.hardware`
+protocols. The fake arm is a stiff position servo (eq. 12) over a world of one ledge:
+a floor at `floor_z` for x < `edge_x`, nothing beyond it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from jigsawbot.assembly.config import AssemblyConfig
+from jigsawbot.assembly.context import Context
+from jigsawbot.assembly.forces import ForceMonitor, SensorCalibration
+from jigsawbot.assembly.motion import Motion
+from jigsawbot.errors import SafetyStop
+from jigsawbot.hardware import ArmPose, FingerForces, ToolGeometry
+from jigsawbot.units import mm
+
+STIFFNESS = 2000.0  # N/m, eq. (12)
+GAINS = SensorCalibration().gains()
+
+
+class LedgeRobot:
+    """A Cartesian arm whose tool rests on a ledge: commanding below the floor leaves the
+    tool on it, pushed up with k (z_floor - z_commanded). Time advances only in `wait`."""
+
+    def __init__(self, floor_z: float = 0.10, edge_x: float = 0.05):
+        self.floor_z, self.edge_x = floor_z, edge_x
+        self.t = 0.0
+        self._cmd = ArmPose(0.0, 0.0, 0.12)
+        self.log: list[ArmPose] = []
+
+    def time_s(self) -> float:
+        return self.t
+
+    def wait(self, duration_s: float) -> None:
+        self.t += duration_s
+
+    def command(self, target: ArmPose) -> None:
+        self._cmd = target
+        self.log.append(target)
+
+    def commanded(self) -> ArmPose:
+        return self._cmd
+
+    def measured(self) -> ArmPose:
+        c = self._cmd
+        return ArmPose(c.x, c.y, max(c.z, self.floor_z) if c.x < self.edge_x else c.z, c.yaw, c.pitch, c.roll)
+
+    def limits(self) -> tuple[ArmPose, ArmPose]:
+        return ArmPose(-1, -1, 0, -math.pi, -1, -1), ArmPose(1, 1, 1, math.pi, 1, 1)
+
+    def up_force_n(self) -> float:
+        return STIFFNESS * (self.measured().z - self._cmd.z)
+
+
+class ScriptedSensors:
+    """Both fingers share the ledge's push as tip force; readings carry an offset, the
+    datasheet gains, seeded noise, and optional scripted faults (`spike_at_s`)."""
+
+    def __init__(self, robot: LedgeRobot, seed: int = 0, noise_n: float = 0.3, spike_at_s: float | None = None):
+        self.robot = robot
+        self.rng = np.random.default_rng(seed)
+        self.noise = noise_n
+        self.offset = self.rng.normal(0.0, 1.5, size=(2, 3))
+        self.spike_at_s = spike_at_s
+
+    def read(self) -> FingerForces:
+        true = np.zeros((2, 3))
+        true[:, 0] = self.robot.up_force_n() / 2
+        if self.spike_at_s is not None and self.robot.t >= self.spike_at_s:
+            true[1, 2] += 20.0  # a sudden 20 N on finger 1's pitch channel
+        values = true * GAINS + self.offset + self.rng.normal(0.0, self.noise, size=(2, 3))
+        return FingerForces(self.robot.t, values)
+
+    def noise_std_n(self) -> float:
+        return self.noise
+
+
+def _motion(robot, sensors) -> Motion:
+    motion = Motion(robot, ForceMonitor(sensors))
+    motion.tare()
+    return motion
+
+
+def _context(robot, motion) -> Context:
+    tool = ToolGeometry(0.1, 0.02, 0.003, 0.006, 0.004, 0.04)
+    return Context(robot, gripper=None, motion=motion, tool=tool, clearance_m=mm(0.762), config=AssemblyConfig())
+
+
+def test_guarded_move_stops_on_contact_with_the_ledge():
+    robot = LedgeRobot(floor_z=0.10)
+    motion = _motion(robot, ScriptedSensors(robot, seed=1))
+    ctx = _context(robot, motion)
+    result = motion.move(ArmPose(0.0, 0.0, 0.09), until=ctx.touch_up())
+    assert result.stopped_by_condition
+    # Stopped on the floor, with the set-point pressed in by about threshold / k: well
+    # under a millimetre, and not before touching.
+    assert result.measured.z == pytest.approx(0.10, abs=1e-9)
+    assert 0.0 < 0.10 - result.commanded.z < mm(1.0)
+    assert robot.up_force_n() == pytest.approx(STIFFNESS * (0.10 - result.commanded.z))
+
+
+def test_guarded_move_in_free_space_runs_to_its_end():
+    robot = LedgeRobot(floor_z=0.0)
+    motion = _motion(robot, ScriptedSensors(robot, seed=2))
+    ctx = _context(robot, motion)
+    result = motion.move(ArmPose(0.0, 0.0, 0.11), until=ctx.touch_up())
+    assert not result.stopped_by_condition
+    assert result.commanded.z == pytest.approx(0.11)
+
+
+def test_edge_search_ends_where_the_support_is_lost():
+    robot = LedgeRobot(floor_z=0.10, edge_x=0.05)
+    motion = _motion(robot, ScriptedSensors(robot, seed=3))
+    ctx = _context(robot, motion)
+    motion.move(ArmPose(0.0, 0.0, 0.10 - 0.8 / STIFFNESS))  # pressed on the ledge with 0.8 N
+    motion.tare()
+    start = motion.target
+    motion.move(start, until=None)
+    pressed = ctx.preloaded(start)
+    motion.move(pressed)
+    hit = motion.move(ArmPose(0.10, 0.0, pressed.z), until=ctx.lost_up())
+    assert hit.stopped_by_condition
+    # The filter's 40 ms window at 5 mm/s lags the edge by a fraction of a millimetre.
+    assert robot.edge_x <= hit.measured.x < robot.edge_x + mm(0.5)
+
+
+def test_protective_stop_halts_backs_off_and_raises():
+    robot = LedgeRobot(floor_z=0.0)
+    sensors = ScriptedSensors(robot, seed=4)
+    motion = _motion(robot, sensors)
+    start = motion.target
+    sensors.spike_at_s = robot.t + 0.2
+    with pytest.raises(SafetyStop) as exc:
+        motion.move(ArmPose(start.x + 0.02, start.y, start.z), speed_m_s=0.005)
+    assert exc.value.reason in {"force_limit", "horizontal_force_limit"}
+    # It stopped about 0.2 s into the move, then retreated towards where the move began.
+    stopped = max(p.x for p in robot.log)
+    assert stopped < start.x + 0.005 * 0.3
+    assert robot.commanded().x < stopped
