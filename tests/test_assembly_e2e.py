@@ -28,6 +28,11 @@ def _check_success(result: dict, no_slip: bool = True) -> None:
 def test_full_assembly_writes_its_report(tmp_path):
     result = run_assembly(seed=1, out_dir=tmp_path)
     _check_success(result)
+    # The pair and the handle are drawn from the seed: seed 1 nests a blank over a tab,
+    # and vision saw it so (the kind the controller records, scored against truth).
+    assert result["moving_side_kind"] == "blank" and result["vision"]["moving_side_kind_correct"]
+    centre = next(p for p in result["phases"] if p["name"] == "centre")
+    assert centre["detail"]["standoff_mm"] == pytest.approx(0.762)
     assert result["peak_horizontal_force_n"] <= 3.0
     names = [p["name"] for p in result["phases"]]
     for phase in ("pick", "tilt", "lower", "edge1", "edge2", "edges34", "push_in", "tilt_back", "release"):
@@ -44,6 +49,17 @@ def test_full_assembly_writes_its_report(tmp_path):
     assert saved["success"] is True
     header = (tmp_path / "forces.csv").read_text().splitlines()[0]
     assert header.startswith("time_s,phase,f0_tip_n")
+
+
+def test_the_clearance_reaches_the_controller():
+    """--clearance-mm 0.5 cuts the puzzle with 0.5 mm and the controller stands off the
+    seam by 0.5 mm when it centres (the drawing carries the clearance; seed 0 nests a
+    tab, seed 1 above a blank: both cases run in the fast set)."""
+    result = run_assembly(seed=0, clearance_mm=0.5)
+    _check_success(result)
+    assert result["moving_side_kind"] == "tab" and result["vision"]["moving_side_kind_correct"]
+    centre = next(p for p in result["phases"] if p["name"] == "centre")
+    assert centre["detail"]["standoff_mm"] == pytest.approx(0.5)
 
 
 def test_same_seed_same_assembly():

@@ -79,3 +79,149 @@ def test_controller_and_vision_do_not_load_the_simulator():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+# --- import cycles ----------------------------------------------------------------------
+
+
+def _module_of(path: Path) -> str:
+    rel = path.relative_to(SRC.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _is_module(name: str) -> bool:
+    rel = Path(*name.split("."))
+    return (SRC.parent / rel).with_suffix(".py").exists() or (SRC.parent / rel / "__init__.py").exists()
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module -> the jigsawbot modules it imports, counting every import statement in
+    the file: top level, inside functions (lazy) and under `if TYPE_CHECKING:`."""
+    graph: dict[str, set[str]] = {}
+    for path in SRC.rglob("*.py"):
+        me = _module_of(path)
+        deps = graph.setdefault(me, set())
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in ast.walk(tree):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    pkg = me.split(".") if path.name == "__init__.py" else me.split(".")[:-1]
+                    base = pkg[: len(pkg) - (node.level - 1)]
+                    mod = ".".join([*base, *(node.module.split(".") if node.module else [])])
+                else:
+                    mod = node.module
+                targets = [f"{mod}.{a.name}" if _is_module(f"{mod}.{a.name}") else mod for a in node.names]
+            for t in targets:
+                if t.split(".")[0] == "jigsawbot" and t != me and _is_module(t):
+                    deps.add(t)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+@pytest.mark.xfail(strict=True, reason="experiments.summary <-> experiments.sweep: the sweep's split is in progress")
+def test_no_import_cycles():
+    cycles = _cycles(_import_graph())
+    assert not cycles, f"import cycles (lazy and TYPE_CHECKING imports count): {cycles}"
+
+
+# --- reachability: nothing handed to the controller leads to the cell or its truth -------
+
+
+def _reachable(roots, forbidden: tuple[type, ...]) -> list[str]:
+    """Paths from `roots` to any instance of `forbidden`, following instance
+    attributes, slots, container items, bound methods and closures."""
+    import types
+
+    found, seen = [], set()
+    todo = [(r, type(r).__name__) for r in roots]
+    while todo:
+        obj, path = todo.pop()
+        if id(obj) in seen or isinstance(obj, (str, bytes, int, float, bool, type(None), types.ModuleType, type)):
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, forbidden):
+            found.append(path)
+            continue
+        children = []
+        if isinstance(obj, dict):
+            children += [(v, f"{path}[{k!r}]") for k, v in obj.items()] + [(k, f"{path}.key") for k in obj]
+        elif isinstance(obj, (list, tuple, set, frozenset)):
+            children += [(v, f"{path}[{i}]") for i, v in enumerate(obj)]
+        if isinstance(obj, types.MethodType):
+            children += [(obj.__self__, f"{path}.__self__"), (obj.__func__, f"{path}.__func__")]
+        if isinstance(obj, types.FunctionType):
+            children += [(c.cell_contents, f"{path}.<closure>") for c in (obj.__closure__ or ()) if c.cell_contents is not None]
+            children += [(d, f"{path}.<default>") for d in (obj.__defaults__ or ())]
+        for k, v in getattr(obj, "__dict__", {}).items():
+            children.append((v, f"{path}.{k}"))
+        for slot in getattr(type(obj), "__slots__", ()):
+            if hasattr(obj, slot):
+                children.append((getattr(obj, slot), f"{path}.{slot}"))
+        todo += children
+    return found
+
+
+def test_the_reachability_walk_finds_a_hidden_cell(cell):
+    from jigsawbot.sim.cell import Cell
+
+    class Sneaky:
+        def __init__(self, c):
+            self.reader = lambda: c.time_s  # a closure over the cell
+
+    assert _reachable([Sneaky(cell)], (Cell,)) == ["Sneaky.reader.<closure>"]
+
+
+def test_what_the_controller_holds_reaches_no_cell_and_no_truth(cell):
+    from jigsawbot.assembly.job import AssemblyJob
+    from jigsawbot.sim.cell import Cell
+    from jigsawbot.sim.truth import Truth
+
+    truth = Truth(cell)  # a scorer's truth exists meanwhile, and must stay out of reach
+    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing())
+    roots = [cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), job]
+    assert _reachable(roots, (Cell, Truth)) == []
+    assert truth.piece_names == cell.piece_names

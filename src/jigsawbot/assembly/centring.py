@@ -59,6 +59,7 @@ def _centre_xy(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> None:
     if r.stopped_by_condition:
         seam = ctx.xy(r.measured)
         goal = seam + ctx.clearance_m * y_obj
+        rec.detail["standoff_mm"] = ctx.clearance_m * 1e3
         shift = ((goal - ctx.xy(centre)) @ y_obj) * y_obj
         centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
         rec.detail[f"shift_y{tag}_mm"] = float(((goal - ctx.xy(r.measured)) @ y_obj) * 1e3)

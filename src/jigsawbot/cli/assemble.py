@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli.app import app
 
 
 @app.command()

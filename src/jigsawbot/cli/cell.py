@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli.app import app
 
 
 def _log(msg: str) -> None:

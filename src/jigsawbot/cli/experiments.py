@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli.app import app
 from jigsawbot.errors import ConfigError
 
 DEFAULT_TRIAL = "jigsawbot.experiments.trial:run_assembly_trial"

@@ -6,7 +6,7 @@ import json
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli.app import app
 
 
 @app.command()

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli.app import app
 from jigsawbot.errors import VisionError
 from jigsawbot.vision import PlaneFrame, find_corners, load_image, match_features
 from jigsawbot.vision.corner import PieceFeatures
