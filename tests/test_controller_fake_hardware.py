@@ -141,3 +141,47 @@ def test_protective_stop_halts_backs_off_and_raises():
     stopped = max(p.x for p in robot.log)
     assert stopped < start.x + 0.005 * 0.3
     assert robot.commanded().x < stopped
+
+
+class DeadSensors(ScriptedSensors):
+    """Readings go bad from `dead_at_s`: NaN on every channel, or frozen at the last value."""
+
+    def __init__(self, robot, kind: str, dead_at_s: float, seed: int = 5):
+        super().__init__(robot, seed=seed)
+        self.kind, self.dead_at_s, self._last = kind, dead_at_s, None
+
+    def read(self) -> FingerForces:
+        if self.robot.t < self.dead_at_s or (self.kind == "frozen" and self._last is None):
+            self._last = super().read()
+            return self._last
+        if self.kind == "nan":
+            return FingerForces(self.robot.t, np.full((2, 3), np.nan))
+        return FingerForces(self.robot.t, self._last.values.copy())
+
+
+@pytest.mark.parametrize("kind", ["nan", "frozen"])
+def test_a_dead_sensor_stream_stops_the_motion_instead_of_steering_it(kind):
+    robot = LedgeRobot(floor_z=0.0)
+    sensors = DeadSensors(robot, kind, dead_at_s=10.0)
+    motion = _motion(robot, sensors)
+    start = motion.target
+    sensors.dead_at_s = robot.t + 0.1
+    with pytest.raises(SafetyStop) as exc:
+        motion.move(ArmPose(start.x + 0.02, start.y, start.z), speed_m_s=0.005)
+    assert exc.value.reason == "sensor_fault"
+    # NaN is caught on its first sample; a frozen stream after 20 identical samples (0.1 s).
+    budget_s = 0.1 + (0.02 if kind == "nan" else 0.13)
+    assert max(p.x for p in robot.log) < start.x + 0.005 * budget_s
+    assert np.all(np.isfinite(robot.commanded().as_array()))
+
+
+def test_a_quantised_but_live_stream_is_not_taken_for_frozen():
+    robot = LedgeRobot(floor_z=0.0)
+    sensors = ScriptedSensors(robot, seed=6, noise_n=0.3)
+    base = sensors.read
+
+    sensors.read = lambda: FingerForces(robot.t, np.round(base().values / 0.2) * 0.2)  # 0.2 N resolution
+    motion = _motion(robot, sensors)
+    start = motion.target
+    result = motion.move(ArmPose(start.x + 0.01, start.y, start.z), speed_m_s=0.005)
+    assert not result.stopped_by_condition and motion.monitor.fault is None

@@ -33,6 +33,11 @@ class SensorCalibration:
     window: int = 8
     """Samples in the moving average (at the controller's 200 Hz, 40 ms): cuts the 0.30 N
     noise to about 0.11 N per channel while keeping contact detection prompt."""
+    frozen_samples: int = 20
+    """A stream whose whole reading vector (both fingers, all channels) repeats exactly
+    this many times running is dead (0.1 s at 200 Hz). A single channel often repeats
+    under the 0.2 N quantisation; all six together, with 0.3 N of noise, practically
+    never do."""
 
     def gains(self) -> np.ndarray:
         return np.array([self.tip_gain, self.side_gain, self.pitch_gain])
@@ -94,6 +99,9 @@ class ForceMonitor:
         self._window: deque[np.ndarray] = deque(maxlen=calibration.window)
         self.last_raw: FingerForces | None = None
         self.last_compensated = np.zeros((2, 3))
+        self.fault: str | None = None
+        """Why the sensor stream cannot be trusted (non-finite or frozen readings), or None."""
+        self._repeats = 0
 
     @property
     def noise_n(self) -> float:
@@ -106,13 +114,28 @@ class ForceMonitor:
         (after a grasp this also removes the steady pinch and the piece's weight)."""
         if not readings:
             raise ValueError("tare needs at least one reading")
-        self.offset = np.mean([r.values for r in readings], axis=0)
+        values = np.array([r.values for r in readings])
+        if not np.all(np.isfinite(values)):
+            self.fault = "a finger sensor read NaN or infinity"
+            return  # keep the last good offset; the protective stop acts on the fault
+        self.offset = values.mean(axis=0)
         self._window.clear()
 
     def sample(self) -> GripperForce:
         """Take one reading and return the filtered, compensated forces."""
         raw = self.sensors.read()
-        self.last_raw = raw
+        previous, self.last_raw = self.last_raw, raw
+        if not np.all(np.isfinite(raw.values)):
+            self.fault = "a finger sensor read NaN or infinity"
+            # Keep the filter on the last good readings: a fault must stop the motion, not steer it.
+            fingers = np.mean(self._window, axis=0) if self._window else np.zeros((2, 3))
+            return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=fingers.sum(axis=0)[[2, 1, 0]])
+        if previous is not None and np.array_equal(previous.values, raw.values):
+            self._repeats += 1
+            if self._repeats >= self.calibration.frozen_samples:
+                self.fault = f"the finger sensors repeated the same reading {self._repeats + 1} times running: the stream is frozen"
+        else:
+            self._repeats = 0
         compensated = (raw.values - self.offset) / self.calibration.gains()
         self.last_compensated = compensated  # unfiltered, for the force history
         self._window.append(compensated)

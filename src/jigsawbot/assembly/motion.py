@@ -315,7 +315,9 @@ class Motion:
         if not self.protect:
             return
         cfg = self.config
-        if total > cfg.max_force_n:
+        if self.monitor.fault is not None:
+            reason, what = "sensor_fault", self.monitor.fault
+        elif total > cfg.max_force_n:
             reason, what = "force_limit", f"force {total:.2f} N over the {cfg.max_force_n:.1f} N limit"
         elif horizontal > cfg.max_horizontal_force_n:
             reason, what = (

@@ -74,10 +74,14 @@ def run_assembly(
     video: bool = False,
     quiet: bool = True,
     assembly: AssemblyConfig | None = None,
+    sensor_fault=None,
 ) -> dict:
     """Build the cell for `seed`, run the job (calibration -> scan -> MATCH -> pick -> raw
     positioning -> transition -> fine assembly), score it, and (with `out_dir`) write
-    result.json, forces.csv, the images and plots. Returns the result dict."""
+    result.json, forces.csv, the images and plots. Returns the result dict.
+    `sensor_fault` (a `jigsawbot.experiments.faults.SensorFault`) breaks the force
+    sensors' stream at a chosen time, to test the protective stop."""
+    from jigsawbot.experiments.faults import FaultySensors
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
@@ -97,7 +101,8 @@ def run_assembly(
         physics = cell.physics
         cell.add_frame_hook(lambda: writer.append_data(physics.render_overview()), every_s=0.2)
     config = _job_config(seed, rot_error_deg, trans_error_mm, assembly)
-    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), config, progress=lambda m: _progress(m, quiet))
+    sensors = cell.sensors if sensor_fault is None else FaultySensors(cell.sensors, sensor_fault)
+    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, sensors, cell.drawing(), config, progress=lambda m: _progress(m, quiet))
     done = job.run()
     truth = Truth(cell)
     result: dict = {"seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm, "clearance_mm": clearance_mm}
