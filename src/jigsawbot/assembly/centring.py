@@ -37,8 +37,21 @@ def centre_in_clearance(ctx: Context, seam: Seam) -> None:
     ctx.motion.move(hover, speed_m_s=cfg.motion.contact_speed_m_s)
     ctx.motion.tare()
     _centre_xy(ctx, seam, rec, "1")
-    if cfg.align_rotation and _align_rotation(ctx, seam, rec):
-        _centre_xy(ctx, seam, rec, "2")
+    if cfg.align_rotation:
+        # Each pass leans on the seam until the twist falls into the noise; a pass that
+        # still turned more than `align_settled_rad` is followed by another, since a
+        # freshly centred piece bears on the seam anew.
+        total, passes = 0.0, 0
+        for k in range(cfg.align_passes):
+            turned = _align_rotation(ctx, seam, rec)
+            if turned is None:
+                break
+            total, passes = total + turned, k + 1
+            _centre_xy(ctx, seam, rec, str(k + 2))
+            if abs(turned) < cfg.align_settled_rad:
+                break
+        rec.detail["align_deg"] = math.degrees(total)
+        rec.detail["align_passes"] = passes
     centre = ctx.motion.target
     # Back down onto the table before letting go, so the piece does not drop.
     ctx.motion.move(pose_offset(centre, dz=-(cfg.hover_m + mm(1.0))), until=ctx.touch_up())
@@ -57,8 +70,8 @@ def _centre_xy(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> None:
     y_obj, x_obj = plan.y_obj(), plan.x_obj()
     r = ctx.motion.move(ctx.offset_xy(centre, -mm(3.0) * y_obj), until=ctx.touch_against(-y_obj))
     if r.stopped_by_condition:
-        seam = ctx.xy(r.measured)
-        goal = seam + ctx.clearance_m * y_obj
+        seam_xy = ctx.xy(r.measured)
+        goal = seam_xy + ctx.clearance_m * y_obj
         rec.detail["standoff_mm"] = ctx.clearance_m * 1e3
         shift = ((goal - ctx.xy(centre)) @ y_obj) * y_obj
         centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
@@ -80,7 +93,7 @@ def _centre_xy(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> None:
         rec.detail[f"shift_x{tag}_mm"] = float(np.linalg.norm(shift) * 1e3)
 
 
-def _align_rotation(ctx: Context, seam: Seam, rec: PhaseRecord) -> bool:
+def _align_rotation(ctx: Context, seam: Seam, rec: PhaseRecord) -> float | None:
     """Beyond the paper: press the hovering piece lightly against Piece 1 across the
     seam and let the wrist's yaw give way to the twist the fingers feel. A seam
     touching at one end twists the piece until both ends bear equally, i.e. until
@@ -94,7 +107,7 @@ def _align_rotation(ctx: Context, seam: Seam, rec: PhaseRecord) -> bool:
     if not touch.stopped_by_condition:
         rec.detail["align"] = "no_seam_contact"
         ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s)
-        return False
+        return None
     # Lean on the seam lightly, through the servo's compliance: enough for the twist
     # to stand out of the noise, little enough that Piece 1 does not creep.
     lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
@@ -106,7 +119,6 @@ def _align_rotation(ctx: Context, seam: Seam, rec: PhaseRecord) -> bool:
         max_rate_rad_s=deg(2.0),
         duration_s=3.0,
     )
-    rec.detail["align_deg"] = math.degrees(turned)
     back = ctx.motion.target
     ctx.motion.move(ctx.offset_xy(back, (lean + ctx.clearance_m) * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
-    return True
+    return turned

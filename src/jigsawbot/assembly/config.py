@@ -68,6 +68,10 @@ class AssemblyConfig:
     """Beyond the paper: between two centring passes, lean the piece on the seam with the
     wrist's yaw free to give way, so the seams turn parallel (removes the rotation error
     the elbow hit leaves)."""
+    align_passes: int = 3
+    """At most this many alignment passes, each followed by a centring pass."""
+    align_settled_rad: float = deg(0.25)
+    """An alignment pass that turned less than this ends the alignment."""
 
     def __post_init__(self):
         if not 0 < self.tilt_rad < deg(45):
