@@ -25,7 +25,7 @@ Conventions (SI, right-handed, world z up, origin at a table corner on its surfa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -51,11 +51,11 @@ class ArmPose:
     roll: float = 0.0
 
     def as_array(self) -> np.ndarray:
-        return np.array([getattr(self, f.name) for f in fields(self)], dtype=float)
+        return np.array((self.x, self.y, self.z, self.yaw, self.pitch, self.roll), dtype=float)
 
     @staticmethod
     def from_array(values) -> "ArmPose":
-        v = [float(a) for a in values]
+        v = values.tolist() if isinstance(values, np.ndarray) else [float(a) for a in values]
         if len(v) != 6:
             raise ValueError(f"an arm pose has 6 axes {AXES}, got {len(v)} values")
         return ArmPose(*v)

@@ -9,7 +9,7 @@ tuned per seed.
 
 from __future__ import annotations
 
-from collections import deque
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,14 +78,18 @@ class GripperForce:
 
 def gripper_to_world(pose: ArmPose) -> np.ndarray:
     """Rotation matrix gripper frame -> world for the wrist angles (yaw about z, then
-    pitch about the gripper's x, then roll about its y; `jigsawbot.hardware`)."""
-    cy, sy = np.cos(pose.yaw), np.sin(pose.yaw)
-    cp, sp = np.cos(pose.pitch), np.sin(pose.pitch)
-    cr, sr = np.cos(pose.roll), np.sin(pose.roll)
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    rx = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])
-    ry = np.array([[cr, 0, sr], [0, 1, 0], [-sr, 0, cr]])
-    return rz @ rx @ ry
+    pitch about the gripper's x, then roll about its y; `jigsawbot.hardware`):
+    Rz(yaw) Rx(pitch) Ry(roll), multiplied out (this runs every control tick)."""
+    cy, sy = math.cos(pose.yaw), math.sin(pose.yaw)
+    cp, sp = math.cos(pose.pitch), math.sin(pose.pitch)
+    cr, sr = math.cos(pose.roll), math.sin(pose.roll)
+    return np.array(
+        (
+            (cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr),
+            (sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr),
+            (-cp * sr, sp, cp * cr),
+        )
+    )
 
 
 class ForceMonitor:
@@ -96,7 +100,10 @@ class ForceMonitor:
         self.sensors = sensors
         self.calibration = calibration
         self.offset = np.zeros((2, 3))
-        self._window: deque[np.ndarray] = deque(maxlen=calibration.window)
+        self._gains = calibration.gains()
+        # The moving average's samples as a ring buffer (this runs every control tick).
+        self._window = np.zeros((calibration.window, 2, 3))
+        self._count = 0
         self.last_raw: FingerForces | None = None
         self.last_compensated = np.zeros((2, 3))
         self.fault: str | None = None
@@ -119,7 +126,7 @@ class ForceMonitor:
             self.fault = "a finger sensor read NaN or infinity"
             return  # keep the last good offset; the protective stop acts on the fault
         self.offset = values.mean(axis=0)
-        self._window.clear()
+        self._count = 0
 
     def sample(self) -> GripperForce:
         """Take one reading and return the filtered, compensated forces."""
@@ -128,18 +135,22 @@ class ForceMonitor:
         if not np.all(np.isfinite(raw.values)):
             self.fault = "a finger sensor read NaN or infinity"
             # Keep the filter on the last good readings: a fault must stop the motion, not steer it.
-            fingers = np.mean(self._window, axis=0) if self._window else np.zeros((2, 3))
-            return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=fingers.sum(axis=0)[[2, 1, 0]])
-        if previous is not None and np.array_equal(previous.values, raw.values):
+            fingers = self._mean()
+            return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=fingers.sum(axis=0)[::-1])
+        if previous is not None and (previous.values == raw.values).all():
             self._repeats += 1
             if self._repeats >= self.calibration.frozen_samples:
                 self.fault = f"the finger sensors repeated the same reading {self._repeats + 1} times running: the stream is frozen"
         else:
             self._repeats = 0
-        compensated = (raw.values - self.offset) / self.calibration.gains()
+        compensated = (raw.values - self.offset) / self._gains
         self.last_compensated = compensated  # unfiltered, for the force history
-        self._window.append(compensated)
-        fingers = np.mean(self._window, axis=0)
-        # Columns are (tip, side, pitch) = gripper (z, y, x); reorder to (x, y, z).
-        resultant = fingers.sum(axis=0)[[2, 1, 0]]
-        return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=resultant)
+        self._window[self._count % len(self._window)] = compensated
+        self._count += 1
+        fingers = self._mean()
+        # Columns are (tip, side, pitch) = gripper (z, y, x); reversed: (x, y, z).
+        return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=fingers.sum(axis=0)[::-1])
+
+    def _mean(self) -> np.ndarray:
+        n = min(self._count, len(self._window))
+        return self._window[:n].sum(axis=0) / n if n else np.zeros((2, 3))

@@ -91,7 +91,7 @@ class ForceHistory:
     rows: list[tuple] = field(default_factory=list)
 
     def append(self, time_s: float, phase: str, fingers: np.ndarray, pose: ArmPose) -> None:
-        self.rows.append((time_s, phase, *np.asarray(fingers, float).ravel(), *pose.as_array()))
+        self.rows.append((time_s, phase, *fingers.ravel().tolist(), pose.x, pose.y, pose.z, pose.yaw, pose.pitch, pose.roll))
 
     COLUMNS = (
         "time_s",
@@ -112,8 +112,10 @@ class ForceHistory:
 
 
 def pose_lerp(a: ArmPose, b: ArmPose, s: float) -> ArmPose:
-    va, vb = a.as_array(), b.as_array()
-    return ArmPose.from_array(va + (vb - va) * s)
+    return ArmPose(
+        a.x + (b.x - a.x) * s, a.y + (b.y - a.y) * s, a.z + (b.z - a.z) * s,
+        a.yaw + (b.yaw - a.yaw) * s, a.pitch + (b.pitch - a.pitch) * s, a.roll + (b.roll - a.roll) * s,
+    )
 
 
 def pose_offset(p: ArmPose, dx=0.0, dy=0.0, dz=0.0, dyaw=0.0, dpitch=0.0, droll=0.0) -> ArmPose:
@@ -134,6 +136,7 @@ class Motion:
         self.protect = True
         self._last_force: GripperForce | None = None
         self._target: ArmPose | None = None
+        self._measured: ArmPose | None = None  # the encoders as read at the last tick
 
     @property
     def target(self) -> ArmPose:
@@ -150,7 +153,7 @@ class Motion:
     def _tick(self) -> GripperForce:
         self.robot.wait(self.config.control_period_s)
         force = self.monitor.sample()
-        measured = self.robot.measured()
+        self._measured = measured = self.robot.measured()
         self.history.append(force.time_s, self.phase, self.monitor.last_compensated, measured)
         self._last_force = force
         return force
@@ -284,11 +287,11 @@ class Motion:
         force = self._last_force
         for i in range(1, n + 1):
             nominal = path(i / n)
-            setpoint = ArmPose.from_array(nominal.as_array() + np.r_[shift, 0.0, 0.0, 0.0])
+            setpoint = pose_offset(nominal, *shift.tolist()) if comply is not None else nominal
             self.command(setpoint)
             force = self._tick()
             self._watch(force, start)
-            measured = self.robot.measured()
+            measured = self._measured
             if until is not None and until(force, measured, setpoint):
                 return MoveResult(True, measured, setpoint, force, self.robot.time_s())
             if comply is not None:
@@ -297,7 +300,7 @@ class Motion:
             for _ in range(round(0.05 / cfg.control_period_s)):
                 force = self._tick()
                 self._watch(force, start)
-                measured = self.robot.measured()
+                measured = self._measured
                 if until is not None and until(force, measured, setpoint):
                     return MoveResult(True, measured, setpoint, force, self.robot.time_s())
         if force is None:
@@ -307,9 +310,9 @@ class Motion:
     def _watch(self, force: GripperForce, move_start: ArmPose) -> None:
         """The protective stop: over a limit, halt, retreat towards where the move
         started by `backoff_m`, and raise."""
-        world = force.in_world(self.robot.measured())
-        total = float(np.linalg.norm(world))
-        horizontal = float(np.hypot(world[0], world[1]))
+        wx, wy, wz = force.in_world(self._measured if self._measured is not None else self.robot.measured()).tolist()
+        horizontal = math.hypot(wx, wy)
+        total = math.hypot(horizontal, wz)
         self.peak_force_n = max(self.peak_force_n, total)
         self.peak_horizontal_force_n = max(self.peak_horizontal_force_n, horizontal)
         if not self.protect:

@@ -216,6 +216,11 @@ class CellConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     sensor: SensorModel = field(default_factory=SensorModel)
     timestep_s: float = 1e-3  # physics step (choice: stable contacts at the servo stiffness)
+    control_period_s: float = 5e-3
+    """How often the cell updates the servo ramps and the magnets' fade (the controller's
+    200 Hz tick); MuJoCo steps in between with `mj_step(model, data, n)`."""
+    sleep: bool = True
+    """MuJoCo body sleeping (`mjENBL_SLEEP`): pieces at rest and untouched cost nearly nothing."""
     placement_min_m: tuple[float, float] = (0.13, 0.10)  # choice: a 0.22 m x 0.20 m area
     placement_max_m: tuple[float, float] = (0.35, 0.30)
     calibration_target_xy_m: tuple[float, float] = (0.48, 0.38)
@@ -224,7 +229,9 @@ class CellConfig:
     calibration_target_radius_m: float = mm(10.0)  # choice
 
     def __post_init__(self):
-        _check_positive(self, "timestep_s")
+        _check_positive(self, "timestep_s", "control_period_s")
+        if self.control_period_s < self.timestep_s:
+            raise ConfigError(f"CellConfig.control_period_s={self.control_period_s} is shorter than timestep_s={self.timestep_s}")
         if self.timestep_s > 5e-3:
             raise ConfigError(f"CellConfig.timestep_s={self.timestep_s} is too large for stable contacts (<= 0.005 s)")
         (x0, y0), (x1, y1) = self.placement_min_m, self.placement_max_m

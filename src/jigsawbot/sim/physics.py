@@ -8,6 +8,7 @@ Scoring (`jigsawbot.sim.truth`) reads it from outside, dm_control-style.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -33,9 +34,18 @@ class SlipEvent:
 
 
 class CellPhysics:
-    """MuJoCo `model` and `data` with the cell's per-step physics. Time advances only
-    through `step`. `piece_names[k]` is the body of the k-th piece, `pull_n[k]` its
-    magnet's full pull."""
+    """MuJoCo `model` and `data` with the cell's physics between control ticks. Time
+    advances only through `step`. `piece_names[k]` is the body of the k-th piece,
+    `pull_n[k]` its magnet's full pull.
+
+    What runs in MuJoCo, every step: the servos (position servos of eq. 12's stiffness
+    whose set-point is integrated from the ramp velocity, `intvelocity` actuators), the
+    magnets (each piece's extra weight `body_gravcomp` < 0, which, unlike a force in
+    `xfrc_applied`, lets a resting piece sleep), contacts and sleeping. What runs in
+    Python, once per control tick (`CellConfig.control_period_s`): the set-point ramp's
+    speed and acceleration limits, the magnets' fade with lift for pieces that are
+    awake, the slip recorder and frame hooks.
+    """
 
     def __init__(self, model: mujoco.MjModel, config: CellConfig, piece_names: list[str], pull_n: list[float]):
         self.model = model
@@ -46,10 +56,14 @@ class CellPhysics:
         self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
         self.arm_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
         self._arm_act = np.array([m.actuator(f"{n}_servo").id for n in ARM_JOINTS])
+        self._arm_actadr = np.array([m.actuator_actadr[i] for i in self._arm_act])
         self.finger_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in FINGER_JOINTS])
         self.finger_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in FINGER_JOINTS])
         self.finger_act = np.array([m.actuator(f"{n}_motor").id for n in FINGER_JOINTS])
-        self._sensor_adr = np.array([m.sensor_adr[m.sensor(n).id] for n in FORCE_SENSORS])
+        adr = [int(m.sensor_adr[m.sensor(n).id]) for n in FORCE_SENSORS]
+        # Both 3-axis force sensors in one slice when MuJoCo laid them out side by side.
+        self._sensor_slice = slice(adr[0], adr[0] + 6) if adr[1] == adr[0] + 3 else None
+        self._sensor_adr = np.array(adr)
         self.piece_body = np.array([m.body(n).id for n in self.piece_names], dtype=int)
         self.gripper_body = m.body("robot/gripper").id
         rc = config.robot
@@ -62,17 +76,26 @@ class CellPhysics:
         self.magnet_scale = np.zeros(len(self.piece_names))
         """Fraction of each piece's full pull acting now (read-only for users)."""
         self._body_ids = [int(b) for b in self.piece_body]
-        self._pull_list = [float(f) for f in pull_n]
+        g = float(-m.opt.gravity[2])
+        # gravcomp = -1 adds one body weight; the full pull is this many weights.
+        self._pull_weights = [float(f) / (float(m.body_mass[b]) * g) for f, b in zip(pull_n, self._body_ids)]
+        self._awake = self.data.body_awake
 
         home = rc.home.as_array()
         self.target = home.copy()
         """The servo target after clamping to the axis limits (the last command)."""
-        self.setpoint = home.copy()
-        """The servo set-point, ramped towards `target` within the speed and acceleration limits."""
-        self._setvel = np.zeros(6)
-        self.data.ctrl[self._arm_act] = home
+        self._setvel = [0.0] * 6
+        self._target_list = self.target.tolist()
+        self._arm_act_list = self._arm_act.tolist()
+        self._arm_actadr_list = self._arm_actadr.tolist()
+        self._vmax_list = self._vmax.tolist()
+        self._amax_list = self._amax.tolist()
+        self.data.act[self._arm_actadr] = home
+        self.data.ctrl[self._arm_act] = 0.0
         self.data.ctrl[self.finger_act] = -config.gripper.open_force_n
+        self._tick_steps = max(1, int(round(config.control_period_s / m.opt.timestep)))
         mujoco.mj_forward(m, self.data)
+        self._update_magnets(force_all=True)
         self.steps = 0
         self._hooks: list[list] = []  # [callback, period_s, next_time_s]
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
@@ -88,17 +111,24 @@ class CellPhysics:
     def timestep_s(self) -> float:
         return float(self.model.opt.timestep)
 
+    @property
+    def setpoint(self) -> np.ndarray:
+        """The servo set-point (the actuators' activation), ramping towards `target`."""
+        return self.data.act[self._arm_actadr].copy()
+
     def step(self, n: int = 1) -> None:
-        """Advance `n` physics steps: ramp the servo set-points, apply the magnets, step."""
+        """Advance `n` physics steps, in chunks of at most one control tick: before each
+        chunk set the ramp velocity and the magnets, then `mj_step(model, data, chunk)`."""
         m, d = self.model, self.data
-        dt = m.opt.timestep
-        for _ in range(n):
-            self._ramp(dt)
-            d.ctrl[self._arm_act] = self.setpoint
-            self._apply_magnets()
-            mujoco.mj_step(m, d)
-            self.steps += 1
-            if self.steps % SLIP_RECORD_EVERY_STEPS == 0:
+        tick = self._tick_steps
+        while n > 0:
+            k = min(n, tick - self.steps % tick)
+            self._ramp(k * m.opt.timestep)
+            self._update_magnets()
+            mujoco.mj_step(m, d, k)
+            self.steps += k
+            n -= k
+            if self.steps % SLIP_RECORD_EVERY_STEPS < k:
                 self._record_slip()
             if self._hooks:
                 for hook in self._hooks:
@@ -108,41 +138,56 @@ class CellPhysics:
 
     def add_frame_hook(self, callback, every_s: float) -> None:
         """Call `callback()` every `every_s` seconds of simulated time (e.g. to record
-        video frames with `render_overview`)."""
+        video frames with `render_overview`); checked once per control tick."""
         if not every_s > 0:
             raise ConfigError(f"frame hook period every_s={every_s} must be positive")
         self._hooks.append([callback, float(every_s), self.time_s])
 
-    def _ramp(self, dt: float) -> None:
-        """Move the set-point toward the target within the axis speed and acceleration limits."""
-        err = self.target - self.setpoint
-        if not err.any() and not self._setvel.any():
-            return
-        v_stop = np.sign(err) * np.minimum(self._vmax, np.sqrt(2.0 * self._amax * np.abs(err)))
-        self._setvel += np.clip(v_stop - self._setvel, -self._amax * dt, self._amax * dt)
-        new = self.setpoint + self._setvel * dt
-        done = (np.sign(self.target - new) != np.sign(err)) | (np.abs(err) < 1e-12)
-        new[done] = self.target[done]
-        self._setvel[done] = 0.0
-        self.setpoint = new
+    def _ramp(self, duration_s: float) -> None:
+        """Set the ramp velocity for the next `duration_s`: towards the target within the
+        axis speed and acceleration limits, landing on it exactly when it is that close.
+        Scalar code over the six axes: it runs once per control tick, where numpy's
+        per-call overhead on 6-vectors would cost more than the arithmetic."""
+        act = self.data.act
+        ctrl = self.data.ctrl
+        vel = self._setvel
+        for i in range(6):
+            err = self._target_list[i] - act[self._arm_actadr_list[i]]
+            v0 = vel[i]
+            if err == 0.0 and v0 == 0.0:
+                ctrl[self._arm_act_list[i]] = 0.0
+                continue
+            amax = self._amax_list[i]
+            dv = amax * duration_s
+            v_stop = math.copysign(min(self._vmax_list[i], math.sqrt(2.0 * amax * abs(err))), err)
+            v = v0 + min(max(v_stop - v0, -dv), dv)
+            if abs(err) <= abs(v) * duration_s + 1e-12:
+                v = err / duration_s
+                vel[i] = 0.0
+            else:
+                vel[i] = v
+            ctrl[self._arm_act_list[i]] = v
 
     def set_target(self, pose_array: np.ndarray) -> None:
         """Command the servos towards `pose_array` (six axes), clamped to the axis limits."""
         self.target = np.clip(pose_array, self.lower, self.upper)
+        self._target_list = self.target.tolist()
 
     def magnet_scale_at(self, height_m: np.ndarray) -> np.ndarray:
         """Fraction of the full magnetic pull at underside height `height_m` above the table."""
         s = np.clip(1.0 - np.asarray(height_m) / self._release_m, 0.0, 1.0)
         return s * s
 
-    def _apply_magnets(self) -> None:
-        """Pull each piece toward the table at its underside (scalar code: this runs every
-        step and numpy's per-call overhead would dominate for a few bodies)."""
-        d = self.data
-        xpos, xipos, xfrc = d.xpos, d.xipos, d.xfrc_applied
+    def _update_magnets(self, force_all: bool = False) -> None:
+        """Each awake piece's pull for its underside height now (scalar code: a handful
+        of bodies, where numpy's per-call overhead would dominate). A sleeping piece is at
+        rest on the table with its last pull, and MuJoCo wakes it on a touch."""
+        xpos, awake, gravcomp = self.data.xpos, self._awake, self.model.body_gravcomp
         sx, sy = self._table_xy
         release = self._release_m
         for k, b in enumerate(self._body_ids):
+            if not (awake[b] or force_all):
+                continue
             # piece frame origin: centre of gravity projected on the underside
             ox, oy, oz = xpos[b]
             if 0.0 < ox < sx and 0.0 < oy < sy and oz < release:
@@ -151,14 +196,11 @@ class CellPhysics:
             else:
                 s = 0.0
             self.magnet_scale[k] = s
-            fz = -self._pull_list[k] * s
-            cx, cy, _ = xipos[b]
-            # force at the underside point = force at the centre of mass + (r x F), r from COM
-            xfrc[b] = (0.0, 0.0, fz, (oy - cy) * fz, -(ox - cx) * fz, 0.0)
+            gravcomp[b] = -self._pull_weights[k] * s
 
     # --- slip recorder -----------------------------------------------------------------
     def piece_xy(self, k: int) -> np.ndarray:
-        return self.data.xpos[self.piece_body[k], :2].copy()
+        return self.data.xpos[self._body_ids[k], :2].copy()
 
     def reset_slip(self) -> None:
         """Forget slip history and re-anchor the pieces held by their magnets."""
@@ -185,7 +227,10 @@ class CellPhysics:
     def finger_forces_true(self) -> np.ndarray:
         """(2, 3) the force the environment exerts on each finger, gripper frame, channels
         (tip, side, pitch) = (+z, y, x), noise-free (for the sensor model and for truth)."""
-        raw = np.stack([self.data.sensordata[a : a + 3] for a in self._sensor_adr])
+        if self._sensor_slice is not None:
+            raw = self.data.sensordata[self._sensor_slice].reshape(2, 3)
+        else:
+            raw = np.stack([self.data.sensordata[a : a + 3] for a in self._sensor_adr])
         # MuJoCo's force sensor gives the force the parent (gripper) exerts on the finger
         # body, in the site frame; at rest that balances the environment's force on the
         # finger, hence the minus sign (checked in tests/test_sim_cell.py).

@@ -98,6 +98,10 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0  # stiffer friction than normal forces: no creep in the grasp
     spec.option.noslip_iterations = 1  # removes the creep of soft friction (the handle in the grasp, a piece under load)
+    if config.sleep:
+        # Resting pieces cost nearly nothing: MuJoCo puts still trees to sleep and wakes
+        # them on contact. The robot is actuated and never sleeps.
+        spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.visual.global_.offwidth = max(640, config.camera.overview_cols, config.camera.cols)
     spec.visual.global_.offheight = max(480, config.camera.overview_rows, config.camera.rows)
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
@@ -179,6 +183,10 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
     body.quat = _quat_z(pose.theta)
     fj = body.add_freejoint()
     fj.name = f"{name}/free"
+    # The magnet: extra weight through MuJoCo's gravity compensation (negative), set to
+    # the real pull by `CellPhysics` once the mass is compiled; non-zero here so that the
+    # compiled model counts the body among those with gravity compensation.
+    body.gravcomp = -1.0
     rgba = [*pc.top_rgb, 1.0]
     for k, part in enumerate(convex_partition(piece.outline)):
         mesh = _prism_mesh(spec, f"{name}/part{k}", part, piece.thickness_m)
@@ -388,7 +396,10 @@ def _add_robot(spec, config: CellConfig) -> None:
         act.target = jname
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
         kp = rc.stiffness_n_per_m if i < 3 else rc.rot_stiffness_nm_per_rad
-        act.set_to_position(kp=kp, dampratio=rc.damping_ratio)
+        # A position servo whose set-point is the actuator's own activation, integrated
+        # by MuJoCo from the ramp velocity in ctrl (`intvelocity`): the set-point moves
+        # smoothly every physics step while Python sets the ramp once per control tick.
+        act.set_to_intvelocity(kp=kp, dampratio=rc.damping_ratio)
 
 
 def _add_overview(spec, config: CellConfig) -> None:

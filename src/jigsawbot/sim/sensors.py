@@ -91,15 +91,17 @@ class SensorUnit:
         """The calibration look-up table: x`lut_gain` up to the knee, slope 1 beyond (odd)."""
         m = self.model
         a = np.abs(f)
-        out = np.where(a <= m.lut_knee_n, m.lut_gain * a, m.lut_gain * m.lut_knee_n + (a - m.lut_knee_n))
-        return np.sign(f) * out
+        # gain * a up to the knee, then slope 1: gain * a - (gain - 1) * (a - knee)
+        out = m.lut_gain * a - (m.lut_gain - 1.0) * np.maximum(a - m.lut_knee_n, 0.0)
+        return np.copysign(out, f)
 
     def reading(self, true_n: np.ndarray) -> np.ndarray:
         """Raw readings (fingers, 3) from true forces (fingers, 3), channels tip, side, pitch."""
         m = self.model
         f = np.asarray(true_n, float) * self._mech
-        f = np.einsum("fij,fj->fi", self.coupling, f)
-        f = f + self._rng.normal(0.0, m.raw_noise_std_n, size=f.shape)
-        r = self.lut(f) + self.offsets_n
-        r = np.round(r / m.resolution_n) * m.resolution_n
-        return np.clip(r, -m.range_n, m.range_n)
+        f = (self.coupling @ f[:, :, None])[:, :, 0]
+        f += self._rng.normal(0.0, m.raw_noise_std_n, size=f.shape)
+        r = self.lut(f)
+        r += self.offsets_n
+        r = np.rint(r * (1.0 / m.resolution_n)) * m.resolution_n
+        return r.clip(-m.range_n, m.range_n)

@@ -1,0 +1,198 @@
+"""Overhead of a whole two-piece assembly over its own physics, in one process, as ratios
+against a baseline measured in the same run. Prints one JSON object.
+
+    python benchmarks/bench_overhead.py [--seeds 1 2 3] [--out FILE] [--profile FILE]
+
+For each seed it runs `jigsawbot.experiments.run.run_assembly` with an output folder and
+splits the wall time into model compilation, vision (the image processing the job calls),
+rendering (camera and overview frames), file output, and the rest: physics plus the
+controller. Meanwhile a snapshot of the full physics state (`mj_getState`, with controls
+and applied forces) is taken every `--snapshot-steps` physics steps; afterwards each
+snapshot is restored and `mujoco.mj_step(model, data, n)` is timed from it for the same n
+steps. That sum is the raw physics figure: the same scene, in the same states, with the
+same sleep setting. The targets of issue 12 are read against it:
+
+- physics + controller <= 1.3 x raw,
+- the whole run <= 2 x raw.
+
+`--profile FILE` also writes a cProfile summary (top 30 by total time) of one more run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import os
+import platform
+import pstats
+import statistics
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+class Timers:
+    def __init__(self):
+        self.s: dict[str, float] = {}
+
+    def wrap(self, owner, name: str, key: str):
+        original = getattr(owner, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.s[key] = self.s.get(key, 0.0) + time.perf_counter() - t0
+
+        setattr(owner, name, timed)
+        return original
+
+
+@contextmanager
+def instrumented(timers: Timers, snapshots: list, snapshot_steps: int):
+    """Time the stages by wrapping the functions the run calls (each called a few hundred
+    times at most, so the wrappers cost nothing measurable), and take physics snapshots."""
+    import mujoco
+
+    import jigsawbot.assembly.job as job_mod
+    import jigsawbot.assembly.perception as perception_mod
+    import jigsawbot.experiments.run as run_mod
+    import jigsawbot.sim.cell as cell_mod
+    import jigsawbot.sim.physics as physics_mod
+
+    saved = []
+    for owner, name in ((perception_mod, "find_blobs"), (perception_mod, "extract_shape"), (perception_mod, "find_handle"),
+                        (perception_mod, "match_on_table"), (perception_mod, "calibrate"), (job_mod, "draw_features")):
+        saved.append((owner, name, timers.wrap(owner, name, "vision")))
+    saved.append((physics_mod.CellPhysics, "render", timers.wrap(physics_mod.CellPhysics, "render", "render")))
+    saved.append((run_mod, "_write_outputs", timers.wrap(run_mod, "_write_outputs", "io")))
+    saved.append((cell_mod.Cell, "__init__", timers.wrap(cell_mod.Cell, "__init__", "compile")))
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    original_init = cell_mod.Cell.__init__
+
+    def init_with_snapshots(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        phys = self.physics
+        period = snapshot_steps * phys.timestep_s
+
+        def snap():
+            state = __import__("numpy").empty(mujoco.mj_stateSize(phys.model, spec))
+            mujoco.mj_getState(phys.model, phys.data, state, spec)
+            snapshots.append((phys.model, state, phys.steps))
+
+        phys.add_frame_hook(snap, every_s=period)
+
+    cell_mod.Cell.__init__ = init_with_snapshots
+    try:
+        yield
+    finally:
+        cell_mod.Cell.__init__ = original_init
+        for owner, name, original in saved:
+            setattr(owner, name, original)
+
+
+def raw_physics_s(snapshots: list, end_steps: int) -> tuple[float, int]:
+    """Restore each snapshot and time mj_step over the steps until the next one."""
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    total, steps = 0.0, 0
+    data = None
+    for i, (model, state, at) in enumerate(snapshots):
+        nxt = snapshots[i + 1][2] if i + 1 < len(snapshots) else end_steps
+        n = nxt - at
+        if n <= 0:
+            continue
+        if data is None:
+            data = mujoco.MjData(model)  # one model per run
+        mujoco.mj_setState(model, data, state, spec)
+        mujoco.mj_forward(model, data)
+        t0 = time.perf_counter()
+        mujoco.mj_step(model, data, n)
+        total += time.perf_counter() - t0
+        steps += n
+    return total, steps
+
+
+def one_run(seed: int, snapshot_steps: int) -> dict:
+    from jigsawbot.experiments.run import run_assembly
+
+    timers, snapshots = Timers(), []
+    with tempfile.TemporaryDirectory() as tmp, instrumented(timers, snapshots, snapshot_steps):
+        t0 = time.perf_counter()
+        result = run_assembly(seed=seed, out_dir=tmp)
+        wall = time.perf_counter() - t0
+    steps = int(round(result["sim_time_s"] / snapshots[0][0].opt.timestep))
+    raw_s, raw_steps = raw_physics_s(snapshots, steps)
+    parts = {k: timers.s.get(k, 0.0) for k in ("compile", "vision", "render", "io")}
+    physics_controller = wall - sum(parts.values())
+    return {
+        "seed": seed,
+        "success": result["success"],
+        "physics_steps": raw_steps,
+        "sim_time_s": result["sim_time_s"],
+        "wall_s": wall,
+        "raw_mj_step_s": raw_s,
+        "raw_steps_per_s": raw_steps / raw_s,
+        "split_s": {"physics_and_controller": physics_controller, **parts},
+        "ratio_physics_and_controller_to_raw": physics_controller / raw_s,
+        "ratio_whole_run_to_raw": wall / raw_s,
+        "share_of_wall": {k: v / wall for k, v in {"physics_and_controller": physics_controller, **parts}.items()},
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--snapshot-steps", type=int, default=50)
+    ap.add_argument("--out", type=Path)
+    ap.add_argument("--profile", type=Path, help="write a cProfile summary of one more run (seed of --seeds[0])")
+    args = ap.parse_args()
+    runs = []
+    for seed in args.seeds:
+        r = one_run(seed, args.snapshot_steps)
+        runs.append(r)
+        print(f"seed {seed}: wall {r['wall_s']:.2f} s, raw physics {r['raw_mj_step_s']:.2f} s, "
+              f"physics+controller {r['ratio_physics_and_controller_to_raw']:.2f}x raw, whole {r['ratio_whole_run_to_raw']:.2f}x",
+              file=sys.stderr)
+    med = lambda k: statistics.median(r[k] for r in runs)  # noqa: E731
+    report = {
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+        "seeds": args.seeds,
+        "median": {
+            "wall_s": med("wall_s"),
+            "raw_mj_step_s": med("raw_mj_step_s"),
+            "ratio_physics_and_controller_to_raw": med("ratio_physics_and_controller_to_raw"),
+            "ratio_whole_run_to_raw": med("ratio_whole_run_to_raw"),
+            "share_of_wall": {k: statistics.median(r["share_of_wall"][k] for r in runs) for k in runs[0]["share_of_wall"]},
+        },
+        "targets": {"physics_and_controller_to_raw": 1.3, "whole_run_to_raw": 2.0},
+        "runs": runs,
+    }
+    if args.profile:
+        from jigsawbot.experiments.run import run_assembly
+
+        prof = cProfile.Profile()
+        with tempfile.TemporaryDirectory() as tmp:
+            prof.runcall(run_assembly, seed=args.seeds[0], out_dir=tmp)
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(30)
+        args.profile.write_text(buf.getvalue())
+        report["profile"] = str(args.profile)
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
