@@ -70,7 +70,7 @@ def main(argv=None) -> int:
             with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
                 grid = Grid(grid_rots, trials=seeds)
                 t0 = time.perf_counter()
-                res = run_sweep(grid, fn, Path(tmp), workers=workers, progress=False, summarize=False)
+                res = run_sweep(grid, fn, Path(tmp), workers=workers, progress=False)
                 elapsed = time.perf_counter() - t0
                 from jigsawbot.experiments.sweep import TrialLog
 

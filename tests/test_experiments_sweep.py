@@ -18,10 +18,12 @@ from jigsawbot.experiments.sweep import (
     Grid,
     TrialLog,
     TrialSpec,
-    _folder_lock,
     execute_trial,
     run_sweep,
 )
+from jigsawbot.experiments.lock import folder_lock as _folder_lock
+
+EXPERIMENT = "tests/_trials test doubles"  # one experiment name for the doubles a test switches between
 
 ROT = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
 
@@ -45,7 +47,7 @@ def calls(tmp_path, monkeypatch):
 
 def test_resume_runs_each_trial_once(tmp_path, calls):
     out = tmp_path / "sweep"
-    first = run_sweep(Grid(ROT, (0.0, 1.0), trials=2), _trials.counting_trial, out, workers=2, progress=False, summarize=False)
+    first = run_sweep(Grid(ROT, (0.0, 1.0), trials=2), _trials.counting_trial, out, workers=2, progress=False)
     assert (first.ran, first.skipped) == (24, 0)
     # Extend the grid (more seeds): only the new trials run.
     second = run_sweep(Grid(ROT, (0.0, 1.0), trials=3), _trials.counting_trial, out, workers=2, progress=False)
@@ -68,14 +70,14 @@ def test_interrupted_sweep_loses_nothing(tmp_path, calls):
     out = tmp_path / "sweep"
     grid = Grid(ROT, trials=2)
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(grid, _trials.interrupting_trial, out, workers=0, progress=False)
+        run_sweep(grid, _trials.interrupting_trial, out, workers=0, progress=False, experiment=EXPERIMENT)
     done = _rows(out)
     assert [r["rot_error_deg"] for r in done] == ["0.0", "1.0", "2.0"]  # rows before the Ctrl-C
     assert json.loads((out / "sweep.json").read_text())["invocations"][0]["interrupted"] is True
     # A sweep killed mid-write leaves a partial line: it is dropped, not glued to.
     with (out / "trials.csv").open("a") as f:
         f.write("rot=9;trans=0;clr=default;seed=0,9.0,0.0,,0,0,o")
-    result = run_sweep(grid, _trials.counting_trial, out, workers=2, progress=False)
+    result = run_sweep(grid, _trials.counting_trial, out, workers=2, progress=False, experiment=EXPERIMENT)
     assert result.ran == 12 - 3
     rows = _rows(out)
     assert len(rows) == 12 and len({r["key"] for r in rows}) == 12
@@ -85,7 +87,8 @@ def test_interrupted_sweep_loses_nothing(tmp_path, calls):
 def test_crashes_are_recorded_and_the_sweep_completes(tmp_path):
     out = tmp_path / "sweep"
     grid = Grid(ROT, trials=3)
-    result = run_sweep(grid, _trials.exiting_trial, out, workers=2, progress=False)
+    result = run_sweep(grid, _trials.exiting_trial, out, workers=2, progress=False, experiment=EXPERIMENT)
+    write_summary(out, plots=False)
     rows = {(float(r["rot_error_deg"]), int(r["seed"])): r for r in _rows(out)}
     assert len(rows) == grid.n_trials == result.ran
     killed = rows[(1.0, 1)]
@@ -101,8 +104,12 @@ def test_crashes_are_recorded_and_the_sweep_completes(tmp_path):
     assert cells[1.0]["crashed"] == 1 and cells[1.0]["n"] == 3
     assert cells[2.0]["failure_reasons"] == "crashed:3"
     # --retry-crashed runs them again; the new rows replace the old in the summary.
-    again = run_sweep(grid, _trials.threshold_trial, out, workers=1, progress=False, retry_crashed=True)
+    again = run_sweep(grid, _trials.threshold_trial, out, workers=1, progress=False, retry_crashed=True,
+                      experiment=EXPERIMENT)
     assert again.ran == 4 and again.crashed == 0
+    assert len(_rows(out)) == grid.n_trials + 4  # the log keeps the crashed rows ...
+    write_summary(out, plots=False)
+    assert read_summary(out)[1]["trials"] == grid.n_trials  # ... the summary counts each key once
     cells = {c["rot_error_deg"]: c for c in read_summary(out)[0]}
     assert cells[2.0]["crashed"] == 0 and cells[2.0]["n"] == 3
 
@@ -129,6 +136,7 @@ def test_summary_plots_and_report(tmp_path):
     rot = tuple(0.5 * i for i in range(13))
     run_sweep(Grid(rot, (0.0, 1.0), trials=6), _trials.threshold_trial, out, workers=2, progress=False,
               command="jigsawbot sweep --rot-errors 0:6:0.5 --trans-errors 0,1 --trials 6")
+    write_summary(out)
     for name in ("summary.csv", "summary.json", "success_vs_rotation.png", "success_map.png", "forces_and_slip.png"):
         assert (out / name).stat().st_size > 1000 or name.endswith(".csv"), name
     with (out / "summary.csv").open(newline="") as f:

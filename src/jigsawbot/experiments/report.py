@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from jigsawbot.experiments.summary import PAPER_PSEUDO_RADIUS_IN, Summary, _base_series, write_summary
-from jigsawbot.experiments.sweep import STATUS_CRASHED, TrialLog, latest_rows, read_sweep_json
+from jigsawbot.experiments.triallog import STATUS_CRASHED, TrialLog, latest_rows, read_sweep_json
 
 
 # --- blocks ------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from jigsawbot.experiments import stats
 from jigsawbot.experiments.errors import RunDataError
-from jigsawbot.experiments.sweep import STATUS_CRASHED, STATUS_OK, TrialLog, latest_rows, read_sweep_json
+from jigsawbot.experiments.triallog import STATUS_CRASHED, STATUS_OK, TrialLog, latest_rows, read_sweep_json
 
 PAPER_PSEUDO_RADIUS_IN = 0.25
 """The pseudo radius of the paper's tolerance figure (Section 5: 4 degrees for 0.25 in)."""
@@ -240,7 +240,7 @@ def write_summary(out_dir: Path | str, theoretical_limit_deg: float | None = Non
         source = f"eq. (26)-(27), jigsawbot.paper, pseudo radius {PAPER_PSEUDO_RADIUS_IN} in" if limit is not None else "unknown"
 
     summary_csv = out_dir / "summary.csv"
-    tmp = summary_csv.with_suffix(".csv.tmp")
+    tmp = summary_csv.with_name(f".{summary_csv.name}.{os.getpid()}.tmp")
     with tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=SUMMARY_FIELDS)
         writer.writeheader()
@@ -271,7 +271,9 @@ def write_summary(out_dir: Path | str, theoretical_limit_deg: float | None = Non
         "grid": meta.get("grid"),
     }
     summary_json = out_dir / "summary.json"
-    summary_json.write_text(json.dumps(_json_safe({"meta": info, "cells": cells}), indent=2) + "\n")
+    tmp = summary_json.with_name(f".{summary_json.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(_json_safe({"meta": info, "cells": cells}), indent=2) + "\n")
+    os.replace(tmp, summary_json)
 
     written: dict[str, Path] = {}
     if plots:

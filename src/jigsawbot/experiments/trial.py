@@ -7,7 +7,7 @@ from __future__ import annotations
 import importlib
 
 from jigsawbot.experiments.errors import TrialUnavailable
-from jigsawbot.experiments.sweep import TrialSpec
+from jigsawbot.experiments.grid import TrialSpec
 
 RUNNER_MODULE = "jigsawbot.experiments.run"
 RUNNER_FUNCTION = "run_assembly"
@@ -36,7 +36,7 @@ def check_available() -> None:
 
 def run_assembly_trial(spec: TrialSpec) -> dict:
     """Run one assembly with the spec's seed and injected errors; returns the runner's
-    result dict (keys of `jigsawbot.experiments.sweep.RESULT_FIELDS`). A spec without a
+    result dict (keys of `jigsawbot.experiments.triallog.RESULT_FIELDS`). A spec without a
     clearance leaves the runner's default."""
     kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
               "out_dir": spec.run_dir}
