@@ -5,6 +5,7 @@ traceback and exit non-zero."""
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import typer
@@ -21,6 +22,7 @@ app = typer.Typer(
     no_args_is_help=True,
     help="jigsawbot: a robot work cell that assembles jigsaw puzzles with vision and force feedback.",
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain click errors: the error is the last line on stderr, no box around it
 )
 
 
@@ -39,9 +41,22 @@ from jigsawbot.cli import scan as _scan  # noqa: E402,F401  (registers its comma
 from jigsawbot.cli import tolerance as _tolerance  # noqa: E402,F401  (registers its commands)
 
 
+def _terminated(signum, frame):
+    from jigsawbot.experiments.errors import Interrupted
+
+    raise Interrupted("terminated (SIGTERM)", exit_code=128 + signum)
+
+
 def main() -> None:
+    """Run the command line. An error of the `jigsawbot.errors` family is printed as
+    `error: ...`, one line, the last on stderr, and exits 2 (an interrupted run: 130 for
+    Ctrl-C, 143 for SIGTERM). SIGTERM is handled like Ctrl-C, so each command cleans up."""
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         app()
     except JigsawbotError as exc:
         typer.echo(f"error: {exc}", err=True)
-        sys.exit(2)
+        sys.exit(getattr(exc, "exit_code", 2))
+    except KeyboardInterrupt as exc:  # a SIGTERM outside any command's own handling
+        typer.echo(f"error: {exc or 'interrupted'}", err=True)
+        sys.exit(getattr(exc, "exit_code", 130))

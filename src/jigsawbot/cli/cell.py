@@ -12,6 +12,7 @@ from pathlib import Path
 import typer
 
 from jigsawbot.cli import app
+from jigsawbot.cli._checks import interrupt_note
 
 
 def _log(msg: str) -> None:
@@ -20,25 +21,41 @@ def _log(msg: str) -> None:
 
 @app.command()
 def cell(
-    seed: int = typer.Option(0, help="Random seed: puzzle, piece poses, sensor offsets, noise."),
-    out: Path = typer.Option(Path("out/cell"), help="Folder for camera.png and overview.png."),
+    seed: int = typer.Option(0, min=0, help="Random seed: puzzle, piece poses, sensor offsets, noise (>= 0)."),
+    out: Path = typer.Option(Path("out/cell"), help="Folder for camera.png and overview.png (checked before the cell is built)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as one JSON object on stdout."),
 ) -> None:
     """Build the two-piece work cell and check it: slip force, sensor noise, servo
     stiffness, physics speed; write the arm camera's view of piece 1 and an overview."""
-    import cv2
+    from jigsawbot.experiments.outputs import RunWriter
 
+    writer = RunWriter(out)  # the folder is checked (made, probed) before any work
+    with interrupt_note(f"the cell checks did not finish; files in {out} may be from an earlier run"):
+        report, results, ok = _run_cell(seed, writer)
+    camera_png, overview_png, sps, render_ms = (report[k] for k in ("camera_png", "overview_png", "steps_per_s", "render_ms_per_frame"))
+    if json_out:
+        typer.echo(json.dumps(report, default=float))
+    else:
+        for r in results:
+            mark = "ok" if r.ok else "FAIL"
+            typer.echo(f"{r.name:13s} measured {r.measured:10.4g} {r.unit:4s} configured {r.configured:10.4g}  {mark}")
+        typer.echo(f"steps_per_s   {sps:10.0f}   render {render_ms:.1f} ms/frame")
+        typer.echo(f"pictures      {camera_png}  {overview_png}")
+    if not ok:
+        sys.exit(1)
+
+
+def _run_cell(seed: int, writer):
     from jigsawbot.sim import build_cell, checks
 
-    out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     _log(f"building the cell (seed {seed})")
     cell_ = build_cell(seed=seed)
     try:
         _log("pictures: arm camera over piece 1, overview")
-        camera_png, overview_png = out / "camera.png", out / "overview.png"
-        cv2.imwrite(str(camera_png), checks.camera_over(cell_, "piece1"))
-        cv2.imwrite(str(overview_png), cell_.render_overview()[:, :, ::-1])
+        # Each write is checked (an OutputError names the file); only written files are listed.
+        camera_png = writer.png("camera.png", checks.camera_over(cell_, "piece1"))
+        overview_png = writer.png("overview.png", cell_.render_overview()[:, :, ::-1])
         t = time.perf_counter()
         frames = 10
         for _ in range(frames):
@@ -66,6 +83,7 @@ def cell(
             "render_ms_per_frame": render_ms,
             "camera_png": str(camera_png),
             "overview_png": str(overview_png),
+            "run_id": writer.run_id,
             "ok": ok,
             "tolerance": checks.TOLERANCE,
             "checks": {r.name: r.as_dict() for r in results},
@@ -78,13 +96,4 @@ def cell(
         }
     finally:
         cell_.close()
-    if json_out:
-        typer.echo(json.dumps(report, default=float))
-    else:
-        for r in results:
-            mark = "ok" if r.ok else "FAIL"
-            typer.echo(f"{r.name:13s} measured {r.measured:10.4g} {r.unit:4s} configured {r.configured:10.4g}  {mark}")
-        typer.echo(f"steps_per_s   {sps:10.0f}   render {render_ms:.1f} ms/frame")
-        typer.echo(f"pictures      {camera_png}  {overview_png}")
-    if not ok:
-        sys.exit(1)
+    return report, results, ok

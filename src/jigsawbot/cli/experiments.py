@@ -13,6 +13,7 @@ from pathlib import Path
 import typer
 
 from jigsawbot.cli import app
+from jigsawbot.cli._checks import finite
 from jigsawbot.errors import ConfigError
 
 DEFAULT_TRIAL = "jigsawbot.experiments.trial:run_assembly_trial"
@@ -46,41 +47,56 @@ def forces(
     Tip, side and pitch force of both fingers against time, phases shaded, characteristic
     points (result.json events) marked."""
     from jigsawbot.experiments.forces import draw_run
+    from jigsawbot.experiments.outputs import ensure_output_dir
 
+    if out is not None:
+        if out.is_dir():
+            raise ConfigError(f"--out {out}: is a folder; give a PNG file name such as {out / 'force_history.png'}")
+        ensure_output_dir(out.parent, what="--out folder")
     typer.echo(str(draw_run(run_dir, out, full=full)))
 
 
 @app.command()
 def sweep(
     rot_errors: str = typer.Option(..., help="Rotation errors, deg: start:stop:step and/or comma list, e.g. 0:6:0.5."),
-    trials: int = typer.Option(..., help="Seeds per grid cell."),
-    out: Path = typer.Option(..., help="Sweep folder (trials.csv, summary, plots); rerun to resume."),
+    trials: int = typer.Option(..., min=1, help="Seeds per grid cell."),
+    out: Path = typer.Option(..., help="Sweep folder (trials.csv, summary, plots); rerun to resume. Checked before the sweep starts."),
     trans_errors: str = typer.Option("0", help="Translation errors, mm (same syntax)."),
     clearances: str = typer.Option(None, help="Puzzle clearances, mm (same syntax); default: the cell's."),
-    workers: int = typer.Option(None, help="Local worker processes (default: CPU count; 0: in this process)."),
+    workers: int = typer.Option(None, min=0, help="Local worker processes (default: CPU count; 0: in this process)."),
     ray: str = typer.Option(None, "--ray", help="Run on the Ray cluster at this address instead (needs jigsawbot[ray]); 'local' starts one here."),
-    seed_base: int = typer.Option(0, help="First seed; cell trials use seed_base .. seed_base + trials - 1."),
-    timeout: float = typer.Option(None, help="Per-trial time limit, s (a trial past it is recorded as crashed)."),
-    retry_crashed: bool = typer.Option(False, help="Run again the trials recorded as crashed."),
+    seed_base: int = typer.Option(0, min=0, help="First seed, >= 0; cell trials use seed_base .. seed_base + trials - 1."),
+    timeout: float = typer.Option(None, callback=finite(0.0), help="Per-trial time limit, s (a trial past it is recorded as crashed); 0 or unset: no limit."),
+    retry_crashed: bool = typer.Option(False, help="Run again the trials recorded as crashed (the summary counts each trial once, its last row)."),
     keep_runs: bool = typer.Option(False, help="Keep each trial's run folder in OUT/runs/."),
-    limit_deg: float = typer.Option(None, help="Predicted tolerance to draw, deg (default: eq. 26-27 for a 0.25 in pseudo radius)."),
-    trial: str = typer.Option(DEFAULT_TRIAL, help="Trial function MODULE:FUNCTION taking a TrialSpec, returning a dict."),
+    limit_deg: float = typer.Option(None, callback=finite(0.0), help="Predicted tolerance to draw, deg (default: eq. 26-27 for a 0.25 in pseudo radius)."),
+    trial: str = typer.Option(DEFAULT_TRIAL, help="Trial function MODULE:FUNCTION taking a TrialSpec, returning a dict; a folder holds the trials of one function only."),
     progress: bool = typer.Option(True, help="Progress bar on stderr."),
+    force: bool = typer.Option(False, "--force", help="Allow grids of more than 100000 trials."),
 ) -> None:
     """Run assemblies over a grid of injected vision errors x seeds.
 
     One row per trial is appended to OUT/trials.csv as it finishes (rerun to resume);
-    then OUT/summary.csv, summary.json and the plots are written."""
+    then OUT/summary.csv, summary.json and the plots are written. The job's size is
+    printed first; Ctrl-C or SIGTERM stops the workers, keeps every finished row and
+    says so in one line."""
     from jigsawbot.experiments import trial as trial_module
-    from jigsawbot.experiments.sweep import Grid, parse_values, run_sweep
+    from jigsawbot.experiments.errors import Interrupted, RunInterrupted
+    from jigsawbot.experiments.grid import MAX_TRIALS, Grid, parse_values
+    from jigsawbot.experiments.outputs import ensure_output_dir
+    from jigsawbot.experiments.summary import write_summary
+    from jigsawbot.experiments.sweep import run_sweep
 
+    limit = None if force else MAX_TRIALS
     grid = Grid(
-        rot_errors_deg=parse_values(rot_errors, "--rot-errors"),
-        trans_errors_mm=parse_values(trans_errors, "--trans-errors"),
-        clearances_mm=parse_values(clearances, "--clearances") if clearances else (None,),
+        rot_errors_deg=parse_values(rot_errors, "--rot-errors", limit),
+        trans_errors_mm=parse_values(trans_errors, "--trans-errors", limit),
+        clearances_mm=parse_values(clearances, "--clearances", limit) if clearances else (None,),
         trials=trials,
         seed_base=seed_base,
     )
+    grid.check_size(limit)
+    ensure_output_dir(out)
     fn = load_trial_function(trial)
     if fn is trial_module.run_assembly_trial:
         trial_module.check_available()  # fail now, not as hundreds of crashed rows
@@ -92,22 +108,32 @@ def sweep(
     args += ["--limit-deg", f"{limit_deg:g}"] if limit_deg is not None else []
     args += ["--keep-runs"] if keep_runs else []
     args += ["--trial", trial] if trial != DEFAULT_TRIAL else []
-    result = run_sweep(
-        grid, fn, out, workers=workers, ray_address=ray, progress=progress, command=shlex.join(args),
-        timeout_s=timeout, retry_crashed=retry_crashed, keep_runs=keep_runs, theoretical_limit_deg=limit_deg,
-    )
+    args += ["--force"] if force else []
+    try:
+        result = run_sweep(
+            grid, fn, out, workers=workers, ray_address=ray, progress=progress, command=shlex.join(args),
+            timeout_s=timeout or None, retry_crashed=retry_crashed, keep_runs=keep_runs,
+            theoretical_limit_deg=limit_deg, experiment=trial, max_trials=limit,
+            log=lambda msg: typer.echo(msg, err=True),
+        )
+    except KeyboardInterrupt as exc:
+        how = str(exc) if isinstance(exc, Interrupted) and str(exc) else (
+            f"sweep interrupted (Ctrl-C); the trials finished so far are in {out / 'trials.csv'}; "
+            "rerun the same command to resume")
+        raise RunInterrupted(how, exit_code=getattr(exc, "exit_code", 130)) from None
+    summary = write_summary(out, theoretical_limit_deg=limit_deg) if (out / "trials.csv").exists() else None
     typer.echo(json.dumps({
         "out": str(result.out_dir), "total": result.total, "skipped": result.skipped, "ran": result.ran,
         "crashed": result.crashed, "elapsed_s": round(result.elapsed_s, 3),
         "trials_per_hour": None if result.ran == 0 else round(result.trials_per_hour, 1),
-        "summary": str(result.summary_csv),
+        "summary": None if summary is None else str(summary.summary_csv),
     }))
 
 
 @app.command()
 def report(
     sweep_dir: Path = typer.Argument(..., help="A sweep folder (with trials.csv)."),
-    limit_deg: float = typer.Option(None, help="Predicted tolerance to draw, deg (default: from sweep.json or eq. 26-27)."),
+    limit_deg: float = typer.Option(None, callback=finite(0.0), help="Predicted tolerance to draw, deg (default: from sweep.json or eq. 26-27)."),
 ) -> None:
     """Write a sweep's report.md and report.html.
 

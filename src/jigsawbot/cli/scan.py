@@ -8,19 +8,23 @@ from pathlib import Path
 import typer
 
 from jigsawbot.cli import app
+from jigsawbot.cli._checks import interrupt_note
 
 
 @app.command()
 def scan(
-    seed: int = typer.Option(0, help="Seed of the cell (puzzle, placement, sensors)."),
-    out: Path = typer.Option(Path("out/scan"), help="Folder for piece-*.png, overlay-*.png and scan.json."),
+    seed: int = typer.Option(0, min=0, help="Seed of the cell (puzzle, placement, sensors), >= 0."),
+    out: Path = typer.Option(Path("out/scan"), help="Folder for piece-*.png, overlay-*.png and scan.json (checked before the run)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
 ) -> None:
     """Calibrate, scan the table on compressed images, centre over each piece, run
     SHAPE/CORNER/MATCH, and score the result against the simulator's truth."""
+    from jigsawbot.experiments.outputs import ensure_output_dir
     from jigsawbot.experiments.run import run_scan
 
-    result = run_scan(seed=seed, out_dir=out, quiet=as_json)
+    ensure_output_dir(out)
+    with interrupt_note(f"the scan did not finish; {out}/scan.json is not from this run"):
+        result = run_scan(seed=seed, out_dir=out, quiet=as_json)
     if as_json:
         typer.echo(json.dumps(result, default=float))
     else:

@@ -7,22 +7,19 @@ import json
 import typer
 
 from jigsawbot.cli import app
+from jigsawbot.cli._checks import finite
 
 
 @app.command()
 def tolerance(
-    pseudo_radius_in: float = typer.Option(0.25, help="Pseudo radius of the concavity for the paper's geometry, inches."),
-    seeds: int = typer.Option(10, help="Generated puzzles (seeds 0..N-1) to evaluate the simulated cell's geometry on."),
+    pseudo_radius_in: float = typer.Option(0.25, callback=finite(0.0, strict=True), help="Pseudo radius of the concavity for the paper's geometry, inches (> 0)."),
+    seeds: int = typer.Option(10, min=1, help="Generated puzzles (seeds 0..N-1) to evaluate the simulated cell's geometry on."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Eq. (26)-(27) against the pseudo radius (Section 5): the paper's 4 degree figure,
     and the same condition for the cell's own tool, tilt and generated pieces."""
     from jigsawbot.experiments.tolerance import tolerance_table
 
-    if pseudo_radius_in <= 0:
-        raise typer.BadParameter(f"the pseudo radius must be positive, got {pseudo_radius_in}")
-    if seeds < 1:
-        raise typer.BadParameter(f"seeds must be >= 1, got {seeds}")
     t = tolerance_table(pseudo_radius_in, range(seeds))
     if as_json:
         typer.echo(json.dumps(t))

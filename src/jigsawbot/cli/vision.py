@@ -11,8 +11,9 @@ import numpy as np
 import typer
 
 from jigsawbot.cli import app
+from jigsawbot.cli._checks import check_overlay_path, finite, read_image_file
 from jigsawbot.errors import VisionError
-from jigsawbot.vision import PlaneFrame, find_corners, load_image, match_features
+from jigsawbot.vision import PlaneFrame, find_corners, match_features
 from jigsawbot.vision.corner import PieceFeatures
 from jigsawbot.vision.overlay import draw_match
 from jigsawbot.vision.shape import extract_shape
@@ -34,7 +35,7 @@ def _sides_json(features: PieceFeatures) -> list[dict]:
 
 
 def _piece(path: Path) -> tuple[np.ndarray, PieceFeatures]:
-    image = load_image(path)
+    image = read_image_file(path)
     try:
         return image, find_corners(extract_shape(image))
     except VisionError as exc:
@@ -47,7 +48,7 @@ def match(
     image_b: Path = typer.Argument(..., help="Image of the moving piece B (one whole piece)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     overlay: Path | None = typer.Option(None, "--overlay", help="Write a picture of both pieces with contours, corners and side kinds."),
-    clearance_px: float = typer.Option(0.0, help="Fit clearance between mated outlines, pixels (0.762 mm at the image's scale)."),
+    clearance_px: float = typer.Option(0.0, callback=finite(0.0), help="Fit clearance between mated outlines, pixels, >= 0 (0.762 mm at the image's scale)."),
 ) -> None:
     """Find which sides of two pieces mate, and the rotation and translation that bring B onto A.
 
@@ -55,6 +56,8 @@ def match(
     pixels (null = the sides' kinds cannot mate); rotation_deg is counter-clockwise on the
     screen; translation_px moves B's centre of gravity (after rotating B about it).
     """
+    if overlay is not None:
+        check_overlay_path(overlay)  # before any vision work
     img_a, a = _piece(image_a)
     img_b, b = _piece(image_b)
     result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
@@ -75,9 +78,7 @@ def match(
         },
     }
     if overlay is not None:
-        overlay.parent.mkdir(parents=True, exist_ok=True)
-        if not cv2.imwrite(str(overlay), draw_match(img_a, a, img_b, b, result)):
-            raise VisionError(f"cannot write the overlay to {overlay}")
+        _write_overlay(overlay, draw_match(img_a, a, img_b, b, result))
         report["overlay"] = str(overlay)
     if as_json:
         typer.echo(json.dumps(report, indent=2))
@@ -88,3 +89,13 @@ def match(
         f"best: A side {best.side_a} with B side {best.side_b}, score {best.score:.3f} px, "
         f"rotate B {math.degrees(best.theta_rad):+.2f} deg, move its centre by ({move[0]:+.1f}, {move[1]:+.1f}) px"
     )
+
+
+def _write_overlay(path: Path, image: np.ndarray) -> None:
+    """Encode in the format of the file's extension and write atomically."""
+    from jigsawbot.experiments.outputs import atomic_write_bytes
+
+    ok, buf = cv2.imencode(path.suffix, image)
+    if not ok:
+        raise VisionError(f"cannot encode the overlay as {path.suffix!r} for {path}")
+    atomic_write_bytes(path, buf.tobytes())

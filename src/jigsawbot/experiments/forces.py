@@ -6,6 +6,7 @@ marked."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -15,6 +16,7 @@ import numpy as np
 
 from jigsawbot.assembly.motion import ForceHistory
 from jigsawbot.experiments.errors import RunDataError
+from jigsawbot.experiments.outputs import PNG_RUN_ID_KEY, RUN_ID_KEY, atomic_write_bytes, read_csv_run_id
 
 COLUMNS = ForceHistory.COLUMNS
 """The columns of `forces.csv`, as `jigsawbot.assembly.motion.ForceHistory` writes them."""
@@ -71,7 +73,17 @@ def read_forces(path: Path | str) -> ForceData:
     path = Path(path)
     if not path.is_file():
         raise RunDataError(f"{path}: no such file; a run folder holds forces.csv (written by `jigsawbot assemble --out DIR`)")
-    with path.open(newline="") as f:
+    try:
+        return _read_forces(path)
+    except UnicodeDecodeError as exc:
+        raise RunDataError(
+            f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+            "a forces.csv written by `jigsawbot assemble` is UTF-8 CSV"
+        ) from None
+
+
+def _read_forces(path: Path) -> ForceData:
+    with path.open(newline="", encoding="utf-8") as f:
         reader = csv.reader(f)
         try:
             header = next(reader)
@@ -134,11 +146,19 @@ def read_run_log(path: Path | str) -> RunLog:
     of the wrong shape."""
     path = Path(path)
     try:
-        result = json.loads(path.read_text())
+        result = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise RunDataError(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise RunDataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
     except json.JSONDecodeError as exc:
         raise RunDataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+    return run_log_from_result(result, path)
+
+
+def run_log_from_result(result, path: Path | str = "result") -> RunLog:
+    """The `RunLog` of a run's result dict (as `read_run_log` reads it from result.json);
+    `path` names it in errors."""
     if not isinstance(result, dict):
         raise RunDataError(f"{path}: expected a JSON object, got {type(result).__name__}")
     phases, events = [], []
@@ -164,13 +184,34 @@ def load_run(run_dir: Path | str) -> tuple[ForceData, RunLog]:
     data = read_forces(run_dir / "forces.csv")
     result_path = run_dir / "result.json"
     log = read_run_log(result_path) if result_path.is_file() else RunLog()
+    if result_path.is_file():
+        check_same_run(run_dir)
     if not log.phases:
         log = RunLog(phases_from_forces(data), log.events, log.result)
     return data, log
 
 
+def check_same_run(run_dir: Path | str) -> None:
+    """Raise `RunDataError` when forces.csv and result.json of a run folder carry
+    different run ids (a run interrupted while writing over an earlier one), or only one
+    of them carries one. Folders written before run ids existed (neither has one) pass."""
+    run_dir = Path(run_dir)
+    forces_id = read_csv_run_id(run_dir / "forces.csv")
+    try:
+        result_id = json.loads((run_dir / "result.json").read_text(encoding="utf-8")).get(RUN_ID_KEY)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        result_id = None
+    if forces_id != result_id:
+        raise RunDataError(
+            f"{run_dir}: forces.csv is from run {forces_id or '(no run id)'} but result.json from run "
+            f"{result_id or '(no run id)'}; the folder mixes two runs (an interrupted run?); run again into it "
+            "or into an empty folder"
+        )
+
+
 def plot_force_history(
-    data: ForceData, log: RunLog | None, out: Path | str, title: str | None = None, full: bool = False
+    data: ForceData, log: RunLog | None, out: Path | str, title: str | None = None, full: bool = False,
+    run_id: str | None = None,
 ) -> Path:
     """Draw the force history as a PNG: three stacked panels (tip, side, pitch), finger 0
     and finger 1 in two colours, phases shaded and named, events as labelled vertical
@@ -220,8 +261,11 @@ def plot_force_history(
         hi = min(hi, max(p.end_s for p in log.phases))
     if math.isfinite(lo) and hi > lo:
         axes[-1].set_xlim(lo, hi)
-    fig.savefig(out, dpi=120)
+    # Whole or not at all: a temporary name in the same folder, then os.replace.
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=120, format="png", metadata={PNG_RUN_ID_KEY: run_id} if run_id else None)
     plt.close(fig)
+    atomic_write_bytes(out, buf.getvalue())
     return out
 
 
@@ -233,4 +277,5 @@ def draw_run(run_dir: Path | str, out: Path | str | None = None, full: bool = Fa
     title = f"Force history: {run_dir.name}"
     if "success" in log.result:
         title += " (success)" if log.result.get("success") else f" (failed: {log.result.get('failure_reason') or 'unknown'})"
-    return plot_force_history(data, log, out if out is not None else run_dir / "force_history.png", title=title, full=full)
+    return plot_force_history(data, log, out if out is not None else run_dir / "force_history.png", title=title, full=full,
+                              run_id=log.result.get("run_id"))

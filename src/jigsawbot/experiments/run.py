@@ -261,12 +261,14 @@ def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: flo
         cell.close()
     result = {"seed": seed, **seen.report, "sim_time_s": cell.time_s, "wall_time_s": time.perf_counter() - wall0}
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        # Each file whole (temporary name, then os.replace) and stamped with the run id;
+        # scan.json last, listing this run's files.
+        from jigsawbot.experiments.outputs import RunWriter
+
+        files = RunWriter(out_dir)
         for name, img in seen.images.items():
-            cv2.imwrite(str(out / name), img)
-        result["files"] = sorted(seen.images)
-        (out / "scan.json").write_text(json.dumps(result, indent=1, default=float))
+            files.png(name, img)
+        files.finish("scan.json", result)
     return result
 
 
@@ -321,21 +323,30 @@ def _score_assembly(cell, log, motion) -> dict:
 
 
 def _write_outputs(out: Path, result: dict, history: ForceHistory, images: dict, cell) -> None:
+    """The run's files, each whole (a temporary name in `out`, then os.replace) and
+    stamped with one run id; result.json last, listing the files of this run. A run
+    stopped part way leaves no result.json of its own, and `jigsawbot forces` refuses a
+    forces.csv whose run id is not result.json's."""
     import cv2
 
-    with open(out / "forces.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(ForceHistory.COLUMNS)
-        w.writerows(history.rows)
-    for name, img in images.items():
-        cv2.imwrite(str(out / name), img)
-    cv2.imwrite(str(out / "overview.png"), cv2.cvtColor(cell.render_overview(), cv2.COLOR_RGB2BGR))
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
-    from jigsawbot.experiments.forces import draw_run
+    from jigsawbot.experiments.forces import plot_force_history, phases_from_forces, read_forces, run_log_from_result
+    from jigsawbot.experiments.outputs import RunWriter
 
-    try:
-        result["force_plot"] = str(draw_run(out))
+    files = RunWriter(out)
+    forces_csv = files.csv("forces.csv", ForceHistory.COLUMNS, history.rows)
+    for name, img in images.items():
+        files.png(name, img)
+    files.png("overview.png", cv2.cvtColor(cell.render_overview(), cv2.COLOR_RGB2BGR))
+    if result.get("video"):
+        files.adopt(Path(result["video"]).name)
+    try:  # from the data in hand: result.json does not exist yet
+        data = read_forces(forces_csv)
+        log = run_log_from_result(result)
+        if not log.phases:
+            log = type(log)(phases_from_forces(data), log.events, log.result)
+        title = f"Force history: {out.name}" + (" (success)" if result.get("success") else f" (failed: {result.get('failure_reason') or 'unknown'})")
+        plot = plot_force_history(data, log, out / "force_history.png", title=title, run_id=files.run_id)
+        result["force_plot"] = str(files.adopt(plot.name))
     except JigsawbotError as exc:  # e.g. a run that stopped before any force was read
         result["force_plot_error"] = str(exc)
-    result["files"] = sorted(p.name for p in out.iterdir())
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=float))
+    files.finish("result.json", result)
