@@ -84,3 +84,24 @@ def interrupting_trial(spec) -> dict:
 def run_assembly(seed, rot_error_deg, trans_error_mm, clearance_mm=0.762, out_dir=None) -> dict:
     """A fake of `jigsawbot.experiments.run.run_assembly`, with its signature."""
     return {"success": rot_error_deg < THRESHOLD_DEG, "seed_seen": seed, "clearance_seen": clearance_mm, "out_dir_seen": out_dir}
+
+
+def crash_once_trial(spec) -> dict:
+    """Crashes the first time each key at 2 degrees runs (a marker file per key in
+    $JIGSAWBOT_TEST_CALLS), succeeds as `threshold_trial` after: a crash that a
+    `--retry-crashed` rerun fixes."""
+    if spec.rot_error_deg == 2.0:
+        marker = Path(os.environ["JIGSAWBOT_TEST_CALLS"]) / spec.key.replace(";", "_").replace("=", "")
+        if not marker.exists():
+            marker.write_text("crashed once\n")
+            raise RuntimeError(f"injected first-run failure at seed {spec.seed}")
+    return threshold_trial(spec)
+
+
+def slow_trial(spec) -> dict:
+    """`threshold_trial` after 0.5 s of sleep: a sweep that is still running when a test
+    signals it."""
+    import time
+
+    time.sleep(0.5)
+    return threshold_trial(spec)

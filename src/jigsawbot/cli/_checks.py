@@ -88,10 +88,40 @@ def read_image_file(path: Path):
         raise VisionError(f"cannot read image file {path}: a truncated or damaged PNG (it ends before its IEND chunk)")
     if data.startswith(b"\xff\xd8") and b"\xff\xd9" not in data[-64:]:
         raise VisionError(f"cannot read image file {path}: a truncated JPEG (no end-of-image marker)")
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    with _captured_stderr() as said:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    codec = " ".join(line.strip() for line in said() if line.strip())
     if image is None:
-        raise VisionError(f"cannot read image file {path}: not an image, or a format OpenCV does not read")
+        why = f"damaged image data ({codec})" if codec else "not an image, or a format OpenCV does not read"
+        raise VisionError(f"cannot read image file {path}: {why}")
     return image
+
+
+@contextmanager
+def _captured_stderr():
+    """Capture what C libraries (libpng, libjpeg) write to file descriptor 2 meanwhile,
+    so it can go into our one-line message instead of before it. Yields a function that
+    returns the captured lines."""
+    import os
+    import sys
+    import tempfile
+
+    lines: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real stderr (e.g. under a test runner's capture)
+        yield lambda: lines
+        return
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lambda: lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read().decode("utf-8", "replace").splitlines())
 
 
 def check_overlay_path(path: Path) -> None:

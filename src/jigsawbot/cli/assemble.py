@@ -26,9 +26,10 @@ def assemble(
     Every file is written whole under a temporary name and renamed; result.json comes
     last and lists the files of this run, each stamped with its run_id."""
     from jigsawbot.experiments.outputs import ensure_output_dir
+
+    ensure_output_dir(out)  # before the simulator and controller are even imported
     from jigsawbot.experiments.run import run_assembly
 
-    ensure_output_dir(out)
     with interrupt_note(f"the assembly did not finish; {out}/result.json is not from this run "
                         "(files stamped with another run_id, or none, are from an earlier run)"):
         result = run_assembly(

@@ -84,7 +84,6 @@ def sweep(
     from jigsawbot.experiments.errors import Interrupted, RunInterrupted
     from jigsawbot.experiments.grid import MAX_TRIALS, Grid, parse_values
     from jigsawbot.experiments.outputs import ensure_output_dir
-    from jigsawbot.experiments.summary import write_summary
     from jigsawbot.experiments.sweep import run_sweep
 
     limit = None if force else MAX_TRIALS
@@ -121,6 +120,8 @@ def sweep(
             f"sweep interrupted (Ctrl-C); the trials finished so far are in {out / 'trials.csv'}; "
             "rerun the same command to resume")
         raise RunInterrupted(how, exit_code=getattr(exc, "exit_code", 130)) from None
+    from jigsawbot.experiments.summary import write_summary
+
     summary = write_summary(out, theoretical_limit_deg=limit_deg) if (out / "trials.csv").exists() else None
     typer.echo(json.dumps({
         "out": str(result.out_dir), "total": result.total, "skipped": result.skipped, "ran": result.ran,

@@ -20,9 +20,10 @@ def scan(
     """Calibrate, scan the table on compressed images, centre over each piece, run
     SHAPE/CORNER/MATCH, and score the result against the simulator's truth."""
     from jigsawbot.experiments.outputs import ensure_output_dir
+
+    ensure_output_dir(out)  # before the simulator and the vision are even imported
     from jigsawbot.experiments.run import run_scan
 
-    ensure_output_dir(out)
     with interrupt_note(f"the scan did not finish; {out}/scan.json is not from this run"):
         result = run_scan(seed=seed, out_dir=out, quiet=as_json)
     if as_json:

@@ -6,17 +6,18 @@ import json
 import math
 from pathlib import Path
 
-import cv2
-import numpy as np
+from typing import TYPE_CHECKING
+
 import typer
 
 from jigsawbot.cli import app
 from jigsawbot.cli._checks import check_overlay_path, finite, read_image_file
 from jigsawbot.errors import VisionError
-from jigsawbot.vision import PlaneFrame, find_corners, match_features
-from jigsawbot.vision.corner import PieceFeatures
-from jigsawbot.vision.overlay import draw_match
-from jigsawbot.vision.shape import extract_shape
+
+if TYPE_CHECKING:  # the vision stack is imported when `match` runs, not for every command
+    import numpy as np
+
+    from jigsawbot.vision.corner import PieceFeatures
 
 
 def _sides_json(features: PieceFeatures) -> list[dict]:
@@ -35,6 +36,9 @@ def _sides_json(features: PieceFeatures) -> list[dict]:
 
 
 def _piece(path: Path) -> tuple[np.ndarray, PieceFeatures]:
+    from jigsawbot.vision import find_corners
+    from jigsawbot.vision.shape import extract_shape
+
     image = read_image_file(path)
     try:
         return image, find_corners(extract_shape(image))
@@ -56,6 +60,9 @@ def match(
     pixels (null = the sides' kinds cannot mate); rotation_deg is counter-clockwise on the
     screen; translation_px moves B's centre of gravity (after rotating B about it).
     """
+    from jigsawbot.vision import PlaneFrame, match_features
+    from jigsawbot.vision.overlay import draw_match
+
     if overlay is not None:
         check_overlay_path(overlay)  # before any vision work
     img_a, a = _piece(image_a)
@@ -93,6 +100,8 @@ def match(
 
 def _write_overlay(path: Path, image: np.ndarray) -> None:
     """Encode in the format of the file's extension and write atomically."""
+    import cv2
+
     from jigsawbot.experiments.outputs import atomic_write_bytes
 
     ok, buf = cv2.imencode(path.suffix, image)
