@@ -16,7 +16,7 @@ def assemble(
     seed: int = typer.Option(0, min=0, help="Seed of the puzzle, the placement and the sensors, >= 0 (same seed, same run)."),
     rot_error: float = typer.Option(0.0, "--rot-error", callback=finite(), help="Rotation error added to the vision solution, degrees (eq. 25)."),
     trans_error: float = typer.Option(0.0, "--trans-error", callback=finite(0.0), help="Translation error added to the handle target, mm (>= 0; its direction is drawn from the seed)."),
-    clearance_mm: float = typer.Option(0.762, callback=finite(0.0), help="Fit clearance between the pieces, mm (paper: 0.03 in)."),
+    clearance_mm: float = typer.Option(0.762, callback=finite(), help="Fit clearance between the pieces, mm (paper: 0.03 in)."),
     out: Path = typer.Option(Path("out/assembly"), help="Folder for result.json, forces.csv, images, plots (checked before the run)."),
     video: bool = typer.Option(False, "--video", help="Also write assembly.mp4 from the overview camera."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
@@ -26,7 +26,9 @@ def assemble(
     Every file is written whole under a temporary name and renamed; result.json comes
     last and lists the files of this run, each stamped with its run_id."""
     from jigsawbot.experiments.outputs import ensure_output_dir
+    from jigsawbot.geometry import PuzzleConfig
 
+    PuzzleConfig(clearance_m=clearance_mm * 1e-3)  # the puzzle's own checks (ConfigError), before any work
     ensure_output_dir(out)  # before the simulator and controller are even imported
     from jigsawbot.experiments.run import run_assembly
 
