@@ -17,20 +17,7 @@ from jigsawbot.errors import JigsawbotError
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-app = typer.Typer(
-    add_completion=False,
-    no_args_is_help=True,
-    help="jigsawbot: a robot work cell that assembles jigsaw puzzles with vision and force feedback.",
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,  # plain click errors: the error is the last line on stderr, no box around it
-)
-
-
-
-@app.callback()
-def _root() -> None:
-    """jigsawbot: a robot work cell that assembles jigsaw puzzles with vision and force feedback."""
-
+from jigsawbot.cli._app import app  # noqa: E402  (after MUJOCO_GL is set)
 
 from jigsawbot.cli import puzzle as _puzzle  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import cell as _cell  # noqa: E402,F401  (registers its commands)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli._app import app
 from jigsawbot.cli._checks import interrupt_note
 
 

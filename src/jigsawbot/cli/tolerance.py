@@ -6,7 +6,7 @@ import json
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli._app import app
 from jigsawbot.cli._checks import finite
 
 

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli._app import app
 from jigsawbot.cli._checks import check_overlay_path, finite, read_image_file
 from jigsawbot.errors import VisionError
 

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from jigsawbot.experiments.outputs import atomic_write_bytes
 from jigsawbot.experiments.summary import PAPER_PSEUDO_RADIUS_IN, Summary, _base_series, write_summary
 from jigsawbot.experiments.triallog import STATUS_CRASHED, TrialLog, latest_rows, read_sweep_json
 
@@ -260,6 +261,6 @@ def write_report(out_dir: Path | str, theoretical_limit_deg: float | None = None
     summary = write_summary(out_dir, theoretical_limit_deg=theoretical_limit_deg)
     blocks = build_report(out_dir, summary)
     md, htm = out_dir / "report.md", out_dir / "report.html"
-    md.write_text(to_markdown(blocks))
-    htm.write_text(to_html(blocks, f"Sweep report: {out_dir.name}"))
+    atomic_write_bytes(md, to_markdown(blocks).encode("utf-8"))
+    atomic_write_bytes(htm, to_html(blocks, f"Sweep report: {out_dir.name}").encode("utf-8"))
     return md, htm
