@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import typer
@@ -28,6 +29,8 @@ def puzzle(
 
     Both files are written whole under temporary names and renamed, puzzle.json last;
     each carries the run's id (a comment in the SVG, run_id in the JSON)."""
+    from tqdm import tqdm
+
     from jigsawbot.experiments.outputs import RunWriter, atomic_write_bytes
     from jigsawbot.geometry import PuzzleConfig, generate_puzzle
     from jigsawbot.geometry.export import puzzle_to_dict, puzzle_to_svg
@@ -49,9 +52,10 @@ def puzzle(
     typer.echo(f"puzzle: {rows} x {cols} = {n} pieces", err=True)
     with interrupt_note(f"the puzzle was not written; files in {out} are from an earlier run, if any"):
         made = generate_puzzle(cfg)
-        typer.echo("writing puzzle.svg and puzzle.json", err=True)
         svg = writer.adopt(atomic_write_bytes(writer.path("puzzle.svg"), _stamp_svg(puzzle_to_svg(made), writer.run_id)).name)
-        js = writer.finish("puzzle.json", puzzle_to_dict(made))
+        with tqdm(total=n, desc="puzzle.json", unit="piece", file=sys.stderr, disable=n < 100, dynamic_ncols=True) as bar:
+            data = puzzle_to_dict(made, on_piece=lambda i: bar.update(1))
+        js = writer.finish("puzzle.json", data)
     typer.echo(json.dumps({"svg": str(svg), "json": str(js), "pieces": n, "run_id": writer.run_id}))
 
 

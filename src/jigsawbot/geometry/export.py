@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -44,42 +46,48 @@ def puzzle_to_svg(puzzle: Puzzle, margin_mm: float = 5.0) -> str:
     return "\n".join(out)
 
 
-def puzzle_to_dict(puzzle: Puzzle) -> dict:
-    """Everything about the puzzle as plain JSON-able data (metres, radians)."""
-    cfg = puzzle.config
+def piece_to_dict(p) -> dict:
+    """One piece as plain JSON-able data (metres, radians), with its convex partition."""
     return {
-        "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
-        "units": "m",
-        "pieces": [
+        "id": p.id,
+        "row": p.row,
+        "col": p.col,
+        "area_m2": p.area_m2,
+        "thickness_m": p.thickness_m,
+        "solved_pose": {"x": p.solved_pose.x, "y": p.solved_pose.y, "theta": p.solved_pose.theta},
+        "outline": p.outline_points().tolist(),
+        "corners": p.corners.tolist(),
+        "sides": [
             {
-                "id": p.id,
-                "row": p.row,
-                "col": p.col,
-                "area_m2": p.area_m2,
-                "thickness_m": p.thickness_m,
-                "solved_pose": {"x": p.solved_pose.x, "y": p.solved_pose.y, "theta": p.solved_pose.theta},
-                "outline": p.outline_points().tolist(),
-                "corners": p.corners.tolist(),
-                "sides": [
-                    {
-                        "index": s.index,
-                        "kind": s.kind.value,
-                        "neighbour": list(s.neighbour) if s.neighbour else None,
-                        "points": s.points.tolist(),
-                    }
-                    for s in p.sides
-                ],
-                "convex_parts": [np.asarray(part.exterior.coords)[:-1].tolist() for part in convex_partition(p.outline)],
+                "index": s.index,
+                "kind": s.kind.value,
+                "neighbour": list(s.neighbour) if s.neighbour else None,
+                "points": s.points.tolist(),
             }
-            for p in puzzle.pieces
+            for s in p.sides
         ],
+        "convex_parts": [np.asarray(part.exterior.coords)[:-1].tolist() for part in convex_partition(p.outline)],
     }
+
+
+def puzzle_to_dict(puzzle: Puzzle, on_piece: Callable[[int], None] | None = None) -> dict:
+    """Everything about the puzzle as plain JSON-able data (metres, radians);
+    `on_piece(i)` is called after each piece (a progress display for large puzzles)."""
+    cfg = puzzle.config
+    pieces = []
+    for i, p in enumerate(puzzle.pieces):
+        pieces.append(piece_to_dict(p))
+        if on_piece is not None:
+            on_piece(i)
+    return {"config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}, "units": "m", "pieces": pieces}
 
 
 def write_puzzle(puzzle: Puzzle, out_dir: Path) -> tuple[Path, Path]:
     """Write `puzzle.svg` and `puzzle.json` into `out_dir`; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     svg, js = out_dir / "puzzle.svg", out_dir / "puzzle.json"
-    svg.write_text(puzzle_to_svg(puzzle))
-    js.write_text(json.dumps(puzzle_to_dict(puzzle), indent=1))
+    for path, text in ((svg, puzzle_to_svg(puzzle)), (js, json.dumps(puzzle_to_dict(puzzle), indent=1))):
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # whole or not at all
+        tmp.write_text(text)
+        os.replace(tmp, path)
     return svg, js
