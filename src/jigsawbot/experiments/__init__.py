@@ -3,7 +3,10 @@ errors over many seeds, their statistics, plots and reports (Section 5 of the pa
 
 - `forces`: read a run's `forces.csv` and `result.json`, draw the force history.
 - `sweep`: a grid of injected errors -> trials run in local processes or on Ray,
-  one CSV row per trial as it finishes, resumable; summary and plots.
+  one CSV row per trial as it finishes, resumable. Its parts: `grid` (the grid and its
+  trials), `triallog` (the format of trials.csv and sweep.json), `lock` (one sweep per
+  folder), `executors` (where trials run). `summary` reads the log: summary and plots.
+- `outputs`: atomic, run-id-stamped output files and the output-folder check.
 - `stats`: Wilson intervals, medians and percentiles that skip missing values.
 - `report`: `report.md` and `report.html` of a sweep, next to the paper's figures.
 - `trial`: the trial function that runs one real assembly (`jigsawbot.experiments.run`).
