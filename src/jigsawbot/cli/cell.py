@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli._app import app
+from jigsawbot.cli.app import app
 from jigsawbot.cli._checks import interrupt_note
 
 
@@ -46,7 +46,7 @@ def cell(
 
 
 def _run_cell(seed: int, writer):
-    from jigsawbot.sim import build_cell, checks
+    from jigsawbot.sim import Truth, build_cell, checks
 
     t_start = time.perf_counter()
     _log(f"building the cell (seed {seed})")
@@ -89,7 +89,7 @@ def _run_cell(seed: int, writer):
             "checks": {r.name: r.as_dict() for r in results},
             "pieces": {
                 name: {"x_m": p.x, "y_m": p.y, "yaw_rad": p.theta}
-                for name, p in ((n, cell_.truth.piece2world(n)) for n in ("piece1", "piece2"))
+                for name, p in ((n, Truth(cell_).piece2world(n)) for n in ("piece1", "piece2"))
             },
             "sim_time_s": cell_.time_s,
             "wall_time_s": time.perf_counter() - t_start,

@@ -1,8 +1,15 @@
-"""The typer application that every `jigsawbot` subcommand registers on (apart from
-`jigsawbot.cli`, which imports the subcommand modules, so that no import cycle runs
-between the package and its modules)."""
+"""The `jigsawbot` Typer application that every command module registers on."""
+
+from __future__ import annotations
+
+import os
 
 import typer
+
+# Headless rendering: MuJoCo picks its GL backend when it is first imported, so this must
+# run before any `jigsawbot.sim` import. With no display, EGL renders offscreen on the CPU.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 app = typer.Typer(
     add_completion=False,
