@@ -13,7 +13,7 @@ from pathlib import Path
 import typer
 
 from jigsawbot.cli.app import app
-from jigsawbot.cli._checks import finite
+from jigsawbot.cli._checks import finite, interrupt_note
 from jigsawbot.errors import ConfigError
 
 DEFAULT_TRIAL = "jigsawbot.experiments.trial:run_assembly_trial"
@@ -53,7 +53,8 @@ def forces(
         if out.is_dir():
             raise ConfigError(f"--out {out}: is a folder; give a PNG file name such as {out / 'force_history.png'}")
         ensure_output_dir(out.parent, what="--out folder")
-    typer.echo(str(draw_run(run_dir, out, full=full)))
+    with interrupt_note("the force plot was not written (an earlier one, if any, is unchanged)"):
+        typer.echo(str(draw_run(run_dir, out, full=full)))
 
 
 @app.command()
@@ -142,5 +143,6 @@ def report(
     summary table; the summary is recomputed from trials.csv first."""
     from jigsawbot.experiments.report import write_report
 
-    md, htm = write_report(sweep_dir, theoretical_limit_deg=limit_deg)
+    with interrupt_note("each summary and report file is either the new one or the earlier one, whole"):
+        md, htm = write_report(sweep_dir, theoretical_limit_deg=limit_deg)
     typer.echo(json.dumps({"markdown": str(md), "html": str(htm)}))

@@ -7,7 +7,7 @@ import json
 import typer
 
 from jigsawbot.cli.app import app
-from jigsawbot.cli._checks import finite
+from jigsawbot.cli._checks import finite, interrupt_note
 
 
 @app.command()
@@ -20,7 +20,8 @@ def tolerance(
     and the same condition for the cell's own tool, tilt and generated pieces."""
     from jigsawbot.experiments.tolerance import tolerance_table
 
-    t = tolerance_table(pseudo_radius_in, range(seeds))
+    with interrupt_note("nothing was printed"):
+        t = tolerance_table(pseudo_radius_in, range(seeds))
     if as_json:
         typer.echo(json.dumps(t))
         return

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from jigsawbot.cli.app import app
-from jigsawbot.cli._checks import check_overlay_path, finite, read_image_file
+from jigsawbot.cli._checks import check_overlay_path, finite, interrupt_note, read_image_file
 from jigsawbot.errors import VisionError
 
 if TYPE_CHECKING:  # the vision stack is imported when `match` runs, not for every command
@@ -65,9 +65,10 @@ def match(
 
     if overlay is not None:
         check_overlay_path(overlay)  # before any vision work
-    img_a, a = _piece(image_a)
-    img_b, b = _piece(image_b)
-    result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
+    with interrupt_note("nothing was written"):
+        img_a, a = _piece(image_a)
+        img_b, b = _piece(image_b)
+        result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
     best = result.best
     move = PlaneFrame().to_image(result.translation)[0]  # plane -> image axes
     report = {
