@@ -117,12 +117,31 @@ def test_an_output_that_is_a_file_is_refused_first(tmp_path, poison, command):
     assert_refused(res, "--out taken/run: taken is a file, not a folder")
 
 
-@pytest.mark.skipif(not Path("/sys").is_dir(), reason="needs a read-only /sys to stand for an unwritable folder")
+@pytest.fixture
+def unwritable(tmp_path) -> Path:
+    """A folder path that cannot be created or written: under a chmod 0o500 folder for an
+    ordinary user; for root (whom permissions do not stop), under /sys, which refuses new
+    entries even to root when mounted read-only, as in containers."""
+    if os.geteuid() != 0:
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        yield locked / "out"
+        locked.chmod(0o700)
+        return
+    probe = Path("/sys/jigsawbot-probe")
+    try:
+        probe.mkdir()
+    except OSError:
+        yield Path("/sys/jigsawbot-out")
+        return
+    probe.rmdir()
+    pytest.skip("running as root with a writable /sys: no folder here refuses writes")
+
+
 @pytest.mark.parametrize("command", OUT_COMMANDS[:2], ids=lambda c: c[0])
-def test_an_unwritable_output_is_refused_first(tmp_path, poison, command):
-    # /sys refuses new entries even to root, where a chmod'ed folder would not.
-    res = jigsawbot(*command, "--out", "/sys/jigsawbot-out", cwd=tmp_path, pythonpath=poison)
-    assert_refused(res, "--out /sys/jigsawbot-out: cannot create the folder")
+def test_an_unwritable_output_is_refused_first(tmp_path, poison, unwritable, command):
+    res = jigsawbot(*command, "--out", unwritable, cwd=tmp_path, pythonpath=poison)
+    assert_refused(res, f"--out {unwritable}: cannot create the folder")
 
 
 # --- match: images and the overlay -----------------------------------------------------------
