@@ -123,7 +123,8 @@ def sweep(
         raise RunInterrupted(how, exit_code=getattr(exc, "exit_code", 130)) from None
     from jigsawbot.experiments.summary import write_summary
 
-    summary = write_summary(out, theoretical_limit_deg=limit_deg) if (out / "trials.csv").exists() else None
+    with interrupt_note(f"the sweep finished but its summary was not rewritten; `jigsawbot report {out}` writes it"):
+        summary = write_summary(out, theoretical_limit_deg=limit_deg) if (out / "trials.csv").exists() else None
     typer.echo(json.dumps({
         "out": str(result.out_dir), "total": result.total, "skipped": result.skipped, "ran": result.ran,
         "crashed": result.crashed, "elapsed_s": round(result.elapsed_s, 3),
