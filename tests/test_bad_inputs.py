@@ -402,13 +402,18 @@ def test_a_signalled_sweep_leaves_no_process_and_resumes(tmp_path, sig):
 
 @pytest.mark.slow
 def test_ctrl_c_while_assemble_overwrites_an_earlier_run(tmp_path):
-    from jigsawbot.experiments.outputs import read_csv_run_id
+    from jigsawbot.experiments.outputs import read_csv_run_id, read_png_run_id
 
     out = tmp_path / "run"
     first = jigsawbot("assemble", "--seed", "1", "--out", out, cwd=tmp_path, timeout=600)
     assert first.returncode in (0, 1), first.stderr
-    old_id = json.loads((out / "result.json").read_text())["run_id"]
+    saved = json.loads((out / "result.json").read_text())
+    old_id = saved["run_id"]
     assert read_csv_run_id(out / "forces.csv") == old_id
+    pngs = [name for name in saved["files"] if name.endswith(".png")]
+    assert {"overview.png", "force_history.png", "piece-1.png"} <= set(pngs)
+    assert {read_png_run_id(out / name) for name in pngs} == {old_id}  # every file stamped with its run
+    assert sorted(p.name for p in out.iterdir()) == saved["files"]  # the files it lists, and no temporary
     forces_mtime = (out / "forces.csv").stat().st_mtime_ns
 
     proc = subprocess.Popen([*COMMAND, "assemble", "--seed", "1", "--out", str(out)], cwd=tmp_path,
