@@ -162,7 +162,6 @@ def test_the_cycle_finder_finds_a_cycle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
-@pytest.mark.xfail(strict=True, reason="experiments.summary <-> experiments.sweep: the sweep's split is in progress")
 def test_no_import_cycles():
     cycles = _cycles(_import_graph())
     assert not cycles, f"import cycles (lazy and TYPE_CHECKING imports count): {cycles}"

@@ -4,6 +4,7 @@ traceback and exit non-zero."""
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import typer
@@ -20,9 +21,22 @@ from jigsawbot.cli import scan as _scan  # noqa: F401  (registers its commands)
 from jigsawbot.cli import tolerance as _tolerance  # noqa: F401  (registers its commands)
 
 
+def _terminated(signum, frame):
+    from jigsawbot.experiments.errors import Interrupted
+
+    raise Interrupted("terminated (SIGTERM)", exit_code=128 + signum)
+
+
 def main() -> None:
+    """Run the command line. An error of the `jigsawbot.errors` family is printed as
+    `error: ...`, one line, the last on stderr, and exits 2 (an interrupted run: 130 for
+    Ctrl-C, 143 for SIGTERM). SIGTERM is handled like Ctrl-C, so each command cleans up."""
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         app()
     except JigsawbotError as exc:
         typer.echo(f"error: {exc}", err=True)
-        sys.exit(2)
+        sys.exit(getattr(exc, "exit_code", 2))
+    except KeyboardInterrupt as exc:  # a SIGTERM outside any command's own handling
+        typer.echo(f"error: {exc or 'interrupted'}", err=True)
+        sys.exit(getattr(exc, "exit_code", 130))

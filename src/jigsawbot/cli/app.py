@@ -16,6 +16,7 @@ app = typer.Typer(
     no_args_is_help=True,
     help="jigsawbot: a robot work cell that assembles jigsaw puzzles with vision and force feedback.",
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain click errors: the error is the last line on stderr, no box around it
 )
 
 
