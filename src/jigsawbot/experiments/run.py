@@ -9,8 +9,6 @@ blank in the others.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import sys
 import time
@@ -193,7 +191,6 @@ def _score_vision(truth, done: JobResult) -> dict:
 def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: float = DEFAULT_CLEARANCE_MM, quiet: bool = True) -> dict:
     """The vision steps alone in the cell (`jigsawbot scan`): calibrate, scan, centre,
     SHAPE/CORNER/MATCH; writes the views and overlays into `out_dir`."""
-    import cv2
 
     from jigsawbot.sim.truth import Truth
 
