@@ -129,3 +129,47 @@ def test_sensor_model_range_sign_and_offset():
     f = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
     gain = (np.mean([unit.reading(f) for _ in range(2000)], axis=0) - unit.offsets_n)[0]
     np.testing.assert_allclose(gain, model.nominal_gain(), rtol=0.25)  # x2 table, x1.5 nails, +-10 % coupling
+
+
+def _awake(cell, name: str) -> bool:
+    return bool(cell.data.body_awake[cell.model.body(name).id])
+
+
+def test_resting_pieces_sleep_and_the_gripper_wakes_one():
+    """MuJoCo's sleeping: untouched pieces on the magnets go to sleep (so a table of
+    resting pieces costs nearly nothing); a finger pressing on one wakes it, and its
+    magnet still holds it (it does not move)."""
+    cell = build_cell(seed=0)
+    cell.step(1500)
+    assert not _awake(cell, "piece1") and not _awake(cell, "piece2")
+    p = Truth(cell).piece2world("piece1")
+    tips = cell.config.gripper.length_m
+    top = cell.placements[0].piece.thickness_m
+    cell.robot.move_to(ArmPose(p.x, p.y, tips + top + 0.01))
+    assert not _awake(cell, "piece1")  # the arm moving overhead does not wake it
+    cell.robot.command(ArmPose(p.x, p.y, tips + top - 0.0005))  # press 0.5 mm: about 1 N
+    cell.robot.wait(0.3)
+    assert _awake(cell, "piece1")
+    assert Truth(cell).displacement_from_start_m("piece1") < 1e-4
+    assert cell.physics.magnet_scale[0] == pytest.approx(1.0)
+    cell.close()
+
+
+def test_a_piece_pushed_into_a_sleeping_one_wakes_it():
+    """Both pieces asleep; a push on piece2 (a force, which wakes it) slides it into
+    piece1, and the touch wakes piece1."""
+    cell = build_cell(seed=0, placements=[(0.20, 0.20, 0.0), (0.255, 0.20, 0.0)])
+    cell.step(1500)
+    assert not _awake(cell, "piece1") and not _awake(cell, "piece2")
+    b = cell.model.body("piece2").id
+    woke_at = None
+    for k in range(400):
+        cell.data.xfrc_applied[b, 0] = -8.0  # 8 N towards piece1, past the ~3 N magnet grip
+        cell.step(1)
+        if _awake(cell, "piece1"):
+            woke_at = k
+            break
+    cell.data.xfrc_applied[b] = 0.0
+    assert woke_at is not None
+    assert Truth(cell).displacement_from_start_m("piece2") > 0.005  # it slid until it touched
+    cell.close()

@@ -215,7 +215,7 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
         "collision",
         name=f"{name}/skid",
         type=mujoco.mjtGeom.mjGEOM_MESH,
-        meshname=_prism_mesh(spec, f"{name}/skid", piece.outline.convex_hull, _SKID_HEIGHT_M),
+        meshname=_prism_mesh(spec, f"{name}/skid", skid_polygon(piece.outline), _SKID_HEIGHT_M),
         density=0.0,
         friction=[pc.friction, 0.005, 0.0001],
         contype=_CONTACT_SKID[0],
@@ -430,6 +430,24 @@ def _add_overview(spec, config: CellConfig) -> None:
     mujoco.mju_mat2Quat(quat, mat.ravel())
     cam.quat = quat.tolist()
     cam.fovy = 38.0
+
+
+def skid_polygon(outline: shapely.Polygon) -> shapely.Polygon:
+    """The quadrilateral of largest area on the outline's convex hull: the piece's
+    support on the table. MuJoCo's plane-mesh collision keeps a few of the deepest
+    vertices of a mesh lying flat on a plane; with seven or more coplanar ones it keeps
+    a changing subset from step to step, and the piece rocks on it for ever (and never
+    sleeps). Four vertices give it the same four contacts every step. Exhaustive over
+    the hull's vertices (a dozen at most), so no library is needed."""
+    from itertools import combinations
+
+    pts = np.asarray(outline.convex_hull.exterior.coords)[:-1]
+    best, best_area = None, -1.0
+    for quad in combinations(range(len(pts)), 4):
+        area = shapely.Polygon(pts[list(quad)]).area  # hull order is kept, so the quad is convex
+        if area > best_area:
+            best, best_area = quad, area
+    return shapely.Polygon(pts[list(best)])
 
 
 def piece_polygon_world(placement: PiecePlacement) -> shapely.Polygon:
