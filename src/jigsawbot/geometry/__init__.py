@@ -1,7 +1,7 @@
 """Puzzle geometry: generation (cuts, tabs, blanks, clearance), pieces and sides, exact
 convex partition for collision, SVG/JSON output."""
 
-from jigsawbot.geometry.partition import convex_partition, prism
+from jigsawbot.geometry.partition import convex_partition, prism, solid_prism
 from jigsawbot.geometry.puzzle import Piece, Puzzle, PuzzleConfig, Side, SideKind, generate_puzzle
 
 __all__ = [
@@ -13,4 +13,5 @@ __all__ = [
     "convex_partition",
     "generate_puzzle",
     "prism",
+    "solid_prism",
 ]

@@ -83,3 +83,28 @@ def prism(part: Polygon, thickness: float) -> tuple[np.ndarray, np.ndarray]:
         faces.append((i, j, n + j))
         faces.append((i, n + j, n + i))
     return verts, np.asarray(faces, dtype=int)
+
+
+def solid_prism(outline: Polygon, thickness: float) -> tuple[np.ndarray, np.ndarray]:
+    """Any simple polygon (convex or not, no holes) extruded from z = 0 to `thickness`,
+    as one closed triangle mesh: (vertices (2n, 3), faces (m, 3)). The caps are
+    shapely's constrained Delaunay triangulation of the outline; for drawing a piece in
+    one mesh (collision needs `convex_partition` and `prism`)."""
+    ring = shapely.orient_polygons(outline).exterior
+    pts = np.asarray(ring.coords)[:-1]
+    n = len(pts)
+    index = {tuple(np.round(p, 12)): i for i, p in enumerate(pts)}
+    verts = np.vstack([np.c_[pts, np.zeros(n)], np.c_[pts, np.full(n, thickness)]])
+    faces = []
+    for tri in shapely.get_parts(shapely.constrained_delaunay_triangles(outline)):
+        ids = [index[tuple(np.round(p, 12))] for p in np.asarray(tri.exterior.coords)[:-1]]
+        a, b, c = pts[ids[0]], pts[ids[1]], pts[ids[2]]
+        if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) < 0:
+            ids = ids[::-1]  # counter-clockwise seen from above
+        faces.append((ids[0], ids[2], ids[1]))  # bottom, facing down
+        faces.append((n + ids[0], n + ids[1], n + ids[2]))  # top, facing up
+    for i in range(n):
+        j = (i + 1) % n
+        faces.append((i, j, n + j))
+        faces.append((i, n + j, n + i))
+    return verts, np.asarray(faces, dtype=int)

@@ -227,6 +227,9 @@ class CellConfig:
     """Centre of the calibration disc (world x, y), out of sight of any view of the placement
     area but within the camera's reach; choice."""
     calibration_target_radius_m: float = mm(10.0)  # choice
+    assembly_min_m: tuple[float, float] | None = None
+    """A free area kept for building a whole puzzle (None: the job assembles in place)."""
+    assembly_max_m: tuple[float, float] | None = None
 
     def __post_init__(self):
         _check_positive(self, "timestep_s", "control_period_s")
@@ -262,6 +265,12 @@ class CellConfig:
                 f"reach with 20 mm to spare (x {cam_x}, y {cam_y})"
             )
         _check_positive(self, "calibration_target_radius_m")
+        if (self.assembly_min_m is None) != (self.assembly_max_m is None):
+            raise ConfigError("CellConfig: give both assembly_min_m and assembly_max_m, or neither")
+        if self.assembly_min_m is not None:
+            (a0, b0), (a1, b1) = self.assembly_min_m, self.assembly_max_m
+            if not (a0 < a1 and b0 < b1) or a1 > self.table.size_x_m or b1 > self.table.size_y_m or a0 < 0 or b0 < 0:
+                raise ConfigError(f"CellConfig: the assembly area {self.assembly_min_m}..{self.assembly_max_m} is empty or off the table")
         if self.robot.lower.z > self.gripper.length_m:
             raise ConfigError(
                 f"RobotConfig.lower.z={self.robot.lower.z} keeps the finger tips above the table "
@@ -295,7 +304,62 @@ class CellConfig:
             staging_max_m=tuple(self.placement_max_m),
             camera=camera,
             clearance_m=clearance_m,
+            assembly_min_m=None if self.assembly_min_m is None else tuple(self.assembly_min_m),
+            assembly_max_m=None if self.assembly_max_m is None else tuple(self.assembly_max_m),
         )
 
+    def work_area(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The staging area and the assembly area together (min, max corners)."""
+        (x0, y0), (x1, y1) = self.placement_min_m, self.placement_max_m
+        if self.assembly_min_m is not None:
+            (a0, b0), (a1, b1) = self.assembly_min_m, self.assembly_max_m
+            x0, y0, x1, y1 = min(x0, a0), min(y0, b0), max(x1, a1), max(y1, b1)
+        return (x0, y0), (x1, y1)
 
-__all__ = ["CameraConfig", "CellConfig", "GripperConfig", "MagnetConfig", "PieceConfig", "RobotConfig", "TableConfig"]
+
+def config_for_grid(rows: int, cols: int, piece_size_m: float = mm(40.0), base: CellConfig | None = None) -> CellConfig:
+    """A cell sized for a whole rows x cols puzzle: an assembly area with 20 mm of margin
+    round the solved puzzle, and beside it (along +x) a staging area where every piece
+    lies scattered, about half of it covered. The table, the axes' travel and the
+    calibration target's place grow to match; everything else is `base`'s. The paper's
+    only limit is that the pieces lie where the camera's view and the work envelope meet,
+    and `CellConfig` checks that."""
+    import dataclasses
+
+    base = base or CellConfig()
+    if rows < 1 or cols < 1:
+        raise ConfigError(f"a puzzle grid needs at least one row and one column, got {rows} x {cols}")
+    n = rows * cols
+    foot = 1.45 * piece_size_m + base.piece.min_gap_m  # one scattered piece's square, tabs and gap included
+    side = math.sqrt(2.0 * n) * foot  # staging area: twice the pieces' squares, so random placing finds room
+    sx, sy = max(side * 1.2, 2 * foot), max(side / 1.2, 2 * foot)
+    ax, ay = cols * piece_size_m + mm(40.0), rows * piece_size_m + mm(40.0)
+    cam = base.camera
+    x0 = base.robot.lower.x + cam.offset_x_m + mm(20.0)  # the camera's optical axis reaches it
+    y0 = base.robot.lower.y + cam.offset_y_m + mm(40.0)
+    assembly_min = (x0, y0)
+    assembly_max = (x0 + ax, y0 + ay)
+    staging_min = (x0 + ax + mm(30.0), y0)
+    staging_max = (staging_min[0] + sx, y0 + sy)
+    # Piece centres keep half a footprint from the staging area's edge.
+    placement_min = (staging_min[0] + foot / 2, staging_min[1] + foot / 2)
+    placement_max = (staging_max[0] - foot / 2, staging_max[1] - foot / 2)
+    top_y = max(assembly_max[1], staging_max[1])
+    target = (staging_max[0] + mm(60.0), top_y + mm(60.0))
+    table = dataclasses.replace(base.table, size_x_m=target[0] + mm(60.0), size_y_m=target[1] + mm(60.0))
+    upper = dataclasses.replace(base.robot.upper, x=table.size_x_m - mm(20.0), y=table.size_y_m - mm(20.0))
+    robot = dataclasses.replace(base.robot, upper=upper)
+    return dataclasses.replace(
+        base,
+        table=table,
+        robot=robot,
+        placement_min_m=placement_min,
+        placement_max_m=placement_max,
+        assembly_min_m=assembly_min,
+        assembly_max_m=assembly_max,
+        calibration_target_xy_m=target,
+    )
+
+
+
+__all__ = ["CameraConfig", "CellConfig", "config_for_grid", "GripperConfig", "MagnetConfig", "PieceConfig", "RobotConfig", "TableConfig"]

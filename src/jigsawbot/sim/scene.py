@@ -19,6 +19,7 @@ coordinate of the wrist link point, and the model's `qpos0` is the home pose.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -26,7 +27,7 @@ import numpy as np
 import shapely
 
 from jigsawbot.frames import Pose2
-from jigsawbot.geometry import Piece, convex_partition, prism
+from jigsawbot.geometry import Piece, convex_partition, prism, solid_prism
 from jigsawbot.sim.config import CellConfig
 
 ARM_JOINTS = ("robot/x", "robot/y", "robot/z", "robot/yaw", "robot/pitch", "robot/roll")
@@ -202,7 +203,14 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
             contype=_CONTACT_WORLD[0],
             conaffinity=_CONTACT_WORLD[1],
         )
-        _geom(body, spec, "visual", name=f"{name}/visual{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh, rgba=rgba)
+    # One visual mesh for the whole piece rather than one per convex part: every geom
+    # costs MuJoCo some work each step, asleep or not.
+    verts, faces = solid_prism(piece.outline, piece.thickness_m)
+    vis = spec.add_mesh()
+    vis.name = f"{name}/visual"
+    vis.uservert = verts.ravel().tolist()
+    vis.userface = faces.ravel().tolist()
+    _geom(body, spec, "visual", name=f"{name}/visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=vis.name, rgba=rgba)
     # The piece rests on the table through one thin skid, the convex hull of its
     # outline, instead of through every convex part: the same support and friction with
     # a handful of contacts instead of a hundred, which is most of the step's cost
@@ -403,10 +411,12 @@ def _add_robot(spec, config: CellConfig) -> None:
 
 
 def _add_overview(spec, config: CellConfig) -> None:
-    # Aimed at the middle of the placement area, close enough that 40 mm pieces read.
-    (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
+    # Aimed at the middle of the work area, close enough that 40 mm pieces read; a
+    # bigger work area (a whole puzzle's cell) puts the camera further back.
+    (x0, y0), (x1, y1) = config.work_area()
     target = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
-    pos = target + np.array([0.22, -0.30, 0.26])  # a three-quarter view from the front right
+    back = max(1.0, math.hypot(x1 - x0, y1 - y0) / 0.30)
+    pos = target + back * np.array([0.22, -0.30, 0.26])  # a three-quarter view from the front right
     z = pos - target  # MuJoCo cameras look along their -z
     z /= np.linalg.norm(z)
     x = np.cross([0.0, 0.0, 1.0], z)  # image right stays horizontal

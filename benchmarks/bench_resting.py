@@ -1,0 +1,111 @@
+"""Steps per second of the whole cell (robot included, `Cell.step`: MuJoCo plus the cell's
+per-tick work) with N pieces lying scattered on the table, at rest and with one piece
+carried by the gripper over the others, with MuJoCo's sleeping on and off. Prints JSON.
+
+    python benchmarks/bench_resting.py [--grids 1x2 3x3 4x4 5x5] [--steps 3000] [--out FILE]
+
+Each cell is `jigsawbot.sim.config.config_for_grid(rows, cols)` with every piece handled
+and placed at random (seed 0). Issue 12's target: with 25 resting pieces, at least 2/3 of
+the two-piece cell's steps/s (the ratio is printed as `ratio_to_two_pieces`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def build(rows: int, cols: int, sleep: bool):
+    import dataclasses
+
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+    from jigsawbot.sim import build_cell
+    from jigsawbot.sim.config import config_for_grid
+
+    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=0))
+    config = dataclasses.replace(config_for_grid(rows, cols), sleep=sleep)
+    n = rows * cols
+    return build_cell(puzzle=puzzle, config=config, seed=0, pair=list(range(n)), handles=[True] * n)
+
+
+def rate(cell, steps: int, command=None) -> float:
+    tick = 5
+    t0 = time.perf_counter()
+    for k in range(steps // tick):
+        if command is not None:
+            command(k * tick * cell.physics.timestep_s)
+        cell.step(tick)
+    return (steps // tick) * tick / (time.perf_counter() - t0)
+
+
+def carry_one(cell):
+    """Grasp piece 1 by its handle (set up with the simulator's truth: this is a
+    benchmark, not a controller) and return a command function that swings it over the
+    table at 50 mm/s, 30 mm above the others."""
+    import math
+
+    from jigsawbot.hardware import ArmPose
+    from jigsawbot.sim import Truth
+
+    p = Truth(cell).piece2world("piece1")
+    cfg = cell.config
+    grasp_z = cell.placements[0].piece.thickness_m + 0.006 + cfg.gripper.length_m
+    cell.gripper.open()
+    cell.robot.move_to(ArmPose(p.x, p.y, grasp_z + 0.03))
+    cell.robot.move_to(ArmPose(p.x, p.y, grasp_z))
+    cell.gripper.close(6.0)
+    lift = grasp_z + 0.03
+    cell.robot.move_to(ArmPose(p.x, p.y, lift))
+    (x0, y0), (x1, y1) = cfg.placement_min_m, cfg.placement_max_m
+    cx, cy, r = (x0 + x1) / 2, (y0 + y1) / 2, min(x1 - x0, y1 - y0) / 3
+
+    def command(t: float) -> None:
+        w = 0.05 / r  # 50 mm/s round a circle
+        cell.robot.command(ArmPose(cx + r * math.cos(w * t), cy + r * math.sin(w * t), lift))
+
+    cell.robot.move_to(ArmPose(cx + r, cy, lift))
+    return command
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grids", nargs="+", default=["1x2", "3x3", "4x4", "5x5"])
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args()
+    rows = []
+    for g in args.grids:
+        r, c = (int(v) for v in g.lower().split("x"))
+        for sleep in (True, False):
+            cell = build(r, c, sleep)
+            cell.step(1500)  # settle: resting pieces fall asleep
+            rest = rate(cell, args.steps)
+            asleep = int((cell.data.body_awake[cell.physics.piece_body] == 0).sum())
+            moving = rate(cell, args.steps, carry_one(cell))
+            awake_moving = int(cell.data.body_awake[cell.physics.piece_body].sum())
+            rows.append({"grid": g, "pieces": r * c, "sleep": sleep, "rest_steps_per_s": rest, "pieces_asleep_at_rest": asleep,
+                         "one_moving_steps_per_s": moving, "pieces_awake_while_moving": awake_moving})
+            print(f"{g} sleep={sleep}: rest {rest:,.0f} steps/s ({asleep} asleep), one moving {moving:,.0f}", file=sys.stderr)
+            cell.close()
+    two = {row["sleep"]: row for row in rows if row["pieces"] == 2}
+    for row in rows:
+        base = two.get(row["sleep"])
+        if base:
+            row["ratio_to_two_pieces"] = {"rest": row["rest_steps_per_s"] / base["rest_steps_per_s"],
+                                          "one_moving": row["one_moving_steps_per_s"] / base["one_moving_steps_per_s"]}
+    report = {"steps": args.steps, "cpus": os.cpu_count(), "rows": rows, "target": "25 resting pieces >= 2/3 of the two-piece cell (sleep on)"}
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
