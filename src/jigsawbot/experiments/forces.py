@@ -217,15 +217,17 @@ def plot_force_history(
     and finger 1 in two colours, phases shaded and named, events as labelled vertical
     lines. The time axis spans the logged phases (the assembly, as in Fig. 7 and 8), or
     the whole recording with `full` or when there is no phase log. Returns the path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # matplotlib's object API on the Agg canvas: pyplot's import alone costs about half a
+    # second per process, a large share of one assembly's file output.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     log = log or RunLog(phases_from_forces(data))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(10, 7.5), constrained_layout=True)
+    fig = Figure(figsize=(10, 7.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 1, sharex=True)
     t = data.time_s
     shades = ("0.93", "0.85")
     for k, (ax, kind) in enumerate(zip(axes, FORCE_KINDS)):
@@ -264,7 +266,6 @@ def plot_force_history(
     # Whole or not at all: a temporary name in the same folder, then os.replace.
     buf = io.BytesIO()
     fig.savefig(buf, dpi=120, format="png", metadata={PNG_RUN_ID_KEY: run_id} if run_id else None)
-    plt.close(fig)
     atomic_write_bytes(out, buf.getvalue())
     return out
 
