@@ -48,6 +48,8 @@ class JobConfig:
     error: InjectedError = InjectedError()
     scan_downsample: int = 4
     """Compression of the scan images (each side): 16x fewer pixels (Section 3.2)."""
+    measure_scan_speedup: bool = False
+    """Time the scan at full resolution too (`ScanConfig.measure_speedup`)."""
 
 
 @dataclass
@@ -128,7 +130,7 @@ class AssemblyJob:
         self._progress("scanning the table")
         self.motion.phase = "scan"
         perception = Perception(
-            self.robot, self.camera, self.motion, cam, ScanConfig(d.staging_min_m, d.staging_max_m, downsample=self.config.scan_downsample)
+            self.robot, self.camera, self.motion, cam, ScanConfig(d.staging_min_m, d.staging_max_m, downsample=self.config.scan_downsample, measure_speedup=self.config.measure_scan_speedup)
         )
         result.scan = perception.scan()
         self._progress(f"found {len(result.scan.sightings)} pieces; centring over each")

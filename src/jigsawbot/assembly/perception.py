@@ -47,6 +47,9 @@ class ScanConfig:
     centring_tolerance_m: float = 0.5e-3
     travel_z_m: float = 0.12
     """Arm height for camera moves (the camera's own height is fixed)."""
+    measure_speedup: bool = False
+    """Also analyse every scan image at full resolution, to report what the compression
+    saves (`ScanReport.speedup`): an evaluation's extra work, off in an assembly."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,7 @@ class ScanReport:
     @property
     def speedup(self) -> float:
         """Wall time of analysing the scan's images at full resolution over compressed."""
-        return self.full_res_wall_s / self.scan_wall_s if self.scan_wall_s > 0 else float("nan")
+        return self.full_res_wall_s / self.scan_wall_s if self.scan_wall_s > 0 and self.full_res_wall_s > 0 else float("nan")
 
 
 class Perception:
@@ -127,9 +130,10 @@ class Perception:
                 t0 = time.perf_counter()
                 blobs = find_blobs(image, downsample=cfg.downsample)
                 report.scan_wall_s += time.perf_counter() - t0
-                t0 = time.perf_counter()
-                find_blobs(image, downsample=1)  # the same analysis uncompressed, for the speed-up figure
-                report.full_res_wall_s += time.perf_counter() - t0
+                if cfg.measure_speedup:
+                    t0 = time.perf_counter()
+                    find_blobs(image, downsample=1)  # the same analysis uncompressed, for the speed-up figure
+                    report.full_res_wall_s += time.perf_counter() - t0
                 for b in blobs:
                     whole = not b.touches_border
                     if whole and b.area_px * px_area < cfg.min_piece_area_m2:

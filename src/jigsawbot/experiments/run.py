@@ -142,7 +142,7 @@ def score_perception(cell, truth, done: JobResult) -> dict:
             "images": scan.images,
             "pieces_found": len(scan.sightings),
             "sightings_xy_m": [s.xy.tolist() for s in scan.sightings],
-            "compressed_speedup": scan.speedup,
+            "compressed_speedup": scan.speedup if math.isfinite(scan.speedup) else None,  # measured by `jigsawbot scan`
         }
     if done.views:
         movers = [v for v in done.views if v.has_handle]
@@ -197,7 +197,8 @@ def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: flo
     wall0 = time.perf_counter()
     cell = build_two_piece_cell(seed, clearance_mm)
     try:
-        job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), progress=lambda m: _progress(m, quiet))
+        job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), JobConfig(measure_scan_speedup=True),
+                          progress=lambda m: _progress(m, quiet))
         done = job.run(assemble=False)
         if done.failure_reason is not None:
             raise JigsawbotError(done.message)
