@@ -14,6 +14,7 @@ from jigsawbot.cli import app
 from jigsawbot.errors import VisionError
 from jigsawbot.vision import PlaneFrame, find_corners, load_image, match_features
 from jigsawbot.vision.corner import PieceFeatures
+from jigsawbot.vision.match import scale_mismatch
 from jigsawbot.vision.overlay import draw_match
 from jigsawbot.vision.shape import extract_shape
 
@@ -57,6 +58,8 @@ def match(
     """
     img_a, a = _piece(image_a)
     img_b, b = _piece(image_b)
+    if (warning := scale_mismatch(a.shape, b.shape)) is not None:
+        typer.echo(f"warning: {warning}", err=True)
     result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
     best = result.best
     move = PlaneFrame().to_image(result.translation)[0]  # plane -> image axes

@@ -38,7 +38,7 @@ from jigsawbot.frames import Pose2
 from jigsawbot.paper import CameraModel, image_to_robot, robot_to_image, rotated_cog_target
 from jigsawbot.units import INCH_M
 from jigsawbot.vision.corner import PieceFeatures, find_corners
-from jigsawbot.vision.shape import extract_shape
+from jigsawbot.vision.shape import PieceShape, extract_shape
 
 PAPER_CLEARANCE_M = 0.03 * INCH_M
 """The paper's average fit tolerance between mated pieces, 0.03 in."""
@@ -237,6 +237,24 @@ def match_features(
         frame_b=frame_b,
         g1=g1,
         handle_target=best.b2mated.apply(g1[None])[0],
+    )
+
+
+SCALE_WARNING_RATIO = 2.0
+"""Mated pieces of one puzzle are about the same size; two images whose pieces differ by
+more than this factor in linear size were probably taken at different scales."""
+
+
+def scale_mismatch(a: PieceShape, b: PieceShape) -> str | None:
+    """A warning if the two pieces' linear sizes (square roots of their areas) differ by
+    more than `SCALE_WARNING_RATIO`, else None: MATCH never rescales, so such a pair
+    cannot fit."""
+    ratio = float(np.sqrt(max(a.area_px, b.area_px) / max(min(a.area_px, b.area_px), 1e-12)))
+    if ratio <= SCALE_WARNING_RATIO:
+        return None
+    return (
+        f"the two pieces differ {ratio:.1f}x in size (areas {a.area_px:.0f} and {b.area_px:.0f} px^2): "
+        "the images seem to have different scales, and MATCH does not rescale"
     )
 
 

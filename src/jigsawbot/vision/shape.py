@@ -359,46 +359,88 @@ def _refine_along_normals(f: np.ndarray, curve: np.ndarray, reach_px: float = 3.
     return curve + offset[:, None] * normals
 
 
-def extract_shape(
-    image,
-    spacing_px: float = 0.5,
-    min_piece_fraction: float = 0.1,
-    min_area_px: float = 100.0,
-) -> PieceShape:
-    """SHAPE: the boundary of the one whole piece in `image`, sub-pixel.
+MIN_SOLIDITY = 0.6
+"""A piece's area over its convex hull's: measured 0.77-0.87 on real pieces and about
+0.8 on generated ones (four tabs); noise specks and clutter fall far below."""
 
-    image: gray or colour array (see `to_gray_float`), any resolution, either polarity.
-    spacing_px: arc-length spacing of the returned curve, pixels.
-    min_piece_fraction: regions smaller than this fraction of the largest region are
-        dust, not pieces. min_area_px: absolute floor for a piece, pixels squared.
+MAX_ROUGHNESS = 6.0
+"""A piece's outline is smooth: perimeter^2 / (4 pi area) is 1 for a disc, 2.2-3.0 on real
+and generated pieces; ragged noise blobs exceed it many times."""
 
-    Regions cut by the image border are partial pieces and are ignored. Raises
-    `NoPieceFound` if no whole piece remains, `AmbiguousImage` if several do,
-    `VisionError` for input that is not an image.
+
+@dataclass(frozen=True)
+class Region:
+    """One piece-coloured region of a normalised image, judged as a candidate piece.
+
+    area_px, bbox_px (u0, v0, width, height), centroid_px (u, v): of the region's pixels.
+    cut: the image border cuts it (its pixels run along the border for more than a
+        tangent contact); a region that only touches the border, as a tight crop does,
+        is not cut. reason: why it is not a piece (None if it is one).
     """
-    f, polarity = normalise(image)
+
+    label: int
+    area_px: float
+    bbox_px: tuple[int, int, int, int]
+    centroid_px: tuple[float, float]
+    cut: bool
+    reason: str | None
+
+
+def _border_contact_px(mask: np.ndarray) -> int:
+    return int(mask[0, :].sum() + mask[-1, :].sum() + mask[1:-1, 0].sum() + mask[1:-1, -1].sum())
+
+
+def _judge(labels: np.ndarray, comp, min_area_px: float) -> Region:
+    """Whether a connected component is a plausible whole piece: size, solidity,
+    smoothness of its outline (OpenCV contour, hull and arc length), and border contact."""
+    label, area, (x, y, w, h), centroid, touches = comp
+    reason = None
+    cut = False
+    if area < min_area_px:
+        reason = f"too small ({area} px^2, a piece has at least {min_area_px:.0f})"
+    else:
+        crop = (labels[y : y + h, x : x + w] == label).astype(np.uint8)
+        if touches:
+            # A tangent contact (a tab tip or a corner on the edge of a tight crop) is a
+            # few pixels long; a cut runs along the border.
+            full = np.zeros(labels.shape, np.uint8)
+            full[y : y + h, x : x + w] = crop
+            cut = _border_contact_px(full) > max(3.0, 0.04 * np.sqrt(area))
+        contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        outline = max(contours, key=cv2.contourArea)
+        hull = max(cv2.contourArea(cv2.convexHull(outline)), 1.0)
+        solidity = area / hull
+        roughness = cv2.arcLength(outline, True) ** 2 / (4 * np.pi * max(float(area), 1.0))
+        if solidity < MIN_SOLIDITY:
+            reason = f"not solid enough for a piece (solidity {solidity:.2f} < {MIN_SOLIDITY})"
+        elif roughness > MAX_ROUGHNESS:
+            reason = f"outline too ragged for a piece (roughness {roughness:.1f} > {MAX_ROUGHNESS})"
+    return Region(label, float(area), (x, y, w, h), centroid, bool(cut), reason)
+
+
+def _regions(f: np.ndarray, min_area_px: float, min_piece_fraction: float) -> tuple[np.ndarray, list[Region]]:
+    """Every sizable region of a normalised image, judged (see `Region`)."""
     labels, comps = _components(_piece_mask(f))
     if not comps:
-        raise NoPieceFound("no piece found in the image: nothing stands out of the background")
+        return labels, []
     largest = max(c[1] for c in comps)
-    floor = max(min_area_px, min_piece_fraction * largest)
-    sizable = [c for c in comps if c[1] >= floor]
-    whole = [c for c in sizable if not c[4]]
-    if not whole:
-        raise NoPieceFound(
-            f"no whole piece in the image: {len(sizable)} piece-sized region(s) all touch the image border; "
-            "centre the camera over a piece"
-        )
-    whole_largest = max(c[1] for c in whole)
-    rivals = [c for c in whole if c[1] >= 0.25 * whole_largest]
-    if len(rivals) > 1:
-        raise AmbiguousImage(
-            f"{len(rivals)} whole pieces in the image (centroids "
-            + ", ".join(f"({c[3][0]:.0f}, {c[3][1]:.0f})" for c in rivals)
-            + "); SHAPE needs exactly one: crop the image or centre the camera on one piece"
-        )
-    label = rivals[0][0]
-    mask = (labels == label).astype(np.uint8)
+    floor = max(1.0, min_piece_fraction * largest)
+    judged = [_judge(labels, c, min_area_px) for c in comps if c[1] >= floor]
+    return labels, sorted(judged, key=lambda r: -r.area_px)
+
+
+_PAD_PX = 4
+
+
+def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float, polarity: str) -> PieceShape:
+    """SHAPE's sub-pixel outline of one region. A region touching the border is traced
+    on a copy padded with background, so its outline closes along the border."""
+    mask = (labels == region.label).astype(np.uint8)
+    shift = 0
+    if region.bbox_px[0] == 0 or region.bbox_px[1] == 0 or region.bbox_px[0] + region.bbox_px[2] >= f.shape[1] or region.bbox_px[1] + region.bbox_px[3] >= f.shape[0]:
+        shift = _PAD_PX
+        mask = cv2.copyMakeBorder(mask, shift, shift, shift, shift, cv2.BORDER_CONSTANT, value=0)
+        f = cv2.copyMakeBorder(f, shift, shift, shift, shift, cv2.BORDER_CONSTANT, value=0.0)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     pixel_contour = max(contours, key=cv2.contourArea)[:, 0, :].astype(np.float64)
     if signed_area_px(pixel_contour) < 0:
@@ -409,16 +451,121 @@ def extract_shape(
     # A light smoothing (sigma = 1 sample, about 1 px) averages noise on the crossings
     # without rounding corners measurably.
     refined = ndimage.gaussian_filter1d(refined, 1.0, axis=0, mode="wrap")
-    curve = resample_closed(refined, spacing_px)
+    curve = resample_closed(refined, spacing_px) - shift
     if signed_area_px(curve) < 0:  # refinement cannot flip it, but keep the promise
         curve = curve[::-1]
     spacing = float(np.sum(np.hypot(*np.diff(np.vstack([curve, curve[:1]]), axis=0).T)) / len(curve))
     centroid = polygon_centroid(curve)
+    rows, cols = f.shape[0] - 2 * shift, f.shape[1] - 2 * shift
     return PieceShape(
         contour_px=curve,
         area_px=abs(signed_area_px(curve)),
         centroid_px=(float(centroid[0]), float(centroid[1])),
         spacing_px=spacing,
         polarity=polarity,
-        image_shape=(int(f.shape[0]), int(f.shape[1])),
+        image_shape=(int(rows), int(cols)),
     )
+
+
+DEFAULT_MIN_AREA_PX = 400.0
+"""The smallest piece SHAPE accepts, pixels squared (20 x 20 px): smaller regions carry
+too few boundary pixels for CORNER, and noise specks stay below it."""
+
+
+def extract_shape(
+    image,
+    spacing_px: float = 0.5,
+    min_piece_fraction: float = 0.1,
+    min_area_px: float = DEFAULT_MIN_AREA_PX,
+) -> PieceShape:
+    """SHAPE: the boundary of the one whole piece in `image`, sub-pixel.
+
+    image: gray or colour array (see `to_gray_float`), any resolution, either polarity.
+    spacing_px: arc-length spacing of the returned curve, pixels.
+    min_piece_fraction: regions smaller than this fraction of the largest region are
+        dust, not pieces. min_area_px: absolute floor for a piece, pixels squared.
+
+    A piece is a region of plausible size, solidity and outline smoothness (`Region`).
+    Regions cut by the image border are partial pieces and are ignored; a piece that
+    only touches the border (a tight crop) is kept. Raises `NoPieceFound` if no whole
+    piece remains, `AmbiguousImage` if several do, `VisionError` for input that is not
+    an image.
+    """
+    f, polarity = normalise(image)
+    labels, regions = _regions(f, min_area_px, min_piece_fraction)
+    if not regions:
+        raise NoPieceFound("no piece found in the image: nothing stands out of the background")
+    plausible = [r for r in regions if r.reason is None]
+    if not plausible:
+        raise NoPieceFound(
+            f"no piece in view: {len(regions)} region(s) stand out, none like a piece (the largest is {regions[0].reason})"
+        )
+    whole = [r for r in plausible if not r.cut]
+    if not whole:
+        raise NoPieceFound(
+            f"no whole piece in the image: {len(plausible)} piece-sized region(s) all cut by the image border; "
+            "centre the camera over a piece"
+        )
+    whole_largest = max(r.area_px for r in whole)
+    rivals = [r for r in whole if r.area_px >= 0.25 * whole_largest]
+    if len(rivals) > 1:
+        raise AmbiguousImage(
+            f"{len(rivals)} whole pieces in the image (centroids "
+            + ", ".join(f"({r.centroid_px[0]:.0f}, {r.centroid_px[1]:.0f})" for r in rivals)
+            + "); SHAPE needs exactly one: crop the image or centre the camera on one piece"
+        )
+    return _trace(f, labels, rivals[0], spacing_px, polarity)
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """Every whole piece in one image (a scan or a photo of many pieces).
+
+    shapes: the whole pieces' SHAPE outlines in reading order (top to bottom by rows of
+        pieces, left to right within a row). fragments: how many piece-sized regions the
+        image border cuts (ignored). rejected: why each other sizable region is not a piece.
+    """
+
+    shapes: tuple[PieceShape, ...]
+    fragments: int
+    rejected: tuple[str, ...]
+
+
+def _reading_order(regions: list[Region]) -> list[Region]:
+    """Rows of pieces: a region starts a new row when its top lies below the current
+    row's mean centre line."""
+    out: list[Region] = []
+    rest = sorted(regions, key=lambda r: (r.bbox_px[1], r.bbox_px[0]))
+    while rest:
+        top = rest[0]
+        line = top.bbox_px[1] + top.bbox_px[3]
+        row = [r for r in rest if r.bbox_px[1] < line - 0.5 * min(top.bbox_px[3], r.bbox_px[3])]
+        row = row or [top]
+        out.extend(sorted(row, key=lambda r: r.centroid_px[0]))
+        rest = [r for r in rest if r not in row]
+    return out
+
+
+def extract_shapes(
+    image,
+    spacing_px: float = 0.5,
+    min_piece_fraction: float = 0.25,
+    min_area_px: float = DEFAULT_MIN_AREA_PX,
+) -> Segmentation:
+    """SHAPE for every whole piece in `image` (see `Segmentation`); regions below
+    `min_piece_fraction` of the largest plausible piece are dust. Raises `NoPieceFound`
+    only for an image without contrast."""
+    f, polarity = normalise(image)
+    labels, regions = _regions(f, min_area_px, 0.0)
+    plausible = [r for r in regions if r.reason is None]
+    largest = max((r.area_px for r in plausible), default=0.0)
+    pieces = [r for r in plausible if r.area_px >= min_piece_fraction * largest]
+    rejected = tuple(r.reason for r in regions if r.reason is not None and r.area_px >= max(min_area_px, min_piece_fraction * largest))
+    rejected += tuple(
+        f"too small beside the largest piece ({r.area_px:.0f} px^2 < {min_piece_fraction:.0%} of {largest:.0f})"
+        for r in plausible
+        if r.area_px < min_piece_fraction * largest and r.area_px >= 0.1 * largest
+    )
+    whole = [r for r in pieces if not r.cut]
+    shapes = tuple(_trace(f, labels, r, spacing_px, polarity) for r in _reading_order(whole))
+    return Segmentation(shapes=shapes, fragments=len(pieces) - len(whole), rejected=rejected)

@@ -1,0 +1,91 @@
+"""Every piece in a folder of images: SHAPE and CORNER per file, spread over processes.
+
+An image may hold one piece or several whole pieces (a scan of many pieces on a plain
+background): one piece takes the file's stem as its id, several take `<stem>-<k>`,
+k = 1, 2, ... in reading order (`extract_shapes`). Regions cut by the image border are
+ignored. A file that cannot be read or holds no whole piece is *rejected* with a reason
+and the rest go on.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from jigsawbot.errors import VisionError
+from jigsawbot.vision.corner import PieceFeatures, find_corners
+from jigsawbot.vision.shape import extract_shapes, load_image
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+@dataclass(frozen=True)
+class FoundPiece:
+    """One piece of a folder: its id, the file and the image it came from, its features."""
+
+    id: str
+    file: str
+    features: PieceFeatures
+    image: np.ndarray
+
+
+@dataclass(frozen=True)
+class Rejected:
+    file: str
+    reason: str
+
+
+def image_files(folder: Path) -> list[Path]:
+    """The image files of a folder (by suffix, case-insensitive), sorted by name."""
+    return sorted(p for p in Path(folder).iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def pieces_in_file(path: Path) -> tuple[list[FoundPiece], list[Rejected]]:
+    """SHAPE + CORNER for every whole piece of one image file."""
+    path = Path(path)
+    try:
+        image = load_image(path)
+        seg = extract_shapes(image)
+    except VisionError as exc:
+        return [], [Rejected(path.name, str(exc))]
+    if not seg.shapes:
+        why = f"{seg.fragments} piece(s) cut by the image border" if seg.fragments else (seg.rejected[0] if seg.rejected else "nothing stands out of the background")
+        return [], [Rejected(path.name, f"no whole piece in the image ({why})")]
+    found, rejected = [], []
+    for k, shape in enumerate(seg.shapes, 1):
+        pid = path.stem if len(seg.shapes) == 1 else f"{path.stem}-{k}"
+        try:
+            found.append(FoundPiece(pid, path.name, find_corners(shape), image))
+        except VisionError as exc:
+            rejected.append(Rejected(path.name if len(seg.shapes) == 1 else f"{path.name} (piece {k})", str(exc)))
+    if seg.fragments:
+        rejected.append(Rejected(path.name, f"{seg.fragments} piece(s) cut by the image border, ignored"))
+    return found, rejected
+
+
+def pieces_in_folder(
+    files: list[Path], workers: int = 1, progress: Callable[[int, int], None] | None = None
+) -> tuple[list[FoundPiece], list[Rejected]]:
+    """`pieces_in_file` over `files` (in order), on `workers` processes. Results do not
+    depend on the number of workers."""
+    found: list[FoundPiece] = []
+    rejected: list[Rejected] = []
+
+    def take(k: int, result) -> None:
+        found.extend(result[0])
+        rejected.extend(result[1])
+        if progress is not None:
+            progress(k, len(files))
+
+    if workers <= 1 or len(files) < 2:
+        for k, f in enumerate(files, 1):
+            take(k, pieces_in_file(f))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for k, result in enumerate(pool.map(pieces_in_file, files), 1):
+                take(k, result)
+    return found, rejected
