@@ -19,12 +19,13 @@ ALLOWED = {
     "geometry": BASE | {"paper"},
     "hardware": BASE,
     "vision": BASE | {"paper", "geometry"},
-    "assembly": BASE | {"paper", "geometry", "vision", "hardware"},
-    "sim": BASE | {"paper", "geometry", "vision", "hardware", "assembly"},
+    "solve": BASE | {"geometry", "vision"},
+    "assembly": BASE | {"paper", "geometry", "vision", "solve", "hardware"},
+    "sim": BASE | {"paper", "geometry", "vision", "solve", "hardware", "assembly"},
     "experiments": None,  # everything
     "cli": None,
 }
-NO_SIMULATOR = {"units", "frames", "errors", "paper", "geometry", "hardware", "vision", "assembly"}
+NO_SIMULATOR = {"units", "frames", "errors", "paper", "geometry", "hardware", "vision", "solve", "assembly"}
 
 
 def _layer(path: Path) -> str:
@@ -69,9 +70,9 @@ def test_module_respects_layers(path):
 
 def test_controller_and_vision_do_not_load_the_simulator():
     code = (
-        "import sys, jigsawbot.assembly, jigsawbot.vision\n"
+        "import sys, jigsawbot.assembly, jigsawbot.vision, jigsawbot.solve\n"
         "import pkgutil, importlib\n"
-        "for pkg in (jigsawbot.assembly, jigsawbot.vision):\n"
+        "for pkg in (jigsawbot.assembly, jigsawbot.vision, jigsawbot.solve):\n"
         "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
         "        importlib.import_module(m.name)\n"
         "bad = [m for m in sys.modules if m == 'mujoco' or m.startswith('jigsawbot.sim')]\n"

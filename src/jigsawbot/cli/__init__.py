@@ -37,6 +37,7 @@ from jigsawbot.cli import experiments as _experiments  # noqa: E402,F401  (regis
 from jigsawbot.cli import assemble as _assemble  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import scan as _scan  # noqa: E402,F401  (registers its commands)
 from jigsawbot.cli import tolerance as _tolerance  # noqa: E402,F401  (registers its commands)
+from jigsawbot.cli import solve as _solve  # noqa: E402,F401  (registers its commands)
 
 
 def main() -> None:

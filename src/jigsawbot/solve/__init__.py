@@ -1,0 +1,74 @@
+"""Solve: features of many pieces -> the puzzle's layout, from shapes only (apictorial,
+as in Wolfson et al. 1988; the printed picture is never used).
+
+Entry point (the `jigsawbot solve` command and the cell's N-piece assembly both call it):
+
+    solve_layout(pieces: Sequence[PieceFeatures], rows=None, cols=None) -> Solution
+
+`pieces` are CORNER's outputs (`jigsawbot.vision.find_corners`), all in one common frame
+and scale (pixels of one photo set, or a metric table frame: `points_px` only has to
+share one unit across pieces; nothing is rescaled). `rows`/`cols` give the grid, or are
+inferred from the counts of corner, edge and interior pieces. The `Solution` holds the
+all-pairs side costs (`costs.SideCosts`), the grid (`layout.Layout`: piece index per slot
+and its quarter turns) and each placed piece's turn in degrees.
+
+Modules: `costs` (all-pairs side costs: vectorised pre-filter, ICP refinement),
+`layout` (grid inference and the border-first global solver).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from jigsawbot.solve.costs import SideCosts, side_costs
+from jigsawbot.solve.layout import Layout, SolveError, infer_grid, solve_grid
+from jigsawbot.vision.corner import PieceFeatures
+
+
+def turn_into_layout_deg(features: PieceFeatures, rot: int) -> float:
+    """The counter-clockwise turn (degrees, in (-180, 180], screen) that brings a piece, as
+    its image shows it, into the layout: its side (-rot) % 4, which faces up in the
+    layout, is turned so that its outward normal points up."""
+    side = features.sides[(-rot) % 4]
+    d = (side.end_px - side.start_px) * np.array([1.0, -1.0])  # right-handed (u, -v)
+    normal_deg = float(np.degrees(np.arctan2(-d[0], d[1])))  # outward = right of travel
+    turn = (90.0 - normal_deg + 180.0) % 360.0 - 180.0
+    return 180.0 if turn == -180.0 else turn
+
+
+@dataclass(frozen=True)
+class Solution:
+    """costs: all-pairs side costs. layout: the grid. rotation_deg[p]: piece p's turn into
+    the layout (None if unplaced)."""
+
+    costs: SideCosts
+    layout: Layout
+    rotation_deg: tuple[float | None, ...]
+
+
+def solve_layout(
+    pieces: Sequence[PieceFeatures],
+    rows: int | None = None,
+    cols: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Solution:
+    """Side costs, then the global layout (see the module docstring). Raises
+    `SolveError` for fewer than 2 pieces or more pieces than rows x cols."""
+    if len(pieces) < 2:
+        raise SolveError(f"a layout needs at least 2 pieces, got {len(pieces)}")
+    if rows is not None and cols is not None and len(pieces) > rows * cols:
+        raise SolveError(f"{len(pieces)} pieces do not fit a {rows} x {cols} grid ({rows * cols} slots)")
+    costs = side_costs(pieces, progress=progress)
+    layout = solve_grid(costs, rows, cols)
+    turns: list[float | None] = [None] * len(pieces)
+    for p in range(len(pieces)):
+        pos = layout.position(p)
+        if pos is not None:
+            turns[p] = turn_into_layout_deg(pieces[p], pos[2])
+    return Solution(costs=costs, layout=layout, rotation_deg=tuple(turns))
+
+
+__all__ = ["Layout", "SideCosts", "Solution", "SolveError", "infer_grid", "side_costs", "solve_grid", "solve_layout", "turn_into_layout_deg"]

@@ -70,3 +70,77 @@ def draw_match(image_a, a: PieceFeatures, image_b, b: PieceFeatures, result: Mat
     cv2.putText(strip, text, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
     gap = np.full((h, 8, 3), 255, np.uint8)
     return np.vstack([np.hstack([pad(pa), gap, pad(pb)]), strip])
+
+
+def _bgr(image) -> np.ndarray:
+    """Any image `to_gray_float` accepts, as BGR uint8 (colour kept if it has colour)."""
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] >= 3 and img.dtype == np.uint8:
+        return np.ascontiguousarray(img[:, :, :3])
+    gray = (to_gray_float(img) * 255).astype(np.uint8)
+    return cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+
+
+def draw_contact_sheet(items: list[tuple[str, np.ndarray, PieceFeatures]], tile_px: int = 220) -> np.ndarray:
+    """Every piece (label, image, features) cropped to its outline, with its contour,
+    corners and side kinds (index and first letter), on a grid of tiles: for finding a
+    bad segmentation at a glance."""
+    cols = max(1, int(np.ceil(np.sqrt(len(items)))))
+    rows = max(1, int(np.ceil(len(items) / cols)))
+    sheet = np.full((rows * tile_px, cols * tile_px, 3), 255, np.uint8)
+    for k, (label, image, f) in enumerate(items):
+        img = _bgr(image)
+        lo = f.shape.contour_px.min(axis=0)
+        hi = f.shape.contour_px.max(axis=0)
+        margin = 0.08 * float(np.max(hi - lo))
+        lo, hi = lo - margin, hi + margin
+        s = (tile_px - 24) / float(np.max(hi - lo))
+        m = np.array([[s, 0, -lo[0] * s], [0, s, -lo[1] * s]])
+        tile = cv2.warpAffine(img, m, (tile_px, tile_px - 24), flags=cv2.INTER_AREA, borderValue=(255, 255, 255))
+        to = lambda p: np.asarray(p) * s - lo * s  # noqa: E731
+        cv2.polylines(tile, [_fixed(to(f.shape.contour_px))], True, (0, 200, 255), 1, cv2.LINE_AA, _SHIFT)
+        for side in f.sides:
+            colour = KIND_COLOUR_BGR[side.kind]
+            cv2.polylines(tile, [_fixed(to(side.points_px))], False, colour, 2, cv2.LINE_AA, _SHIFT)
+            c, g = to(side.centre_px), to(f.centroid_px)
+            at = c + 0.3 * (g - c)
+            cv2.putText(tile, f"{side.index}{side.kind.value[0]}", (int(at[0]) - 10, int(at[1]) + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 2, cv2.LINE_AA)
+        for corner in f.corners_px:
+            cv2.circle(tile, tuple(int(x) for x in np.round(to(corner))), 4, (0, 180, 0), -1, cv2.LINE_AA)
+        r, c = divmod(k, cols)
+        y, x = r * tile_px, c * tile_px
+        sheet[y : y + tile_px - 24, x : x + tile_px] = tile
+        cv2.putText(sheet, label[:24], (x + 4, y + tile_px - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.rectangle(sheet, (x, y), (x + tile_px - 1, y + tile_px - 1), (200, 200, 200), 1)
+    return sheet
+
+
+def draw_layout(
+    placements: list[tuple[np.ndarray, PieceFeatures, int, int, float, int]], rows: int, cols: int, cell_px: int = 120
+) -> np.ndarray:
+    """The pieces' own image content drawn in place: each (image, features, row, col,
+    turn_deg, up_side) is turned counter-clockwise by turn_deg about the centre of its
+    corners and set with that centre at its slot's centre; `up_side` is the side that
+    faces up once turned, so the slots take the pieces' own width and height (the
+    medians of the sides facing up/down and left/right), scaled so the longer is
+    `cell_px`. Everything outside the outlines stays white."""
+    widths = [f.sides[up].length_px for _, f, _, _, _, up in placements] + [f.sides[(up + 2) % 4].length_px for _, f, _, _, _, up in placements]
+    heights = [f.sides[(up + 1) % 4].length_px for _, f, _, _, _, up in placements] + [f.sides[(up + 3) % 4].length_px for _, f, _, _, _, up in placements]
+    cw, ch = (float(np.median(widths)), float(np.median(heights))) if placements else (1.0, 1.0)
+    scale = cell_px / max(cw, ch, 1e-9)
+    cw, ch = cw * scale, ch * scale
+    margin = cell_px // 2
+    h, w = int(rows * ch) + 2 * margin, int(cols * cw) + 2 * margin
+    canvas = np.full((h, w, 3), 255, np.uint8)
+    for image, f, r, c, turn_deg, _ in placements:
+        img = _bgr(image)
+        centre = f.corners_px.mean(axis=0)
+        # cv2's positive angle turns counter-clockwise on the screen (rows grow down).
+        m = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), float(turn_deg), scale)
+        m[:, 2] += np.array([margin + (c + 0.5) * cw, margin + (r + 0.5) * ch]) - centre
+        mask = np.zeros(img.shape[:2], np.uint8)
+        cv2.fillPoly(mask, [_fixed(f.shape.contour_px)], 255, cv2.LINE_8, _SHIFT)
+        warped = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR)
+        wmask = cv2.warpAffine(mask, m, (w, h), flags=cv2.INTER_LINEAR) > 127
+        canvas[wmask] = warped[wmask]
+    return canvas
