@@ -3,7 +3,7 @@ as in Wolfson et al. 1988; the printed picture is never used).
 
 Entry point (the `jigsawbot solve` command and the cell's N-piece assembly both call it):
 
-    solve_layout(pieces: Sequence[PieceFeatures], rows=None, cols=None) -> Solution
+    solve_layout(pieces: Sequence[PieceFeatures], rows=None, cols=None, clearance=0.0) -> Solution
 
 `pieces` are CORNER's outputs (`jigsawbot.vision.find_corners`), all in one common frame
 and scale (pixels of one photo set, or a metric table frame: `points_px` only has to
@@ -53,15 +53,17 @@ def solve_layout(
     pieces: Sequence[PieceFeatures],
     rows: int | None = None,
     cols: int | None = None,
+    clearance: float = 0.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> Solution:
-    """Side costs, then the global layout (see the module docstring). Raises
+    """Side costs, then the global layout (see the module docstring). clearance: the fit
+    gap between mated outlines, in the pieces' units (`costs.side_costs`). Raises
     `SolveError` for fewer than 2 pieces or more pieces than rows x cols."""
     if len(pieces) < 2:
         raise SolveError(f"a layout needs at least 2 pieces, got {len(pieces)}")
     if rows is not None and cols is not None and len(pieces) > rows * cols:
         raise SolveError(f"{len(pieces)} pieces do not fit a {rows} x {cols} grid ({rows * cols} slots)")
-    costs = side_costs(pieces, progress=progress)
+    costs = side_costs(pieces, clearance=clearance, progress=progress)
     layout = solve_grid(costs, rows, cols)
     turns: list[float | None] = [None] * len(pieces)
     for p in range(len(pieces)):

@@ -29,7 +29,7 @@ import numpy as np
 
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.corner import PieceFeatures
-from jigsawbot.vision.match import fit_reversed_side
+from jigsawbot.vision.match import cut_line, fit_reversed_side
 
 PROFILE_SAMPLES = 48
 """Arc-length samples per side for the pre-filter (a tab is resolved by about 15 of them)."""
@@ -74,10 +74,17 @@ def _resample(points: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
 
 
-def side_profiles(pieces: Sequence[PieceFeatures], samples: int = PROFILE_SAMPLES) -> np.ndarray:
-    """(S, samples, 2): every side in the right-handed plane (u, -v), resampled by arc length."""
+def plane_sides(pieces: Sequence[PieceFeatures], clearance: float = 0.0) -> list[np.ndarray]:
+    """Every side in the right-handed plane (u, -v); with a fit `clearance` (the gap
+    between mated outlines, in the pieces' units) moved out by half of it onto the cut
+    line both mates were made from (`jigsawbot.vision.match.cut_line`)."""
     flip = np.array([1.0, -1.0])
-    return np.array([_resample(s.points_px * flip, samples) for p in pieces for s in p.sides])
+    return [cut_line(s.points_px * flip, clearance) for p in pieces for s in p.sides]
+
+
+def side_profiles(sides: Sequence[np.ndarray], samples: int = PROFILE_SAMPLES) -> np.ndarray:
+    """(S, samples, 2): every side resampled by arc length."""
+    return np.array([_resample(s, samples) for s in sides])
 
 
 def kabsch_rms(profiles: np.ndarray) -> np.ndarray:
@@ -99,15 +106,19 @@ def kabsch_rms(profiles: np.ndarray) -> np.ndarray:
 
 def side_costs(
     pieces: Sequence[PieceFeatures],
+    clearance: float = 0.0,
     refine_top: int = REFINE_TOP,
     progress: Callable[[int, int], None] | None = None,
 ) -> SideCosts:
-    """All-pairs side costs of `pieces` (all in one scale). `progress(done, total)` is
-    called during the precise fits."""
+    """All-pairs side costs of `pieces` (all in one scale). clearance: the fit gap between
+    mated outlines in the pieces' units (0 for real pieces photographed apart, which
+    touch when mated; the generator's `clearance_m` in its own units for generated ones).
+    `progress(done, total)` is called during the precise fits."""
     n = len(pieces)
     kinds = tuple(s.kind for p in pieces for s in p.sides)
     lengths = np.array([s.length_px for p in pieces for s in p.sides])
-    score = kabsch_rms(side_profiles(pieces))
+    sides = plane_sides(pieces, clearance)
+    score = kabsch_rms(side_profiles(sides))
     owner = np.repeat(np.arange(n), 4)
     score[owner[:, None] == owner[None, :]] = np.inf
     tab = np.array([k is SideKind.TAB for k in kinds])
@@ -121,8 +132,6 @@ def side_costs(
         for j in np.argsort(gated[i], kind="stable")[:refine_top]:
             if np.isfinite(gated[i, j]):
                 todo.add((min(i, int(j)), max(i, int(j))))
-    flip = np.array([1.0, -1.0])
-    sides = [s.points_px * flip for p in pieces for s in p.sides]
     refined = np.zeros_like(compatible)
     ordered = sorted(todo)
     for k, (i, j) in enumerate(ordered):

@@ -1,0 +1,264 @@
+"""`jigsawbot.solve` on generated puzzles rendered as images, and on the real dev set.
+Prints one JSON object (and writes it with --out).
+
+Generated: a puzzle from `jigsawbot.geometry.generate_puzzle`, every piece rendered into
+its own image (`jigsawbot.vision.synthetic.render`, dark piece on a light table), then
+SHAPE + CORNER per image (on --workers processes) and `solve_layout`. Scored against the
+generator's truth:
+
+  side_rank_first  the share of interior sides (each side of every mating pair) whose
+                   true partner has the lowest cost among all sides of other pieces;
+  adjacency        the share of true neighbour pairs that the layout puts side by side
+                   with the true sides facing (the layout is right up to a whole turn,
+                   and this measure does not depend on it);
+  wall_s           per stage and in total (seconds, this machine).
+
+Variants (--variant, comma-separated): base (upright pieces, small turns), rotation (any
+turn), aspect (cells stretched 1.3:1 .. 1.7:1), bigtabs (tab_size 0.3, jitter 0.13:
+the generator's most curved tabs and shoulders), noise (3 % noise, 1.5 px blur), gradient
+(+-10 % brightness across the image), scale (each image's scale jittered by up to 5 %).
+
+    python benchmarks/bench_solve.py generated --rows 10 --cols 10 --variant base,rotation --workers 2
+    python benchmarks/bench_solve.py dev --workers 2          # ../shared/data/real-pieces-100
+
+Dev set truth: `solution.json` gives each piece's grid slot; its orientation marks were not
+checked by their source and prove wrong for most pieces, so each piece's quarter turn is
+derived instead: the border pieces' turns follow from their flat sides facing out; the
+interior pieces (all tab-blank-tab-blank) keep a 180-degree ambiguity that tab/blank
+complementarity cannot settle, and it is settled by iterated conditional modes on the
+precise fit (`fit_reversed_side`) summed over the piece's four known neighbours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+DIRS = ((-1, 0), (0, -1), (1, 0), (0, 1))
+VARIANTS = ("base", "rotation", "aspect", "bigtabs", "noise", "gradient", "scale")
+MM_PER_PX = 0.3
+FRAME_PX = 336
+
+
+def _render_one(args):
+    """Render piece `pid` of the puzzle (config, variant, seed) and run SHAPE + CORNER.
+    Returns (pid, features or None, truth side index of detected side 0, error)."""
+    from jigsawbot.geometry import generate_puzzle
+    from jigsawbot.vision import extract_shape, find_corners
+    from jigsawbot.vision.synthetic import ImageConditions, render
+
+    config, variant, seed, pid, stretch = args
+    puzzle = generate_puzzle(config)
+    piece = puzzle.pieces[pid]
+    rng = np.random.default_rng([seed, pid])
+    theta = rng.uniform(-np.pi, np.pi) if variant != "base" else rng.uniform(-0.15, 0.15)
+    scale = 1.0 + (rng.uniform(-0.05, 0.05) if variant == "scale" else 0.0)
+    # Piece in the puzzle frame, stretched (aspect variant), about its own centre, turned.
+    pts = piece.solved_pose.apply(piece.outline_points()) * np.array([stretch, 1.0])
+    corners = piece.solved_pose.apply(piece.corners) * np.array([stretch, 1.0])
+    centre = corners.mean(axis=0)
+    c, s = np.cos(theta), np.sin(theta)
+    rot = np.array([[c, -s], [s, c]])
+    mm = MM_PER_PX * 1e-3 / scale
+    shift = rng.uniform(-8, 8, 2)
+
+    def to_px(p):
+        q = (p - centre) @ rot.T / mm
+        return np.stack([FRAME_PX / 2 + shift[0] + q[:, 0], FRAME_PX / 2 + shift[1] - q[:, 1]], axis=1)
+
+    cond = {
+        "noise": ImageConditions(noise_std=0.03, blur_sigma_px=1.5),
+        "gradient": ImageConditions(noise_std=0.01, light_gradient=0.1),
+    }.get(variant, ImageConditions(noise_std=0.01, blur_sigma_px=0.5))
+    cond = ImageConditions(cond.polarity, cond.noise_std, cond.blur_sigma_px, cond.light_gradient, supersample=4)
+    image = render([to_px(pts)], (FRAME_PX, FRAME_PX), cond, rng)
+    try:
+        f = find_corners(extract_shape(image))
+    except Exception as exc:  # a benchmark counts every failure
+        return pid, None, None, f"{type(exc).__name__}: {exc}"
+    corners_px = to_px(corners)
+    first = int(np.argmin(np.linalg.norm(corners_px - f.sides[0].start_px, axis=1)))
+    return pid, f, first, None
+
+
+def _score(feats_by_index, truth_pairs, costs, layout) -> dict:
+    m = costs.mate_cost()
+    first, total = 0, 0
+    for a, sa, b, sb in truth_pairs:
+        for i, j in ((4 * a + sa, 4 * b + sb), (4 * b + sb, 4 * a + sa)):
+            total += 1
+            first += bool(np.isfinite(m[i, j]) and (m[i] < m[i, j]).sum() == 0)
+    adj = set(layout.adjacent_pairs())
+    adj |= {(b, sb, a, sa) for a, sa, b, sb in adj}
+    hits = sum((a, sa, b, sb) in adj for a, sa, b, sb in truth_pairs)
+    return {
+        "interior_sides": total,
+        "side_rank_first": first / max(total, 1),
+        "neighbour_pairs": len(truth_pairs),
+        "adjacency": hits / max(len(truth_pairs), 1),
+        "unplaced": len(layout.unplaced),
+    }
+
+
+def generated(rows: int, cols: int, variant: str, seed: int, workers: int) -> dict:
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+    from jigsawbot.solve import solve_layout
+
+    big = variant == "bigtabs"
+    config = PuzzleConfig(rows=rows, cols=cols, seed=seed, tab_size=0.3 if big else 0.2, jitter=0.13 if big else 0.04)
+    stretch = float(np.random.default_rng(seed).uniform(1.3, 1.7)) if variant == "aspect" else 1.0
+    puzzle = generate_puzzle(config)
+    t0 = time.perf_counter()
+    jobs = [(config, variant, seed, p.id, stretch) for p in puzzle.pieces]
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_render_one, jobs, chunksize=8))
+    else:
+        results = [_render_one(j) for j in jobs]
+    t1 = time.perf_counter()
+    ok = [r for r in results if r[1] is not None]
+    failures = [{"piece": r[0], "error": r[3]} for r in results if r[1] is None]
+    index = {r[0]: k for k, r in enumerate(ok)}
+    first = {r[0]: r[2] for r in ok}
+    truth = []
+    for a, sa, b, sb in puzzle.neighbours():
+        if a in index and b in index:
+            # Detected side k of a piece is its true side (first + k) % 4.
+            truth.append((index[a], (sa - first[a]) % 4, index[b], (sb - first[b]) % 4))
+    # The generator's fit clearance, in the images' pixels (known to the cell as well).
+    sol = solve_layout([r[1] for r in ok], rows, cols, clearance=config.clearance_m / (MM_PER_PX * 1e-3))
+    t2 = time.perf_counter()
+    out = {"set": "generated", "rows": rows, "cols": cols, "pieces": rows * cols, "variant": variant, "seed": seed}
+    if variant == "aspect":
+        out["aspect"] = round(stretch, 3)
+    out.update(_score(None, truth, sol.costs, sol.layout))
+    out.update({"shape_failures": failures, "wall_s": {"render_shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}})
+    return out
+
+
+def dev(workers: int, root: Path) -> dict:
+    from jigsawbot.solve import solve_layout
+    from jigsawbot.vision.folder import image_files, pieces_in_folder
+    from jigsawbot.vision.match import fit_reversed_side
+
+    solution = json.loads((root / "solution.json").read_text())
+    t0 = time.perf_counter()
+    found, rejected = pieces_in_folder(image_files(root / "photos"), workers)
+    t1 = time.perf_counter()
+    sol = solve_layout([p.features for p in found])
+    t2 = time.perf_counter()
+    index = {p.id: k for k, p in enumerate(found)}
+    grid = [[index[str(x)] for x in row] for row in solution["rows"]]
+    kinds = [[s.kind.value for s in p.features.sides] for p in found]
+    flip = np.array([1.0, -1.0])
+
+    def fit(p, sp, q, sq):
+        if {kinds[p][sp], kinds[q][sq]} != {"tab", "blank"}:
+            return 1e6
+        return fit_reversed_side(found[p].features.sides[sp].points_px * flip, found[q].features.sides[sq].points_px * flip)[1]
+
+    rot, ambiguous = _dev_turns(grid, kinds, fit)
+    truth = []
+    R, C = len(grid), len(grid[0])
+    for r in range(R):
+        for c in range(C):
+            for d in (2, 3):
+                rr, cc = r + DIRS[d][0], c + DIRS[d][1]
+                if rr < R and cc < C:
+                    p, q = grid[r][c], grid[rr][cc]
+                    truth.append((p, (d - rot[p]) % 4, q, (d + 2 - rot[q]) % 4))
+    out = {"set": "dev", "photos": str(root / "photos"), "pieces": len(found), "rejected": [r.reason for r in rejected]}
+    out["layout"] = [sol.layout.rows, sol.layout.cols]
+    out["truth_turns_settled_by_fit"] = ambiguous
+    out.update(_score(None, truth, sol.costs, sol.layout))
+    out["wall_s"] = {"shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}
+    return out
+
+
+def _dev_turns(grid, kinds, fit):
+    """Each piece's quarter turn in the true layout (see the module docstring)."""
+    R, C = len(grid), len(grid[0])
+    pos = {grid[r][c]: (r, c) for r in range(R) for c in range(C)}
+
+    def inside(r, c):
+        return 0 <= r < R and 0 <= c < C
+
+    dom = {}
+    for p, (r, c) in pos.items():
+        dom[p] = {
+            t for t in range(4)
+            if all((not inside(r + DIRS[(k + t) % 4][0], c + DIRS[(k + t) % 4][1])) == (kinds[p][k] == "flat") for k in range(4))
+        }
+
+    def compatible(p, tp, q, tq, d):
+        return {kinds[p][(d - tp) % 4], kinds[q][(d + 2 - tq) % 4]} == {"tab", "blank"}
+
+    changed = True
+    while changed:  # arc consistency on tab/blank complementarity
+        changed = False
+        for p, (r, c) in pos.items():
+            for d, (dr, dc) in enumerate(DIRS):
+                if inside(r + dr, c + dc):
+                    q = grid[r + dr][c + dc]
+                    keep = {tp for tp in dom[p] if any(compatible(p, tp, q, tq, d) for tq in dom[q])}
+                    changed |= keep != dom[p]
+                    dom[p] = keep
+    rot = {p: min(v) if v else 0 for p, v in dom.items()}
+    ambiguous = sum(len(v) > 1 for v in dom.values())
+    for _ in range(5):  # iterated conditional modes on the fit
+        moved = False
+        for p, v in sorted(dom.items()):
+            if len(v) < 2:
+                continue
+            r, c = pos[p]
+
+            def cost(tp):
+                return sum(
+                    fit(p, (d - tp) % 4, grid[r + dr][c + dc], (d + 2 - rot[grid[r + dr][c + dc]]) % 4)
+                    for d, (dr, dc) in enumerate(DIRS)
+                    if inside(r + dr, c + dc)
+                )
+
+            best = min(sorted(v), key=cost)
+            moved |= best != rot[p]
+            rot[p] = best
+        if not moved:
+            break
+    return rot, ambiguous
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("set", choices=["generated", "dev"])
+    ap.add_argument("--rows", type=int, default=10)
+    ap.add_argument("--cols", type=int, default=10)
+    ap.add_argument("--variant", default="base")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--data", default=str(Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real-pieces-100"))
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    if args.set == "dev":
+        results = [dev(args.workers, Path(args.data))]
+    else:
+        results = []
+        for v in args.variant.split(","):
+            if v not in VARIANTS:
+                ap.error(f"unknown variant {v!r}; choose from {', '.join(VARIANTS)}")
+            results.append(generated(args.rows, args.cols, v, args.seed, args.workers))
+            print(f"{v}: adjacency {results[-1]['adjacency']:.4f}", file=sys.stderr)
+    text = json.dumps(results if len(results) > 1 else results[0], indent=1, default=float)
+    print(text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
