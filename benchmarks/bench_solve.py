@@ -14,9 +14,13 @@ generator's truth:
   wall_s           per stage and in total (seconds, this machine).
 
 Variants (--variant, comma-separated): base (upright pieces, small turns), rotation (any
-turn), aspect (cells stretched 1.3:1 .. 1.7:1), bigtabs (tab_size 0.3, jitter 0.13:
+turn), aspect (cells stretched 1.3:1 .. 1.7:1), bigtabs (
 the generator's most curved tabs and shoulders), noise (3 % noise, 1.5 px blur), gradient
-(+-10 % brightness across the image), scale (each image's scale jittered by up to 5 %).
+(+-10 % brightness across the image), scale (each image's scale jittered by up to 5 %),
+warped (the whole puzzle plane bent by a smooth sine displacement field, amplitude 2 %
+and wavelength 0.8 of a piece, slopes up to 9 degrees: every side, shoulder and flat becomes curved, and the
+mates still fit exactly, since both pieces of a seam are bent alike), warped-strong (the
+same at amplitude 4 % and wavelength 0.7: slopes up to 20 degrees, far past real pieces).
 
     python benchmarks/bench_solve.py generated --rows 10 --cols 10 --variant base,rotation --workers 2
     python benchmarks/bench_solve.py dev --workers 2          # ../shared/data/real-pieces-100
@@ -41,14 +45,24 @@ from pathlib import Path
 import numpy as np
 
 DIRS = ((-1, 0), (0, -1), (1, 0), (0, 1))
-VARIANTS = ("base", "rotation", "aspect", "bigtabs", "noise", "gradient", "scale")
+VARIANTS = ("base", "rotation", "aspect", "bigtabs", "warped", "warped-strong", "noise", "gradient", "scale")
 MM_PER_PX = 0.3
 FRAME_PX = 336
+
+
+def _warp(points: np.ndarray, size_m: float, seed: int, strong: bool) -> np.ndarray:
+    """A smooth bend of the puzzle plane (the same for every piece of one puzzle)."""
+    phase = np.random.default_rng([seed, 7]).uniform(0, 2 * np.pi, 2)
+    k, a = (2 * np.pi / (0.7 * size_m), 0.04 * size_m) if strong else (2 * np.pi / (0.8 * size_m), 0.02 * size_m)
+    x, y = points[:, 0], points[:, 1]
+    return np.stack([x + a * np.sin(k * y + phase[0]), y + a * np.sin(k * x + phase[1])], axis=1)
 
 
 def _render_one(args):
     """Render piece `pid` of the puzzle (config, variant, seed) and run SHAPE + CORNER.
     Returns (pid, features or None, truth side index of detected side 0, error)."""
+    import shapely
+
     from jigsawbot.geometry import generate_puzzle
     from jigsawbot.vision import extract_shape, find_corners
     from jigsawbot.vision.synthetic import ImageConditions, render
@@ -60,8 +74,13 @@ def _render_one(args):
     theta = rng.uniform(-np.pi, np.pi) if variant != "base" else rng.uniform(-0.15, 0.15)
     scale = 1.0 + (rng.uniform(-0.05, 0.05) if variant == "scale" else 0.0)
     # Piece in the puzzle frame, stretched (aspect variant), about its own centre, turned.
-    pts = piece.solved_pose.apply(piece.outline_points()) * np.array([stretch, 1.0])
-    corners = piece.solved_pose.apply(piece.corners) * np.array([stretch, 1.0])
+    outline = shapely.Polygon(piece.solved_pose.apply(piece.outline_points())).segmentize(2e-4)
+    pts = np.asarray(outline.exterior.coords)[:-1]
+    corners = piece.solved_pose.apply(piece.corners)
+    if variant.startswith("warped"):
+        strong = variant == "warped-strong"
+        pts, corners = _warp(pts, config.piece_size_m, seed, strong), _warp(corners, config.piece_size_m, seed, strong)
+    pts, corners = pts * np.array([stretch, 1.0]), corners * np.array([stretch, 1.0])
     centre = corners.mean(axis=0)
     c, s = np.cos(theta), np.sin(theta)
     rot = np.array([[c, -s], [s, c]])
@@ -111,7 +130,7 @@ def generated(rows: int, cols: int, variant: str, seed: int, workers: int) -> di
     from jigsawbot.solve import solve_layout
 
     big = variant == "bigtabs"
-    config = PuzzleConfig(rows=rows, cols=cols, seed=seed, tab_size=0.3 if big else 0.2, jitter=0.13 if big else 0.04)
+    config = PuzzleConfig(rows=rows, cols=cols, seed=seed, tab_size=0.25 if big else 0.2, jitter=0.06 if big else 0.04)
     stretch = float(np.random.default_rng(seed).uniform(1.3, 1.7)) if variant == "aspect" else 1.0
     puzzle = generate_puzzle(config)
     t0 = time.perf_counter()

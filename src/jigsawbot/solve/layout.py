@@ -87,19 +87,26 @@ class Layout:
         return out
 
 
+def _flat_histogram(rows: int, cols: int) -> np.ndarray:
+    """How many pieces of a rows x cols grid have 0, 1, 2, 3 and 4 flat sides."""
+    r = np.arange(rows)[:, None]
+    c = np.arange(cols)[None, :]
+    flats = (r == 0).astype(int) + (r == rows - 1) + (c == 0) + (c == cols - 1)
+    return np.bincount(flats.ravel(), minlength=5)[:5]
+
+
 def infer_grid(flat_counts: list[int]) -> tuple[int, int]:
-    """(rows, cols), rows <= cols, from each piece's number of flat sides: the grid whose
-    size and border length best agree with the counts (ties: the squarer grid)."""
+    """(rows, cols), rows <= cols, from each piece's number of flat sides: the grid with
+    room for every piece whose counts of interior, edge, corner (and, for one row, end)
+    pieces are nearest the observed ones (ties: fewer empty slots, then the squarer)."""
     n = len(flat_counts)
-    border = sum(1 for f in flat_counts if f > 0)
+    seen = np.bincount(np.clip(flat_counts, 0, 4), minlength=5)[:5]
     best = None
     for r in range(1, n + 1):
-        for c in range(r, n + 1):
-            if r * c > 2 * n + 4:
+        for c in range(max(r, -(-n // r)), n + 1):
+            if r * c > 2 * n:
                 break
-            ring = r * c if r <= 2 else 2 * (r + c) - 4
-            short = max(0, n - r * c)
-            key = (short * 10 + abs(r * c - n) + abs(ring - border), c - r)
+            key = (int(np.abs(_flat_histogram(r, c) - seen).sum()), r * c - n, c - r)
             if best is None or key < best[0]:
                 best = (key, (r, c))
     assert best is not None

@@ -1,0 +1,111 @@
+"""`jigsawbot solve` on a folder of rendered pieces: the JSON schema, the files written,
+rejected files, and the bad-input errors (one line, non-zero exit, no traceback)."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from jigsawbot.cli import app
+
+from _puzzle_images import render_puzzle
+from test_vision_cli import _run_main  # the real entry point, its exit code and stderr
+
+RUNNER = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    path = tmp_path_factory.mktemp("pieces")
+    data = render_puzzle(2, 3, seed=3)
+    for k, image in enumerate(data.images):
+        cv2.imwrite(str(path / f"p{k}.png"), image)
+    cv2.imwrite(str(path / "noise.png"), np.random.default_rng(0).integers(0, 256, (256, 256), dtype=np.uint8))
+    (path / "broken.jpg").write_bytes(b"not a jpeg")
+    (path / "notes.txt").write_text("not an image, not looked at")
+    return path, data
+
+
+def test_json_schema_files_and_rejections(folder, tmp_path):
+    path, _ = folder
+    out = tmp_path / "out"
+    res = RUNNER.invoke(app, ["solve", str(path), "--json", "--out", str(out), "--workers", "2"])
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert {"pieces", "layout", "unplaced", "rejected", "timings_s"} <= set(data)
+    ids = {p["id"] for p in data["pieces"]}
+    assert ids == {f"p{k}" for k in range(6)}
+    for piece in data["pieces"]:
+        assert len(piece["sides"]) == 4
+        for side in piece["sides"]:
+            assert side["kind"] in ("tab", "blank", "flat")
+            cands = side["candidates"]
+            assert len(cands) == 5 and all(c["piece"] != piece["id"] for c in cands)
+            scores = [c["score"] for c in cands]
+            assert scores == sorted(scores)
+    lay = data["layout"]
+    assert {lay["rows"], lay["cols"]} == {2, 3}
+    assert sorted(x for row in lay["grid"] for x in row) == sorted(ids)
+    assert all(isinstance(a, float) for row in lay["rotation_deg"] for a in row)
+    assert data["unplaced"] == []
+    assert {r["file"] for r in data["rejected"]} == {"noise.png", "broken.jpg"}
+    for name in ("solution.json", "solved.png", "pieces.png"):
+        assert (out / name).is_file()
+    assert cv2.imread(str(out / "solved.png")) is not None
+    assert json.loads((out / "solution.json").read_text())["layout"] == lay
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def test_true_neighbours_are_adjacent(folder):
+    path, data = folder
+    res = RUNNER.invoke(app, ["solve", str(path), "--json", "--rows", "2", "--cols", "3"])
+    assert res.exit_code == 0, res.output
+    grid = json.loads(res.stdout)["layout"]["grid"]
+    where = {pid: (r, c) for r, row in enumerate(grid) for c, pid in enumerate(row)}
+    for a, _, b, _ in data.puzzle.neighbours():
+        (ra, ca), (rb, cb) = where[f"p{a}"], where[f"p{b}"]
+        assert abs(ra - rb) + abs(ca - cb) == 1
+
+
+def _assert_one_line_error(code, err, text):
+    assert code != 0 and "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error:") and text in last, err
+
+
+def test_bad_input_errors(folder, tmp_path, monkeypatch, capsys):
+    path, _ = folder
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(empty)]), "is empty")
+    texts = tmp_path / "texts"
+    texts.mkdir()
+    (texts / "a.txt").write_text("x")
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(texts)]), "no image file")
+    unreadable = tmp_path / "unreadable"
+    unreadable.mkdir()
+    (unreadable / "a.png").write_bytes(b"junk")
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(unreadable)]), "no readable image")
+    one = tmp_path / "one"
+    one.mkdir()
+    cv2.imwrite(str(one / "a.png"), cv2.imread(str(path / "p0.png")))
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(one)]), "at least 2")
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(path), "--rows", "2", "--cols", "2"]), "6 pieces found, more than --rows x --cols = 2 x 2 = 4")
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(path), "--rows", "2"]), "both --rows and --cols")
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(tmp_path / "missing")]), "no such folder")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["solve", str(path), "--out", str(blocker)]), "not a folder")
+
+
+def test_match_says_no_piece_in_noise_and_warns_on_scale(folder, tmp_path, monkeypatch, capsys):
+    path, _ = folder
+    _assert_one_line_error(*_run_main(monkeypatch, capsys, ["match", str(path / "p0.png"), str(path / "noise.png")]), "no piece in view")
+    big = tmp_path / "big.png"
+    cv2.imwrite(str(big), cv2.resize(cv2.imread(str(path / "p1.png")), None, fx=2.5, fy=2.5))
+    code, err = _run_main(monkeypatch, capsys, ["match", str(path / "p0.png"), str(big)])
+    assert code == 0 and "warning:" in err and "different scales" in err
+    code, err = _run_main(monkeypatch, capsys, ["match", str(path / "p0.png"), str(path / "p1.png")])
+    assert code == 0 and "warning" not in err
