@@ -36,6 +36,7 @@ precise fit (`fit_reversed_side`) summed over the piece's four known neighbours.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -58,17 +59,24 @@ def _warp(points: np.ndarray, size_m: float, seed: int, strong: bool) -> np.ndar
     return np.stack([x + a * np.sin(k * y + phase[0]), y + a * np.sin(k * x + phase[1])], axis=1)
 
 
+@functools.lru_cache(maxsize=2)
+def _puzzle(config):
+    """One generated puzzle per worker process (generating 30 x 30 takes about 0.5 s)."""
+    from jigsawbot.geometry import generate_puzzle
+
+    return generate_puzzle(config)
+
+
 def _render_one(args):
     """Render piece `pid` of the puzzle (config, variant, seed) and run SHAPE + CORNER.
     Returns (pid, features or None, truth side index of detected side 0, error)."""
     import shapely
 
-    from jigsawbot.geometry import generate_puzzle
     from jigsawbot.vision import extract_shape, find_corners
     from jigsawbot.vision.synthetic import ImageConditions, render
 
     config, variant, seed, pid, stretch = args
-    puzzle = generate_puzzle(config)
+    puzzle = _puzzle(config)
     piece = puzzle.pieces[pid]
     rng = np.random.default_rng([seed, pid])
     theta = rng.uniform(-np.pi, np.pi) if variant != "base" else rng.uniform(-0.15, 0.15)

@@ -151,9 +151,9 @@ def solve(
         for r, row in enumerate(sol.layout.grid):
             for c, p in enumerate(row):
                 if p is not None:
-                    placements.append((found[p].image, found[p].features, r, c, float(sol.rotation_deg[p]), (-sol.layout.rot[r][c]) % 4))
+                    placements.append((found[p].thumb, found[p].thumb_map, found[p].features, r, c, float(sol.rotation_deg[p]), (-sol.layout.rot[r][c]) % 4))
         _write_atomic(out / "solved.png", _png(draw_layout(placements, sol.layout.rows, sol.layout.cols)))
-        _write_atomic(out / "pieces.png", _png(draw_contact_sheet([(p.id, p.image, p.features) for p in found])))
+        _write_atomic(out / "pieces.png", _png(draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found])))
         timings["render"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0
     report = solution_json(found, sol, rejected_json, timings)

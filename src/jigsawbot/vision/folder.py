@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from jigsawbot.errors import VisionError
@@ -23,14 +24,35 @@ from jigsawbot.vision.shape import extract_shapes, load_image
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
+THUMB_PX = 400
+"""Long side of the copy of each piece's image region kept for the pictures (a folder of
+1000 photos must not hold 1000 full frames in memory)."""
+
+
 @dataclass(frozen=True)
 class FoundPiece:
-    """One piece of a folder: its id, the file and the image it came from, its features."""
+    """One piece of a folder: its id, the file it came from, its features (pixels of the
+    full image) and a small copy of the image around it: `thumb`, with
+    thumb = scale * (image point - origin) for `thumb_map` = (scale, origin_u, origin_v)."""
 
     id: str
     file: str
     features: PieceFeatures
-    image: np.ndarray
+    thumb: np.ndarray
+    thumb_map: tuple[float, float, float]
+
+
+def _thumb(image: np.ndarray, features: PieceFeatures) -> tuple[np.ndarray, tuple[float, float, float]]:
+    lo = np.floor(features.shape.contour_px.min(axis=0)).astype(int) - 4
+    hi = np.ceil(features.shape.contour_px.max(axis=0)).astype(int) + 5
+    lo = np.maximum(lo, 0)
+    hi = np.minimum(hi, [image.shape[1], image.shape[0]])
+    crop = image[lo[1] : hi[1], lo[0] : hi[0]]
+    scale = min(1.0, THUMB_PX / max(crop.shape[:2]))
+    if scale < 1.0:
+        crop = cv2.resize(crop, (max(1, round(crop.shape[1] * scale)), max(1, round(crop.shape[0] * scale))), interpolation=cv2.INTER_AREA)
+        scale = crop.shape[1] / (hi[0] - lo[0])
+    return np.ascontiguousarray(crop), (float(scale), float(lo[0]), float(lo[1]))
 
 
 @dataclass(frozen=True)
@@ -59,7 +81,8 @@ def pieces_in_file(path: Path) -> tuple[list[FoundPiece], list[Rejected]]:
     for k, shape in enumerate(seg.shapes, 1):
         pid = path.stem if len(seg.shapes) == 1 else f"{path.stem}-{k}"
         try:
-            found.append(FoundPiece(pid, path.name, find_corners(shape), image))
+            features = find_corners(shape)
+            found.append(FoundPiece(pid, path.name, features, *_thumb(image, features)))
         except VisionError as exc:
             rejected.append(Rejected(path.name if len(seg.shapes) == 1 else f"{path.name} (piece {k})", str(exc)))
     if seg.fragments:

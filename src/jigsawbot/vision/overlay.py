@@ -81,22 +81,30 @@ def _bgr(image) -> np.ndarray:
     return cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
 
 
-def draw_contact_sheet(items: list[tuple[str, np.ndarray, PieceFeatures]], tile_px: int = 220) -> np.ndarray:
-    """Every piece (label, image, features) cropped to its outline, with its contour,
-    corners and side kinds (index and first letter), on a grid of tiles: for finding a
-    bad segmentation at a glance."""
+def _from_image(image_map: tuple[float, float, float]) -> np.ndarray:
+    """The 3x3 map from full-image pixels to a (scaled, cropped) copy: q = s (p - o)."""
+    s, u0, v0 = image_map
+    return np.array([[s, 0, -s * u0], [0, s, -s * v0], [0, 0, 1.0]])
+
+
+def draw_contact_sheet(items: list[tuple[str, np.ndarray, tuple[float, float, float], PieceFeatures]], tile_px: int = 220) -> np.ndarray:
+    """Every piece (label, image, image_map, features) cropped to its outline, with its
+    contour, corners and side kinds (index and first letter), on a grid of tiles: for
+    finding a bad segmentation at a glance. `image` may be a scaled crop of the image the
+    features were measured in: image = s (full-image point - o) for image_map (s, o_u, o_v);
+    (1, 0, 0) for the full image."""
     cols = max(1, int(np.ceil(np.sqrt(len(items)))))
     rows = max(1, int(np.ceil(len(items) / cols)))
     sheet = np.full((rows * tile_px, cols * tile_px, 3), 255, np.uint8)
-    for k, (label, image, f) in enumerate(items):
+    for k, (label, image, image_map, f) in enumerate(items):
         img = _bgr(image)
         lo = f.shape.contour_px.min(axis=0)
         hi = f.shape.contour_px.max(axis=0)
         margin = 0.08 * float(np.max(hi - lo))
         lo, hi = lo - margin, hi + margin
         s = (tile_px - 24) / float(np.max(hi - lo))
-        m = np.array([[s, 0, -lo[0] * s], [0, s, -lo[1] * s]])
-        tile = cv2.warpAffine(img, m, (tile_px, tile_px - 24), flags=cv2.INTER_AREA, borderValue=(255, 255, 255))
+        m = np.array([[s, 0, -lo[0] * s], [0, s, -lo[1] * s], [0, 0, 1.0]]) @ np.linalg.inv(_from_image(image_map))
+        tile = cv2.warpAffine(img, m[:2], (tile_px, tile_px - 24), flags=cv2.INTER_LINEAR, borderValue=(255, 255, 255))
         to = lambda p: np.asarray(p) * s - lo * s  # noqa: E731
         cv2.polylines(tile, [_fixed(to(f.shape.contour_px))], True, (0, 200, 255), 1, cv2.LINE_AA, _SHIFT)
         for side in f.sides:
@@ -116,30 +124,35 @@ def draw_contact_sheet(items: list[tuple[str, np.ndarray, PieceFeatures]], tile_
 
 
 def draw_layout(
-    placements: list[tuple[np.ndarray, PieceFeatures, int, int, float, int]], rows: int, cols: int, cell_px: int = 120
+    placements: list[tuple[np.ndarray, tuple[float, float, float], PieceFeatures, int, int, float, int]],
+    rows: int,
+    cols: int,
+    cell_px: int = 120,
 ) -> np.ndarray:
-    """The pieces' own image content drawn in place: each (image, features, row, col,
-    turn_deg, up_side) is turned counter-clockwise by turn_deg about the centre of its
+    """The pieces' own image content drawn in place: each (image, image_map, features,
+    row, col, turn_deg, up_side) (image and image_map as for `draw_contact_sheet`) is turned counter-clockwise by turn_deg about the centre of its
     corners and set with that centre at its slot's centre; `up_side` is the side that
     faces up once turned, so the slots take the pieces' own width and height (the
     medians of the sides facing up/down and left/right), scaled so the longer is
     `cell_px`. Everything outside the outlines stays white."""
-    widths = [f.sides[up].length_px for _, f, _, _, _, up in placements] + [f.sides[(up + 2) % 4].length_px for _, f, _, _, _, up in placements]
-    heights = [f.sides[(up + 1) % 4].length_px for _, f, _, _, _, up in placements] + [f.sides[(up + 3) % 4].length_px for _, f, _, _, _, up in placements]
+    widths = [f.sides[(p[-1] + k) % 4].length_px for p in placements for f in [p[2]] for k in (0, 2)]
+    heights = [f.sides[(p[-1] + k) % 4].length_px for p in placements for f in [p[2]] for k in (1, 3)]
     cw, ch = (float(np.median(widths)), float(np.median(heights))) if placements else (1.0, 1.0)
     scale = cell_px / max(cw, ch, 1e-9)
     cw, ch = cw * scale, ch * scale
     margin = cell_px // 2
     h, w = int(rows * ch) + 2 * margin, int(cols * cw) + 2 * margin
     canvas = np.full((h, w, 3), 255, np.uint8)
-    for image, f, r, c, turn_deg, _ in placements:
+    for image, image_map, f, r, c, turn_deg, _ in placements:
         img = _bgr(image)
         centre = f.corners_px.mean(axis=0)
         # cv2's positive angle turns counter-clockwise on the screen (rows grow down).
-        m = cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), float(turn_deg), scale)
-        m[:, 2] += np.array([margin + (c + 0.5) * cw, margin + (r + 0.5) * ch]) - centre
+        m = np.vstack([cv2.getRotationMatrix2D((float(centre[0]), float(centre[1])), float(turn_deg), scale), [0, 0, 1.0]])
+        m[:2, 2] += np.array([margin + (c + 0.5) * cw, margin + (r + 0.5) * ch]) - centre
+        to_img = _from_image(image_map)
+        m = (m @ np.linalg.inv(to_img))[:2]
         mask = np.zeros(img.shape[:2], np.uint8)
-        cv2.fillPoly(mask, [_fixed(f.shape.contour_px)], 255, cv2.LINE_8, _SHIFT)
+        cv2.fillPoly(mask, [_fixed((to_img[:2, :2] @ f.shape.contour_px.T).T + to_img[:2, 2])], 255, cv2.LINE_8, _SHIFT)
         warped = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR)
         wmask = cv2.warpAffine(mask, m, (w, h), flags=cv2.INTER_LINEAR) > 127
         canvas[wmask] = warped[wmask]
