@@ -100,3 +100,11 @@ def test_fewer_pieces_than_slots_leave_empty_slots(puzzle_3x4):
     sol = solve_layout(features[:11], 3, 4, clearance=data.clearance_px)
     assert sum(p is None for row in sol.layout.grid for p in row) == 1
     assert sorted(p for row in sol.layout.grid for p in row if p is not None) == list(range(11))
+
+
+def test_workers_do_not_change_the_result(puzzle_3x4, monkeypatch):
+    data, features = puzzle_3x4
+    one = solve_layout(features, clearance=data.clearance_px)
+    monkeypatch.setattr("jigsawbot.solve.costs.FIT_CHUNK", 10)
+    two = solve_layout(features, clearance=data.clearance_px, workers=2)
+    assert np.array_equal(one.costs.score, two.costs.score) and one.layout == two.layout

@@ -105,7 +105,7 @@ def solve(
     cols: int | None = typer.Option(None, "--cols", help="Grid columns (with --rows)."),
     out: Path | None = typer.Option(None, "--out", help="Folder for solution.json, solved.png and pieces.png."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
-    workers: int = typer.Option(1, "--workers", help="Processes for the per-piece work (SHAPE, CORNER)."),
+    workers: int = typer.Option(1, "--workers", help="Processes for the per-piece work (SHAPE, CORNER) and the precise side fits."),
 ) -> None:
     """Solve a whole puzzle from photographs of its pieces, by their shapes only.
 
@@ -143,7 +143,7 @@ def solve(
     if rows is not None and len(found) > rows * cols:
         raise ConfigError(f"{len(found)} pieces found, more than --rows x --cols = {rows} x {cols} = {rows * cols} slots")
     print(f"solve: {len(found)} piece(s), {len(rejected)} rejected; side costs", file=sys.stderr)
-    sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"))
+    sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers)
     t2 = time.perf_counter()
     timings = {"pieces": t1 - t0, "solve": t2 - t1}
     if out is not None:

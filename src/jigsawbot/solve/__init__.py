@@ -55,15 +55,17 @@ def solve_layout(
     cols: int | None = None,
     clearance: float = 0.0,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> Solution:
     """Side costs, then the global layout (see the module docstring). clearance: the fit
-    gap between mated outlines, in the pieces' units (`costs.side_costs`). Raises
+    gap between mated outlines, in the pieces' units (`costs.side_costs`); workers:
+    processes for the precise fits. The result does not depend on `workers`. Raises
     `SolveError` for fewer than 2 pieces or more pieces than rows x cols."""
     if len(pieces) < 2:
         raise SolveError(f"a layout needs at least 2 pieces, got {len(pieces)}")
     if rows is not None and cols is not None and len(pieces) > rows * cols:
         raise SolveError(f"{len(pieces)} pieces do not fit a {rows} x {cols} grid ({rows * cols} slots)")
-    costs = side_costs(pieces, clearance=clearance, progress=progress)
+    costs = side_costs(pieces, clearance=clearance, progress=progress, workers=workers)
     layout = solve_grid(costs, rows, cols)
     turns: list[float | None] = [None] * len(pieces)
     for p in range(len(pieces)):

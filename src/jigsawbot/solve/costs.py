@@ -22,6 +22,7 @@ Units: the pieces' own (pixel or metric) units; scores are RMS distances in thos
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -104,16 +105,58 @@ def kabsch_rms(profiles: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(resid, 0.0) / m)
 
 
+FIT_CHUNK = 200
+"""Side pairs per task of the precise fits."""
+
+_SIDES: list[np.ndarray] = []
+
+
+def _init_worker(sides: list[np.ndarray]) -> None:
+    global _SIDES
+    _SIDES = sides
+
+
+def _fit_pairs(pairs: list[tuple[int, int]]) -> list[float]:
+    return [fit_reversed_side(_SIDES[i], _SIDES[j])[1] for i, j in pairs]
+
+
+def _precise_fits(sides: list[np.ndarray], pairs: list[tuple[int, int]], workers: int, progress) -> list[float]:
+    """`fit_reversed_side` RMS of each pair, on `workers` processes (each receives the
+    sides once); the results do not depend on the number of workers."""
+    chunk = FIT_CHUNK
+    chunks = [pairs[k : k + chunk] for k in range(0, len(pairs), chunk)]
+    out: list[float] = []
+    if workers <= 1 or len(chunks) < 2:
+        _init_worker(sides)
+        results = map(_fit_pairs, chunks)
+        pool = None
+    else:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(sides,))
+        results = pool.map(_fit_pairs, chunks)
+    try:
+        for part in results:
+            out.extend(part)
+            if progress is not None:
+                progress(len(out), len(pairs))
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        _init_worker([])
+    return out
+
+
 def side_costs(
     pieces: Sequence[PieceFeatures],
     clearance: float = 0.0,
     refine_top: int = REFINE_TOP,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> SideCosts:
     """All-pairs side costs of `pieces` (all in one scale). clearance: the fit gap between
     mated outlines in the pieces' units (0 for real pieces photographed apart, which
     touch when mated; the generator's `clearance_m` in its own units for generated ones).
-    `progress(done, total)` is called during the precise fits."""
+    `progress(done, total)` is called during the precise fits, which run on `workers`
+    processes."""
     n = len(pieces)
     kinds = tuple(s.kind for p in pieces for s in p.sides)
     lengths = np.array([s.length_px for p in pieces for s in p.sides])
@@ -134,11 +177,8 @@ def side_costs(
                 todo.add((min(i, int(j)), max(i, int(j))))
     refined = np.zeros_like(compatible)
     ordered = sorted(todo)
-    for k, (i, j) in enumerate(ordered):
-        _, rms = fit_reversed_side(sides[i], sides[j])
+    for (i, j), rms in zip(ordered, _precise_fits(sides, ordered, workers, progress)):
         rms = min(rms, score[i, j])
         score[i, j] = score[j, i] = rms
         refined[i, j] = refined[j, i] = True
-        if progress is not None and (k % 200 == 0 or k == len(ordered) - 1):
-            progress(k + 1, len(ordered))
     return SideCosts(score=score, kinds=kinds, compatible=compatible, refined=refined, lengths=lengths)

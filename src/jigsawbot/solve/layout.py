@@ -45,6 +45,10 @@ CLOSE_RANK = 4
 """A pair a merge makes adjacent must be among the `CLOSE_RANK` best mates of one of its
 two sides (rank 0 = best); true neighbours ranked 0-3 on every set measured."""
 
+EDGE_RANK = 8
+"""Merges are tried only along pairs among the `EDGE_RANK` best mates of one of the two
+sides (the rest cannot pass the loop-closure test anyway, and there are O(N^2) of them)."""
+
 
 class SolveError(JigsawbotError):
     """The pieces cannot be laid out as asked (grid too small, too few pieces)."""
@@ -219,7 +223,8 @@ class _Solver:
     # --- the passes --------------------------------------------------------------------
 
     def candidate_edges(self, border_only: bool) -> list[tuple[float, int, int, int, int]]:
-        i, j = np.nonzero(np.isfinite(self.cost))
+        close = np.isfinite(self.cost) & ((self.rank < EDGE_RANK) | (self.rank.T < EDGE_RANK))
+        i, j = np.nonzero(close)
         keep = i < j
         i, j = i[keep], j[keep]
         c = self.cost[i, j]
