@@ -159,7 +159,7 @@ def generated(rows: int, cols: int, variant: str, seed: int, workers: int) -> di
             # Detected side k of a piece is its true side (first + k) % 4.
             truth.append((index[a], (sa - first[a]) % 4, index[b], (sb - first[b]) % 4))
     # The generator's fit clearance, in the images' pixels (known to the cell as well).
-    sol = solve_layout([r[1] for r in ok], rows, cols, clearance=config.clearance_m / (MM_PER_PX * 1e-3))
+    sol = solve_layout([r[1] for r in ok], rows, cols, clearance=config.clearance_m / (MM_PER_PX * 1e-3), workers=workers)
     t2 = time.perf_counter()
     out = {"set": "generated", "rows": rows, "cols": cols, "pieces": rows * cols, "variant": variant, "seed": seed}
     if variant == "aspect":
@@ -178,7 +178,7 @@ def dev(workers: int, root: Path) -> dict:
     t0 = time.perf_counter()
     found, rejected = pieces_in_folder(image_files(root / "photos"), workers)
     t1 = time.perf_counter()
-    sol = solve_layout([p.features for p in found])
+    sol = solve_layout([p.features for p in found], workers=workers)
     t2 = time.perf_counter()
     index = {p.id: k for k, p in enumerate(found)}
     grid = [[index[str(x)] for x in row] for row in solution["rows"]]

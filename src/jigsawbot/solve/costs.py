@@ -7,7 +7,7 @@ Two stages, as the issue asks:
    sides run in opposite directions), and the best rigid fit on those fixed correspondences
    has a closed form (2-D Kabsch: the optimal rotation's cosine and sine come from two
    sums), so the whole S x S matrix of RMS residuals is a handful of matrix products.
-2. For each tab or blank side, its `refine_top` best tab/blank partners by the pre-filter
+2. For each tab or blank side, its `refine_top` (8 to 40, `refine_top_for`) best tab/blank partners by the pre-filter
    (and whose chord lengths agree within `LENGTH_TOLERANCE`) are refitted precisely with
    `jigsawbot.vision.match.fit_reversed_side` (point-to-line ICP, no fixed correspondences,
    so a corner found a little off does not spoil the fit). The refined RMS replaces the
@@ -39,8 +39,13 @@ LENGTH_TOLERANCE = 0.12
 """Mated sides have the same chord length; pairs differing by more than this fraction are
 not refined (corner placement on real pieces is good to a few per cent)."""
 
-REFINE_TOP = 6
-"""How many pre-filter candidates of each side get the precise fit."""
+def refine_top_for(n_sides: int) -> int:
+    """How many pre-filter candidates of each side get the precise fit: 8, growing with
+    the number of sides to 40 at 3600 sides and more. The pre-filter ranks a true partner
+    lower as look-alike sides multiply (measured on a generated 30 x 30 puzzle: in its top
+    6 for 61 % of the sides, top 24 for 86 %, top 50 for 96 %), while the precise fit
+    ranks it first among them for 93 %."""
+    return int(np.clip(n_sides // 90, 8, 40))
 
 
 @dataclass(frozen=True)
@@ -148,13 +153,14 @@ def _precise_fits(sides: list[np.ndarray], pairs: list[tuple[int, int]], workers
 def side_costs(
     pieces: Sequence[PieceFeatures],
     clearance: float = 0.0,
-    refine_top: int = REFINE_TOP,
+    refine_top: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     workers: int = 1,
 ) -> SideCosts:
     """All-pairs side costs of `pieces` (all in one scale). clearance: the fit gap between
     mated outlines in the pieces' units (0 for real pieces photographed apart, which
     touch when mated; the generator's `clearance_m` in its own units for generated ones).
+    refine_top: candidates of each side refitted precisely (default `refine_top_for`).
     `progress(done, total)` is called during the precise fits, which run on `workers`
     processes."""
     n = len(pieces)
@@ -170,6 +176,8 @@ def side_costs(
     compatible &= owner[:, None] != owner[None, :]
     close_length = np.abs(lengths[:, None] - lengths[None, :]) <= LENGTH_TOLERANCE * np.maximum(lengths[:, None], lengths[None, :])
     gated = np.where(compatible & close_length, score, np.inf)
+    if refine_top is None:
+        refine_top = refine_top_for(len(kinds))
     todo: set[tuple[int, int]] = set()
     for i in range(len(kinds)):
         for j in np.argsort(gated[i], kind="stable")[:refine_top]:

@@ -14,12 +14,15 @@ Wolfson et al. 1988):
 2. Candidate mates: every tab/blank side pair, ordered by a confidence weight (its cost
    divided by the second-best cost of either side, so mutual-best pairs with a clear
    margin come first).
-3. Greedy merging of placed groups (Kruskal's order), border first: one pass over the
-   mates between border pieces along the border, then one over all mates. A merge is
-   refused unless the merged group is consistent: no two pieces in one slot, the group
-   fits the grid, every flat faces out along one border line, and every *other* pair the
-   merge makes adjacent also mates (tab against blank, with a cost among each side's
-   `CLOSE_RANK` best), which is the loop-closure test of each 2 x 2 block it completes.
+3. Greedy merging of placed groups (Kruskal's order), border first, in three passes:
+   the mates between border pieces along the border; then the confident mates (weight
+   below 1); then any mate, but only onto the largest group, which holds the border by
+   then and anchors every placement. A merge is refused unless the merged group is
+   consistent: no two pieces in one slot, the group fits the grid, every flat faces out
+   along one border line, and the other pairs the merge makes adjacent also mate (tab
+   against blank, with a cost among each side's `CLOSE_RANK` best; one in four may be a
+   poorer fit when a merge closes four seams or more). That is the loop-closure test of
+   each 2 x 2 block a merge completes.
 4. The largest group is set into the grid; the empty slots are filled best-first (the
    slot with most placed neighbours, the piece and turn with the lowest mean cost whose
    flats match the slot's border); a piece that fits nowhere stays unplaced.
@@ -137,6 +140,11 @@ class _Solver:
         srt = np.sort(finite, axis=1)
         self.best = srt[:, 0]
         self.second = srt[:, 1]
+        # pattern[p, rot]: bit d set when piece p turned by rot has a flat facing d.
+        self.pattern = np.zeros((self.n, 4), int)
+        for rot in range(4):
+            for k in range(4):
+                self.pattern[:, rot] |= self.flat[:, k].astype(int) << ((k + rot) % 4)
 
     # --- consistency of a group: {piece: (r, c, rot)} ----------------------------------
 
@@ -214,9 +222,19 @@ class _Solver:
         for x, v in moved.items():
             if (v[0], v[1]) in cells:
                 return None
+        good = doubtful = 0
         for a, sa, b, sb in self._new_pairs(cells, moved):
-            if not self._mates(a, sa, b, sb):
-                return None
+            if not np.isfinite(self.cost[4 * a + sa, 4 * b + sb]):
+                return None  # tab against tab, blank against blank, or a flat inside
+            if self._mates(a, sa, b, sb):
+                good += 1
+            else:
+                doubtful += 1
+        # Loop closure: every pair the merge makes adjacent must mate; where a merge
+        # closes many seams at once, one in four may be a poorer fit (a side whose true
+        # partner ranked low), since so many good ones confirm it.
+        if doubtful and (good < 3 * doubtful or good + doubtful < 4):
+            return None
         merged = {**ga, **moved}
         return merged if self._fits(merged) else None
 
@@ -245,21 +263,40 @@ class _Solver:
         return edges
 
     def grow(self) -> dict[int, tuple[int, int, int]]:
+        """Greedy merging in three passes: (1) mates along the border, (2) confident mates
+        (weight < 1: each side's best, or better than its runner-up), (3) any mate, but
+        only onto the largest group, which by then holds the border and anchors every
+        placement (repeated while it grows). Passes 1-2 never saw a wrong merge on the
+        sets measured; pass 3's merges are checked against many neighbours at once."""
         group_of = list(range(self.n))
         groups: dict[int, dict] = {p: {p: (0, 0, 0)} for p in range(self.n)}
-        for border_only in (True, False):
-            for _, p, sp, q, sq in self.candidate_edges(border_only):
+        border_edges = self.candidate_edges(border_only=True)
+        all_edges = self.candidate_edges(border_only=False)
+
+        def run(edges, anchored: bool) -> int:
+            merges = 0
+            for _, p, sp, q, sq in edges:
                 a, b = group_of[p], group_of[q]
                 if a == b:
                     continue
                 if len(groups[a]) < len(groups[b]):
                     a, b, p, sp, q, sq = b, a, q, sq, p, sp
+                if anchored and len(groups[a]) < max(len(g) for g in groups.values()):
+                    continue
                 merged = self.merge(groups[a], groups[b], p, sp, q, sq)
                 if merged is None:
                     continue
                 groups[a] = merged
                 for x in groups.pop(b):
                     group_of[x] = a
+                merges += 1
+            return merges
+
+        run(border_edges, anchored=False)
+        run([e for e in all_edges if e[0] < 1.0], anchored=False)
+        for _ in range(4):
+            if not run(all_edges, anchored=True):
+                break
         return max(groups.values(), key=lambda g: (len(g), -min(g)))
 
     def frame(self, group: dict) -> dict[tuple[int, int], tuple[int, int]]:
@@ -281,13 +318,15 @@ class _Solver:
         return best[1]
 
     def _slot_ok(self, r: int, c: int, p: int, rot: int) -> bool:
-        for k in range(4):
-            d = (k + rot) % 4
-            rr, cc = r + DIRS[d][0], c + DIRS[d][1]
-            outside = not (0 <= rr < self.rows and 0 <= cc < self.cols)
-            if outside != bool(self.flat[p, k]):
-                return False
-        return True
+        return bool(self.pattern[p, rot] == self._slot_pattern(r, c))
+
+    def _slot_pattern(self, r: int, c: int) -> int:
+        """Bit d set when direction d of slot (r, c) leads out of the grid."""
+        bits = 0
+        for d, (dr, dc) in enumerate(DIRS):
+            if not (0 <= r + dr < self.rows and 0 <= c + dc < self.cols):
+                bits |= 1 << d
+        return bits
 
     def _border_mismatches(self, cells) -> int:
         return sum(not self._slot_ok(r, c, p, rot) for (r, c), (p, rot) in cells.items())
@@ -304,33 +343,57 @@ class _Solver:
             total += v
         return n, total
 
+    def _best_for_slot(self, cells, r: int, c: int, free: np.ndarray) -> tuple[float, int, int] | None:
+        """The lowest mean cost (mean, piece, rot) of a free piece in slot (r, c), over
+        its placed neighbours, whose flats match the slot's border; vectorised over the
+        free pieces and their four turns."""
+        total = np.zeros((len(free), 4))
+        n = 0
+        for d, (dr, dc) in enumerate(DIRS):
+            hit = cells.get((r + dr, c + dc))
+            if hit is None:
+                continue
+            q, rq = hit
+            j = 4 * q + (d + 2 - rq) % 4
+            n += 1
+            for rot in range(4):
+                total[:, rot] += self.cost[4 * free + (d - rot) % 4, j]
+        total[self.pattern[free] != self._slot_pattern(r, c)] = np.inf
+        k = int(np.argmin(total))  # first minimum: lowest piece index, then turn
+        if not np.isfinite(total.flat[k]):
+            return None
+        return float(total.flat[k]) / max(n, 1), int(free[k // 4]), k % 4
+
     def fill(self, cells: dict) -> dict:
+        """Best-first filling: the empty slot with most placed neighbours, then the
+        lowest mean cost; a slot no free piece fits stays empty."""
         cells = dict(cells)
-        free = [p for p in range(self.n) if p not in {v[0] for v in cells.values()}]
-        while free:
+        placed = {v[0] for v in cells.values()}
+        free = np.array([p for p in range(self.n) if p not in placed], int)
+        dead: set[tuple[int, int]] = set()
+        while len(free):
             best = None
             for r in range(self.rows):
                 for c in range(self.cols):
-                    if (r, c) in cells:
+                    if (r, c) in cells or (r, c) in dead:
                         continue
                     nb = sum((r + dr, c + dc) in cells for dr, dc in DIRS)
                     if nb == 0 and cells:
                         continue
-                    for p in free:
-                        for rot in range(4):
-                            if not self._slot_ok(r, c, p, rot):
-                                continue
-                            n, total = self._slot_cost(cells, r, c, p, rot)
-                            if not np.isfinite(total):
-                                continue
-                            key = (-n, total / max(n, 1), r, c, p, rot)
-                            if best is None or key < best:
-                                best = key
+                    if best is not None and nb < -best[0]:
+                        continue
+                    found = self._best_for_slot(cells, r, c, free)
+                    if found is None:
+                        dead.add((r, c))
+                        continue
+                    key = (-nb, found[0], r, c, found[1], found[2])
+                    if best is None or key < best:
+                        best = key
             if best is None:
                 break
             _, _, r, c, p, rot = best
             cells[(r, c)] = (p, rot)
-            free.remove(p)
+            free = free[free != p]
         return cells
 
     def total(self, cells) -> float:
