@@ -1,7 +1,9 @@
 """Vision (Section 3): image -> features, never touching the simulator (DESIGN.md rule 1).
 
-* `extract_shape` (SHAPE): one whole piece's sub-pixel boundary; `find_blobs`: the table
-  scan on compressed images.
+* `extract_shape` (SHAPE): one whole piece's sub-pixel boundary (a piece is a region of
+  plausible size, solidity and outline smoothness; noise is none); `extract_shapes`: every
+  whole piece of an image in reading order; `find_blobs`: the table scan on compressed
+  images. `folder.pieces_in_folder`: SHAPE and CORNER for a folder of piece photos.
 * `find_corners` (CORNER): four corners and four sides classified flat / tab / blank.
 * `match_features`, `match_images`, `match_on_table` (MATCH): 16 kind-gated side-pair
   scores, the best pair's rotation and translation; `paper_targets`: eq. (4)-(7).
@@ -26,7 +28,17 @@ from jigsawbot.vision.match import (
     match_on_table,
     paper_targets,
 )
-from jigsawbot.vision.shape import Blob, PieceShape, extract_shape, find_blobs, load_image, normalise, to_gray_float
+from jigsawbot.vision.shape import (
+    Blob,
+    PieceShape,
+    Segmentation,
+    extract_shape,
+    extract_shapes,
+    find_blobs,
+    load_image,
+    normalise,
+    to_gray_float,
+)
 
 __all__ = [
     "PAPER_CLEARANCE_M",
@@ -39,10 +51,12 @@ __all__ = [
     "PieceShape",
     "PlaneFrame",
     "SideFeature",
+    "Segmentation",
     "SideMatch",
     "TableMatch",
     "calibrate",
     "extract_shape",
+    "extract_shapes",
     "find_blobs",
     "find_corners",
     "load_image",
