@@ -19,6 +19,7 @@ from jigsawbot.cli import experiments as _experiments  # noqa: F401  (registers 
 from jigsawbot.cli import assemble as _assemble  # noqa: F401  (registers its commands)
 from jigsawbot.cli import scan as _scan  # noqa: F401  (registers its commands)
 from jigsawbot.cli import tolerance as _tolerance  # noqa: F401  (registers its commands)
+from jigsawbot.cli import solve as _solve  # noqa: F401  (registers its commands)
 
 
 def _terminated(signum, frame):

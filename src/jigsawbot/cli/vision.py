@@ -61,6 +61,7 @@ def match(
     screen; translation_px moves B's centre of gravity (after rotating B about it).
     """
     from jigsawbot.vision import PlaneFrame, match_features
+    from jigsawbot.vision.match import scale_mismatch
     from jigsawbot.vision.overlay import draw_match
 
     if overlay is not None:
@@ -68,6 +69,8 @@ def match(
     with interrupt_note("nothing was written"):
         img_a, a = _piece(image_a)
         img_b, b = _piece(image_b)
+        if (warning := scale_mismatch(a.shape, b.shape)) is not None:
+            typer.echo(f"warning: {warning}", err=True)
         result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
     best = result.best
     move = PlaneFrame().to_image(result.translation)[0]  # plane -> image axes
