@@ -209,7 +209,10 @@ class CellPhysics:
             self._anchor[k] = self.piece_xy(k) if self.magnet_scale[k] > 0.5 else None
 
     def _record_slip(self) -> None:
+        awake = self._awake
         for k, name in enumerate(self.piece_names):
+            if not awake[self._body_ids[k]]:
+                continue  # a sleeping piece does not move
             if self.magnet_scale[k] <= 0.5:
                 self._anchor[k] = None
                 continue

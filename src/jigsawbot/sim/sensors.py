@@ -86,6 +86,7 @@ class SensorUnit:
         self.offsets_n = offsets_n
         self._rng = rng
         self._mech = np.array([1.0, model.nail_gain, model.nail_gain])
+        self._coupled = coupling * self._mech[None, None, :]  # coupling @ diag(mech)
 
     def lut(self, f: np.ndarray) -> np.ndarray:
         """The calibration look-up table: x`lut_gain` up to the knee, slope 1 beyond (odd)."""
@@ -98,8 +99,7 @@ class SensorUnit:
     def reading(self, true_n: np.ndarray) -> np.ndarray:
         """Raw readings (fingers, 3) from true forces (fingers, 3), channels tip, side, pitch."""
         m = self.model
-        f = np.asarray(true_n, float) * self._mech
-        f = (self.coupling @ f[:, :, None])[:, :, 0]
+        f = (self._coupled @ np.asarray(true_n, float)[:, :, None])[:, :, 0]  # nails' gain, then cross-coupling
         f += self._rng.normal(0.0, m.raw_noise_std_n, size=f.shape)
         r = self.lut(f)
         r += self.offsets_n
