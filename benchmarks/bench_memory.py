@@ -11,7 +11,6 @@ with each process's own peak (`ru_maxrss` of the largest one) beside it.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import resource
 import subprocess
@@ -19,6 +18,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _report import emit
 
 
 def _tree(pid: int) -> list[int]:
@@ -79,11 +80,7 @@ def main() -> int:
         one = peak_of([exe, "assemble", "--seed", str(args.seed), "--out", f"{tmp}/assembly"])
         sweep = peak_of([exe, "sweep", "--rot-errors", "0", "--trials", str(args.trials), "--out", f"{tmp}/sweep", "--workers", "2"])
     report = {"one_assembly": one, "two_worker_sweep": sweep, "cpus": os.cpu_count()}
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
-    return 0
+    return emit(report, args.out)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
-import json
 import os
 import platform
 import pstats
@@ -33,6 +32,8 @@ import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
+
+from _report import emit
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -187,11 +188,7 @@ def main() -> int:
         pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(30)
         args.profile.write_text(buf.getvalue())
         report["profile"] = str(args.profile)
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
-    return 0
+    return emit(report, args.out)
 
 
 if __name__ == "__main__":

@@ -12,11 +12,12 @@ the two-piece cell's steps/s (the ratio is printed as `ratio_to_two_pieces`).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
+
+from _report import emit
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -100,11 +101,7 @@ def main() -> int:
             row["ratio_to_two_pieces"] = {"rest": row["rest_steps_per_s"] / base["rest_steps_per_s"],
                                           "one_moving": row["one_moving_steps_per_s"] / base["one_moving_steps_per_s"]}
     report = {"steps": args.steps, "cpus": os.cpu_count(), "rows": rows, "target": "25 resting pieces >= 2/3 of the two-piece cell (sleep on)"}
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
-    return 0
+    return emit(report, args.out)
 
 
 if __name__ == "__main__":

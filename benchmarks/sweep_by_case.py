@@ -16,6 +16,8 @@ import json
 import sys
 from pathlib import Path
 
+from _report import emit
+
 from jigsawbot.experiments.stats import wilson_interval
 
 
@@ -52,11 +54,7 @@ def main(argv=None) -> int:
         return 2
     with open(path, newline="") as fh:
         report = {"folder": str(args.folder), **by_case(list(csv.DictReader(fh)))}
-    text = json.dumps(report, indent=1)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n")
-    return 0
+    return emit(report, args.out)
 
 
 if __name__ == "__main__":
