@@ -34,7 +34,7 @@ def main() -> None:
     n = np.array([p[0] for p in points], float)
     fits = {}
     fig, ax = plt.subplots(figsize=(6, 4))
-    for k, label in ((1, "render + SHAPE + CORNER (2 workers)"), (2, "side costs + layout (1 process)")):
+    for k, label in ((1, "render + SHAPE + CORNER (2 workers)"), (2, "side costs (precise fits on 2 workers) + layout")):
         t = np.array([p[k] for p in points])
         ax.loglog(n, t, "o-", label=label)
         if len(set(n)) > 1:

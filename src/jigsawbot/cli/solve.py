@@ -153,7 +153,8 @@ def solve(
                 if p is not None:
                     placements.append((found[p].thumb, found[p].thumb_map, found[p].features, r, c, float(sol.rotation_deg[p]), (-sol.layout.rot[r][c]) % 4))
         _write_atomic(out / "solved.png", _png(draw_layout(placements, sol.layout.rows, sol.layout.cols)))
-        _write_atomic(out / "pieces.png", _png(draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found])))
+        tile = 220 if len(found) <= 100 else 140  # a sheet of 1000 pieces stays below 5000 px a side
+        _write_atomic(out / "pieces.png", _png(draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile)))
         timings["render"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0
     report = solution_json(found, sol, rejected_json, timings)
