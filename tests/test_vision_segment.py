@@ -104,3 +104,11 @@ def test_real_photos_segment_with_the_right_flat_sides():
         kinds = [s.kind.value for s in features.sides]
         assert kinds.count("flat") == expected, (photo, kinds)
         assert kinds.count("tab") + kinds.count("blank") == 4 - expected
+
+
+def test_folder_images_in_natural_order(tmp_path):
+    from jigsawbot.vision.folder import image_files
+
+    for name in ["10.png", "2.JPG", "1.tif", "b.bmp", "a.txt", "piece-3.jpeg"]:
+        (tmp_path / name).write_bytes(b"")
+    assert [p.name for p in image_files(tmp_path)] == ["1.tif", "2.JPG", "10.png", "b.bmp", "piece-3.jpeg"]

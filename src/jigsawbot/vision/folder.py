@@ -9,6 +9,7 @@ and the rest go on.
 
 from __future__ import annotations
 
+import re
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,9 +62,14 @@ class Rejected:
     reason: str
 
 
+def _natural_key(path: Path) -> list:
+    """Names compared with their digit runs as numbers (2.png before 10.png)."""
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t.lower()) for t in re.split(r"(\d+)", path.name)]
+
+
 def image_files(folder: Path) -> list[Path]:
-    """The image files of a folder (by suffix, case-insensitive), sorted by name."""
-    return sorted(p for p in Path(folder).iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    """The image files of a folder (by suffix, case-insensitive), in natural name order."""
+    return sorted((p for p in Path(folder).iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key)
 
 
 def pieces_in_file(path: Path) -> tuple[list[FoundPiece], list[Rejected]]:
