@@ -108,3 +108,15 @@ def test_workers_do_not_change_the_result(puzzle_3x4, monkeypatch):
     monkeypatch.setattr("jigsawbot.solve.costs.FIT_CHUNK", 10)
     two = solve_layout(features, clearance=data.clearance_px, workers=2)
     assert np.array_equal(one.costs.score, two.costs.score) and one.layout == two.layout
+
+
+def test_beam_search_puts_removed_pieces_back(puzzle_3x4):
+    from jigsawbot.solve.layout import _Solver
+
+    data, features = puzzle_3x4
+    sol = solve_layout(features, 3, 4, clearance=data.clearance_px)
+    cells = {(r, c): (p, sol.layout.rot[r][c]) for r, row in enumerate(sol.layout.grid) for c, p in enumerate(row)}
+    holes = [(0, 1), (1, 1), (1, 2), (2, 3)]
+    solver = _Solver(sol.costs, 3, 4, fixed_shape=True)
+    refilled = solver.beam_fill({k: v for k, v in cells.items() if k not in holes})
+    assert refilled == cells

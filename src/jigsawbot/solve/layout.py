@@ -23,9 +23,11 @@ Wolfson et al. 1988):
    against blank, with a cost among each side's `CLOSE_RANK` best; one in four may be a
    poorer fit when a merge closes four seams or more). That is the loop-closure test of
    each 2 x 2 block a merge completes.
-4. The largest group is set into the grid; the empty slots are filled best-first (the
-   slot with most placed neighbours, the piece and turn with the lowest mean cost whose
-   flats match the slot's border); a piece that fits nowhere stays unplaced.
+4. The largest group is set into the grid; the empty slots are filled by a beam search
+   (the backtracking where a choice is ambiguous): each partial layout grows by the few
+   best pieces and turns for its most constrained slot (most placed neighbours; flats
+   must match the slot's border), and the best few partial layouts by total cost go on.
+   A piece that fits nowhere stays unplaced.
 5. Local repair (backtracking over doubtful placements): each placed piece whose mean
    cost is far above the layout's median is taken out, and the freed slots are refilled
    as in 4; the change is kept only if the layout's total cost drops.
@@ -47,6 +49,11 @@ DIRS = ((-1, 0), (0, -1), (1, 0), (0, 1))
 CLOSE_RANK = 4
 """A pair a merge makes adjacent must be among the `CLOSE_RANK` best mates of one of its
 two sides (rank 0 = best); true neighbours ranked 0-3 on every set measured."""
+
+BEAM_WIDTH = 16
+BEAM_BRANCH = 4
+BEAM_MAX_FREE = 60
+"""Beam search for the pieces left after merging (`_Solver.beam_fill`)."""
 
 EDGE_RANK = 8
 """Merges are tried only along pairs among the `EDGE_RANK` best mates of one of the two
@@ -343,10 +350,10 @@ class _Solver:
             total += v
         return n, total
 
-    def _best_for_slot(self, cells, r: int, c: int, free: np.ndarray) -> tuple[float, int, int] | None:
-        """The lowest mean cost (mean, piece, rot) of a free piece in slot (r, c), over
-        its placed neighbours, whose flats match the slot's border; vectorised over the
-        free pieces and their four turns."""
+    def _slot_options(self, cells, r: int, c: int, free: np.ndarray, k: int) -> list[tuple[float, float, int, int]]:
+        """The k lowest-cost (mean, total, piece, rot) of the free pieces in slot (r, c),
+        over its placed neighbours, whose flats match the slot's border; vectorised over
+        the free pieces and their four turns. Ties go to the lower piece index, then turn."""
         total = np.zeros((len(free), 4))
         n = 0
         for d, (dr, dc) in enumerate(DIRS):
@@ -359,10 +366,57 @@ class _Solver:
             for rot in range(4):
                 total[:, rot] += self.cost[4 * free + (d - rot) % 4, j]
         total[self.pattern[free] != self._slot_pattern(r, c)] = np.inf
-        k = int(np.argmin(total))  # first minimum: lowest piece index, then turn
-        if not np.isfinite(total.flat[k]):
-            return None
-        return float(total.flat[k]) / max(n, 1), int(free[k // 4]), k % 4
+        flat = total.ravel()
+        order = np.argsort(flat, kind="stable")[:k]
+        return [(float(flat[e]) / max(n, 1), float(flat[e]), int(free[e // 4]), int(e % 4)) for e in order if np.isfinite(flat[e])]
+
+    def _best_for_slot(self, cells, r: int, c: int, free: np.ndarray) -> tuple[float, int, int] | None:
+        options = self._slot_options(cells, r, c, free, 1)
+        return (options[0][0], options[0][2], options[0][3]) if options else None
+
+    def _next_slot(self, cells, free: np.ndarray, k: int):
+        """The empty slot with most placed neighbours that some free piece fits (first in
+        reading order among equals) and its k best options; None if there is none."""
+        ranked = []
+        for r in range(self.rows):
+            for c in range(self.cols):
+                if (r, c) not in cells:
+                    nb = sum((r + dr, c + dc) in cells for dr, dc in DIRS)
+                    if nb or not cells:
+                        ranked.append((-nb, r, c))
+        for _, r, c in sorted(ranked):
+            options = self._slot_options(cells, r, c, free, k)
+            if options:
+                return r, c, options
+        return None
+
+    def beam_fill(self, cells: dict) -> dict:
+        """Fill the empty slots by beam search (the backtracking over ambiguous choices):
+        `BEAM_WIDTH` partial layouts are kept, each grown by the `BEAM_BRANCH` best pieces
+        for its most constrained slot, ranked by their total cost; the layout placing most
+        pieces at the lowest cost wins. Past `BEAM_MAX_FREE` free pieces the greedy `fill`
+        is used (the beam's cost grows with the number of holes times its width)."""
+        placed = {v[0] for v in cells.values()}
+        free = np.array([p for p in range(self.n) if p not in placed], int)
+        if len(free) > BEAM_MAX_FREE or not cells:
+            return self.fill(cells)
+        states = [(0.0, dict(cells), free)]
+        finished = []
+        while states:
+            grown = []
+            for total, layout, left in states:
+                nxt = self._next_slot(layout, left, BEAM_BRANCH) if len(left) else None
+                if nxt is None:
+                    finished.append((total, layout, left))
+                    continue
+                r, c, options = nxt
+                for _, cost, p, rot in options:
+                    child = dict(layout)
+                    child[(r, c)] = (p, rot)
+                    grown.append((total + cost, child, left[left != p]))
+            grown.sort(key=lambda state: state[0])  # stable: ties keep their order
+            states = grown[:BEAM_WIDTH]
+        return min(finished, key=lambda state: (len(state[2]), state[0]))[1]
 
     def fill(self, cells: dict) -> dict:
         """Best-first filling: the empty slot with most placed neighbours, then the
@@ -418,7 +472,7 @@ class _Solver:
             doubtful = sorted(k for k, v in per.items() if not v <= limit)
             if not doubtful:
                 break
-            trial = self.fill({k: v for k, v in cells.items() if k not in doubtful})
+            trial = self.beam_fill({k: v for k, v in cells.items() if k not in doubtful})
             if len(trial) >= len(cells) and self.total(trial) < self.total(cells):
                 cells = trial
             else:
@@ -448,7 +502,7 @@ def solve_grid(costs: SideCosts, rows: int | None = None, cols: int | None = Non
     if n > rows * cols:
         raise SolveError(f"{n} pieces do not fit a {rows} x {cols} grid ({rows * cols} slots)")
     solver = _Solver(costs, rows, cols, fixed)
-    cells = solver.repair(solver.fill(solver.frame(solver.grow())))
+    cells = solver.repair(solver.beam_fill(solver.frame(solver.grow())))
     grid = [[None] * cols for _ in range(rows)]
     rot = [[None] * cols for _ in range(rows)]
     for (r, c), (p, k) in cells.items():
