@@ -114,7 +114,7 @@ def _render_one(args):
     return pid, f, first, None
 
 
-def _score(feats_by_index, truth_pairs, costs, layout) -> dict:
+def _score(truth_pairs, costs, layout) -> dict:
     m = costs.mate_cost()
     first, total = 0, 0
     for a, sa, b, sb in truth_pairs:
@@ -164,7 +164,7 @@ def generated(rows: int, cols: int, variant: str, seed: int, workers: int) -> di
     out = {"set": "generated", "rows": rows, "cols": cols, "pieces": rows * cols, "variant": variant, "seed": seed}
     if variant == "aspect":
         out["aspect"] = round(stretch, 3)
-    out.update(_score(None, truth, sol.costs, sol.layout))
+    out.update(_score(truth, sol.costs, sol.layout))
     out.update({"shape_failures": failures, "wall_s": {"render_shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}})
     return out
 
@@ -203,7 +203,7 @@ def dev(workers: int, root: Path) -> dict:
     out = {"set": "dev", "photos": str(root / "photos"), "pieces": len(found), "rejected": [r.reason for r in rejected]}
     out["layout"] = [sol.layout.rows, sol.layout.cols]
     out["truth_turns_settled_by_fit"] = ambiguous
-    out.update(_score(None, truth, sol.costs, sol.layout))
+    out.update(_score(truth, sol.costs, sol.layout))
     out["wall_s"] = {"shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}
     return out
 
