@@ -171,6 +171,7 @@ def images(tmp_path_factory) -> Path:
     ok, jpg = cv2.imencode(".jpg", a)
     (d / "truncated.jpg").write_bytes(jpg.tobytes()[: len(jpg) // 2])
     (d / "folder").mkdir()
+    cv2.imwrite(str(d / "noise.png"), rng.integers(0, 256, shape, dtype=np.uint8))  # issue 11: noise is no piece
     return d
 
 
@@ -179,6 +180,7 @@ MATCH_CASES = [
     (["truncated.png", "b.png"], ["truncated.png", "truncated or damaged PNG"]),
     (["truncated.jpg", "b.png"], ["truncated.jpg", "truncated JPEG"]),
     (["a.png", "damaged.png"], ["damaged.png", "damaged image data"]),
+    (["a.png", "noise.png"], ["noise.png", "no piece"]),
     (["a.png", "b.png", "--overlay", "overlay"], ["--overlay overlay: no file extension", "overlay.png"]),
     (["a.png", "b.png", "--overlay", "overlay.xyz"], ["OpenCV cannot write '.xyz'"]),
     (["a.png", "b.png", "--overlay", "folder"], ["--overlay folder: is a folder"]),
