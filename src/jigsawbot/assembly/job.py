@@ -19,7 +19,15 @@ from jigsawbot import paper
 from jigsawbot.assembly.forces import ForceMonitor
 from jigsawbot.assembly.insertion import AssemblyConfig, AssemblyLog, SeamInsertion
 from jigsawbot.assembly.motion import Motion
-from jigsawbot.assembly.perception import CentredView, Perception, ScanConfig, ScanReport, calibrate_camera, plan_from_views
+from jigsawbot.assembly.perception import (
+    CentredView,
+    Perception,
+    ScanConfig,
+    ScanReport,
+    calibrate_camera,
+    isotropic_features,
+    plan_from_views,
+)
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.errors import ConfigError, JigsawbotError, VisionError
 from jigsawbot.hardware import Camera, CellDrawing, ForceSensors, Gripper, Robot
@@ -64,6 +72,8 @@ class JobResult:
     """Vision's solution, before any injected error."""
     used_plan: MatePlan | None = None
     """The solution the robot used (with the injected error)."""
+    features: list = field(default_factory=list)
+    """CORNER's features of every centred view in square pixels (`perceive_all`)."""
     moving_side_kind: str | None = None
     """The kind of the moving piece's matched side as vision saw it: "tab" or "blank"."""
     log: AssemblyLog | None = None
@@ -151,6 +161,24 @@ class AssemblyJob:
             "overlay-1.png": draw_features(still[0].image, tm.a, highlight_side=best.side_a),
             "overlay-2.png": draw_features(movers[0].image, tm.b, highlight_side=best.side_b),
         }
+
+    def perceive_all(self, result: JobResult) -> None:
+        """Calibrate, scan, centre over every piece and run SHAPE/CORNER on each, in one
+        isotropic scale (the first steps of a whole puzzle's job, any number of pieces)."""
+        d = self.drawing
+        self.motion.phase = "calibrate"
+        result.calibration = calibrate_camera(self.robot, self.camera, self.motion, self.nominal_camera(), d.calibration_target_xy_m)
+        cam = result.calibration.camera
+        self._progress("scanning the table")
+        self.motion.phase = "scan"
+        perception = Perception(
+            self.robot, self.camera, self.motion, cam, ScanConfig(d.staging_min_m, d.staging_max_m, downsample=self.config.scan_downsample)
+        )
+        result.scan = perception.scan()
+        self._progress(f"found {len(result.scan.sightings)} pieces; centring over each")
+        self.motion.phase = "centre"
+        result.views = perception.centre_over_each(result.scan.sightings)
+        result.features = [isotropic_features(v, cam) for v in result.views]
 
     # -- placing -------------------------------------------------------------------------
 

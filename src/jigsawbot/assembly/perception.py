@@ -199,6 +199,20 @@ class Perception:
         return CentredView(image, arm, seen, has_handle)
 
 
+def isotropic_features(view: CentredView, cam: paper.CameraModel):
+    """SHAPE and CORNER on a centred view resampled to square pixels (rows scaled by
+    1 / XSCALE), so that every piece seen by the one camera shares one isotropic scale of
+    `cam.projection` metres a pixel: what the global solver compares across pieces. The
+    image is a top view (turned, not mirrored), so the shapes are the pieces' own."""
+    import cv2
+
+    from jigsawbot.vision.corner import find_corners
+
+    rows, cols = view.image.shape[:2]
+    square = cv2.resize(view.image, (cols, max(1, round(rows / cam.xscale))), interpolation=cv2.INTER_LINEAR)
+    return find_corners(extract_shape(square))
+
+
 def plan_from_views(stationary: CentredView, moving: CentredView, cam: paper.CameraModel, clearance_m: float) -> tuple[MatePlan, TableMatch]:
     """MATCH on the two centred views, then everything the controller needs in table
     coordinates (`MatePlan`)."""
