@@ -1,10 +1,12 @@
 """The protective stop, tested by fault injection. No ordinary run reaches it (peaks stay
 below 3 N), so the faults are made: a sudden 20 N spike, a NaN stream and a frozen stream
-during the guarded lowering of seed 1 (which starts at 37.5 s of simulated time). In
-each case the arm stops, backs off, the run reports why, and its files are complete."""
+during the guarded lowering of seed 1 (which starts at 37.5 s of simulated time), and a
+fixed block in the path the piece is carried along. In each case the arm stops, backs
+off, the run reports why, and its files are complete."""
 
 import json
 
+import numpy as np
 import pytest
 
 from jigsawbot.experiments.faults import SensorFault
@@ -41,3 +43,37 @@ def test_a_force_spike_stops_the_arm(tmp_path):
 def test_a_dead_sensor_stream_stops_the_arm(tmp_path, kind):
     result = run_assembly(seed=1, out_dir=tmp_path, sensor_fault=SensorFault(kind, LOWERING_S))
     _check_stopped(result, tmp_path, {"sensor_fault"})
+
+
+def _block_in_the_carry_path(seed: int) -> tuple[float, float, float, float, float]:
+    """Fault injection, set up from the truth: a fixed 8 mm x 8 mm block, 45 mm tall (above
+    the carried piece, below the fingers' scan height), on the straight line from the
+    moving piece to the stationary one, at least 8 mm clear of both outlines."""
+    import shapely
+
+    from jigsawbot.experiments.run import build_two_piece_cell
+    from jigsawbot.sim import Truth
+
+    cell = build_two_piece_cell(seed)
+    truth = Truth(cell)
+    a, b = truth.piece2world(truth.moving), truth.piece2world(truth.stationary)
+    outlines = [truth.outline_world(n) for n in cell.piece_names]
+    cell.close()
+    for s in np.linspace(0.2, 0.8, 61):
+        x, y = a.x + s * (b.x - a.x), a.y + s * (b.y - a.y)
+        if all(o.distance(shapely.Point(x, y)) > 0.012 for o in outlines):
+            return (x, y, 0.004, 0.004, 0.045)
+    raise AssertionError("no room for the block between the pieces")
+
+
+def test_an_obstacle_in_the_carry_path_stops_the_arm(tmp_path):
+    block = _block_in_the_carry_path(1)
+    result = run_assembly(seed=1, out_dir=tmp_path, obstacles=[block])
+    assert not result["success"]
+    assert result["failure_reason"] in {"horizontal_force_limit", "force_limit"}, (result["failure_reason"], result.get("message"))
+    assert "protective stop" in result["message"]
+    saved = json.loads((tmp_path / "result.json").read_text())
+    assert saved["failure_reason"] == result["failure_reason"]
+    for name in ("forces.csv", "overview.png", "force_history.png"):
+        assert (tmp_path / name).exists(), name
+    assert result["piece1_displacement_mm"] < 0.2  # the stationary piece was never touched

@@ -46,14 +46,16 @@ def draw_pair(puzzle, rng: np.random.Generator) -> tuple[int, int]:
     return (a, b) if rng.random() < 0.5 else (b, a)
 
 
-def build_two_piece_cell(seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM):
+def build_two_piece_cell(seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, obstacles=()):
     """The paper's cell: two neighbours from a 3 x 3 puzzle (so the pieces have several
-    tabs and blanks), the pair, the handle and the poses all drawn from `seed`."""
+    tabs and blanks), the pair, the handle and the poses all drawn from `seed`.
+    `obstacles` (fault injection): fixed blocks, see `CellConfig.obstacles`."""
     from jigsawbot.sim.cell import build_cell  # the simulator is only needed here
+    from jigsawbot.sim.config import CellConfig
 
     puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, clearance_m=mm(clearance_mm)))
     pair = draw_pair(puzzle, np.random.default_rng([seed, 11]))
-    return build_cell(puzzle=puzzle, seed=seed, pair=pair)
+    return build_cell(puzzle=puzzle, seed=seed, pair=pair, config=CellConfig(obstacles=tuple(obstacles)))
 
 
 def _job_config(seed: int, rot_error_deg: float, trans_error_mm: float, assembly: AssemblyConfig | None) -> JobConfig:
@@ -73,17 +75,19 @@ def run_assembly(
     quiet: bool = True,
     assembly: AssemblyConfig | None = None,
     sensor_fault=None,
+    obstacles=(),
 ) -> dict:
     """Build the cell for `seed`, run the job (calibration -> scan -> MATCH -> pick -> raw
     positioning -> transition -> fine assembly), score it, and (with `out_dir`) write
     result.json, forces.csv, the images and plots. Returns the result dict.
     `sensor_fault` (a `jigsawbot.experiments.faults.SensorFault`) breaks the force
-    sensors' stream at a chosen time, to test the protective stop."""
+    sensors' stream at a chosen time, and `obstacles` put fixed blocks on the table, to
+    test the protective stop."""
     from jigsawbot.experiments.faults import FaultySensors
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
-    cell = build_two_piece_cell(seed, clearance_mm)
+    cell = build_two_piece_cell(seed, clearance_mm, obstacles)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

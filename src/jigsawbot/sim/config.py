@@ -229,6 +229,9 @@ class CellConfig:
     calibration_target_radius_m: float = mm(10.0)  # choice
     assembly_min_m: tuple[float, float] | None = None
     """A free area kept for building a whole puzzle (None: the job assembles in place)."""
+    obstacles: tuple[tuple[float, float, float, float, float], ...] = ()
+    """Fixed blocks on the table, each (x, y, half width x, half width y, height) in m:
+    none in a real cell's drawing; fault injection puts one in the robot's path."""
     assembly_max_m: tuple[float, float] | None = None
 
     def __post_init__(self):
@@ -265,6 +268,9 @@ class CellConfig:
                 f"reach with 20 mm to spare (x {cam_x}, y {cam_y})"
             )
         _check_positive(self, "calibration_target_radius_m")
+        for ob in self.obstacles:
+            if len(ob) != 5 or not all(math.isfinite(v) for v in ob) or min(ob[2:]) <= 0:
+                raise ConfigError(f"CellConfig.obstacles: {ob} is not (x, y, half_x, half_y, height) with positive sizes")
         if (self.assembly_min_m is None) != (self.assembly_max_m is None):
             raise ConfigError("CellConfig: give both assembly_min_m and assembly_max_m, or neither")
         if self.assembly_min_m is not None:

@@ -113,6 +113,10 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     for k, placement in enumerate(placements):
         _add_piece(spec, piece_name(k), placement, config, handle=placement.handle)
     _add_calibration_target(spec, config, thickness_m=placements[0].piece.thickness_m)
+    for k, (x, y, hx, hy, h) in enumerate(config.obstacles):
+        kw = dict(type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, h / 2], pos=[x, y, h / 2])
+        _geom(spec.worldbody, spec, "collision", name=f"table/obstacle{k}", contype=_CONTACT_WORLD[0], conaffinity=_CONTACT_WORLD[1], **kw)
+        _geom(spec.worldbody, spec, "visual", name=f"table/obstacle{k}_visual", rgba=[*config.table.rgb, 1.0], **kw)
     _add_robot(spec, config)
     _add_overview(spec, config)
     return spec
