@@ -101,6 +101,7 @@ class ForceMonitor:
         self.calibration = calibration
         self.offset = np.zeros((2, 3))
         self._gains = calibration.gains()
+        self._last_key: bytes | None = None
         # The moving average's samples as a ring buffer (this runs every control tick).
         self._window = np.zeros((calibration.window, 2, 3))
         self._count = 0
@@ -131,25 +132,28 @@ class ForceMonitor:
     def sample(self) -> GripperForce:
         """Take one reading and return the filtered, compensated forces."""
         raw = self.sensors.read()
-        previous, self.last_raw = self.last_raw, raw
-        if not np.all(np.isfinite(raw.values)):
+        values = raw.values
+        self.last_raw = raw
+        if not math.isfinite(float(values.sum())):  # NaN and infinities survive a sum
             self.fault = "a finger sensor read NaN or infinity"
             # Keep the filter on the last good readings: a fault must stop the motion, not steer it.
             fingers = self._mean()
-            return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=fingers.sum(axis=0)[::-1])
-        if previous is not None and (previous.values == raw.values).all():
+            return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=(fingers[0] + fingers[1])[::-1])
+        key = values.tobytes()
+        if key == self._last_key:
             self._repeats += 1
             if self._repeats >= self.calibration.frozen_samples:
                 self.fault = f"the finger sensors repeated the same reading {self._repeats + 1} times running: the stream is frozen"
         else:
             self._repeats = 0
-        compensated = (raw.values - self.offset) / self._gains
+        self._last_key = key
+        compensated = (values - self.offset) / self._gains
         self.last_compensated = compensated  # unfiltered, for the force history
         self._window[self._count % len(self._window)] = compensated
         self._count += 1
         fingers = self._mean()
         # Columns are (tip, side, pitch) = gripper (z, y, x); reversed: (x, y, z).
-        return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=fingers.sum(axis=0)[::-1])
+        return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=(fingers[0] + fingers[1])[::-1])
 
     def _mean(self) -> np.ndarray:
         n = min(self._count, len(self._window))
