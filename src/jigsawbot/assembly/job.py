@@ -128,10 +128,9 @@ class AssemblyJob:
 
     # -- seeing --------------------------------------------------------------------------
 
-    def perceive(self, result: JobResult) -> None:
-        """Section 3 on the cell: calibrate the camera on the surveyed target, scan the
-        table on compressed images, centre over each piece, tell the moving piece by its
-        handle, SHAPE/CORNER/MATCH, and the plan in table coordinates."""
+    def _locate_pieces(self, result: JobResult) -> paper.CameraModel:
+        """Calibrate the camera on the surveyed target, scan the staging area on compressed
+        images and centre over every piece found; returns the calibrated camera."""
         d = self.drawing
         self._progress("calibrating the camera")
         self.motion.phase = "calibrate"
@@ -139,22 +138,27 @@ class AssemblyJob:
         cam = result.calibration.camera
         self._progress("scanning the table")
         self.motion.phase = "scan"
-        perception = Perception(
-            self.robot, self.camera, self.motion, cam, ScanConfig(d.staging_min_m, d.staging_max_m, downsample=self.config.scan_downsample, measure_speedup=self.config.measure_scan_speedup)
-        )
+        scan = ScanConfig(d.staging_min_m, d.staging_max_m, downsample=self.config.scan_downsample, measure_speedup=self.config.measure_scan_speedup)
+        perception = Perception(self.robot, self.camera, self.motion, cam, scan)
         result.scan = perception.scan()
         self._progress(f"found {len(result.scan.sightings)} pieces; centring over each")
         self.motion.phase = "centre"
         result.views = perception.centre_over_each(result.scan.sightings)
+        return cam
+
+    def perceive(self, result: JobResult) -> None:
+        """Section 3 on the cell: locate the pieces (`_locate_pieces`), tell the moving
+        piece by its handle, SHAPE/CORNER/MATCH, and the plan in table coordinates."""
+        cam = self._locate_pieces(result)
         movers = [v for v in result.views if v.has_handle]
         still = [v for v in result.views if not v.has_handle]
         if len(movers) != 1 or len(still) != 1:
             raise VisionError(f"expected one piece with a handle and one without, saw {len(movers)} with and {len(still)} without")
         self.motion.phase = "match"
-        plan, tm = plan_from_views(still[0], movers[0], cam, clearance_m=d.clearance_m)
+        plan, tm = plan_from_views(still[0], movers[0], cam, clearance_m=self.drawing.clearance_m)
         result.plan, result.match = plan, tm
-        result.moving_side_kind = tm.b.sides[tm.result.best.side_b].kind.value
         best = tm.result.best
+        result.moving_side_kind = tm.b.sides[best.side_b].kind.value
         result.images = {
             "piece-1.png": still[0].image,
             "piece-2.png": movers[0].image,
@@ -163,21 +167,9 @@ class AssemblyJob:
         }
 
     def perceive_all(self, result: JobResult) -> None:
-        """Calibrate, scan, centre over every piece and run SHAPE/CORNER on each, in one
-        isotropic scale (the first steps of a whole puzzle's job, any number of pieces)."""
-        d = self.drawing
-        self.motion.phase = "calibrate"
-        result.calibration = calibrate_camera(self.robot, self.camera, self.motion, self.nominal_camera(), d.calibration_target_xy_m)
-        cam = result.calibration.camera
-        self._progress("scanning the table")
-        self.motion.phase = "scan"
-        perception = Perception(
-            self.robot, self.camera, self.motion, cam, ScanConfig(d.staging_min_m, d.staging_max_m, downsample=self.config.scan_downsample)
-        )
-        result.scan = perception.scan()
-        self._progress(f"found {len(result.scan.sightings)} pieces; centring over each")
-        self.motion.phase = "centre"
-        result.views = perception.centre_over_each(result.scan.sightings)
+        """Locate every piece and run SHAPE/CORNER on each, in one isotropic scale (the
+        first steps of a whole puzzle's job, any number of pieces)."""
+        cam = self._locate_pieces(result)
         result.features = [isotropic_features(v, cam) for v in result.views]
 
     # -- placing -------------------------------------------------------------------------

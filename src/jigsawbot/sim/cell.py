@@ -60,11 +60,8 @@ class Cell:
         raise KeyError(f"piece {piece_id} is not in the cell")
 
     def piece2world(self, name: str) -> Pose2:
-        """Planar pose of a piece on the table now (its yaw from the body's x axis)."""
-        d = self.data
-        b = self.model.body(name).id
-        mat = d.xmat[b].reshape(3, 3)
-        return Pose2(float(d.xpos[b, 0]), float(d.xpos[b, 1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
+        """Planar pose of a piece on the table now (`CellPhysics.piece2world`)."""
+        return self.physics.piece2world(name)
 
     # --- time ----------------------------------------------------------------------------
     @property
@@ -94,9 +91,6 @@ class Cell:
         is at the pieces' top-face height, outside the placement area (the cell's drawing,
         known to a real controller as well)."""
         return tuple(self.config.calibration_target_xy_m)
-
-    def magnet_scale(self, height_m: np.ndarray) -> np.ndarray:
-        return self.physics.magnet_scale_at(height_m)
 
     def finger_forces_true(self) -> np.ndarray:
         return self.physics.finger_forces_true()

@@ -9,7 +9,7 @@ Frames: world origin at a table corner on the table surface, z up (see `jigsawbo
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 from jigsawbot.errors import ConfigError
 from jigsawbot.hardware import AXES, ArmPose, CameraMount, CellDrawing, ToolGeometry
@@ -330,8 +330,6 @@ def config_for_grid(rows: int, cols: int, piece_size_m: float = mm(40.0), base: 
     calibration target's place grow to match; everything else is `base`'s. The paper's
     only limit is that the pieces lie where the camera's view and the work envelope meet,
     and `CellConfig` checks that."""
-    import dataclasses
-
     base = base or CellConfig()
     if rows < 1 or cols < 1:
         raise ConfigError(f"a puzzle grid needs at least one row and one column, got {rows} x {cols}")
@@ -352,10 +350,10 @@ def config_for_grid(rows: int, cols: int, piece_size_m: float = mm(40.0), base: 
     placement_max = (staging_max[0] - foot / 2, staging_max[1] - foot / 2)
     top_y = max(assembly_max[1], staging_max[1])
     target = (staging_max[0] + mm(60.0), top_y + mm(60.0))
-    table = dataclasses.replace(base.table, size_x_m=target[0] + mm(60.0), size_y_m=target[1] + mm(60.0))
-    upper = dataclasses.replace(base.robot.upper, x=table.size_x_m - mm(20.0), y=table.size_y_m - mm(20.0))
-    robot = dataclasses.replace(base.robot, upper=upper)
-    return dataclasses.replace(
+    table = replace(base.table, size_x_m=target[0] + mm(60.0), size_y_m=target[1] + mm(60.0))
+    upper = replace(base.robot.upper, x=table.size_x_m - mm(20.0), y=table.size_y_m - mm(20.0))
+    robot = replace(base.robot, upper=upper)
+    return replace(
         base,
         table=table,
         robot=robot,

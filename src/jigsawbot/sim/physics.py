@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from jigsawbot.errors import ConfigError
+from jigsawbot.frames import Pose2
 from jigsawbot.sim.config import CellConfig
 from jigsawbot.sim.scene import ARM_JOINTS, FINGER_JOINTS, FORCE_SENSORS, OVERVIEW_CAMERA
 
@@ -173,11 +174,6 @@ class CellPhysics:
         self.target = np.clip(pose_array, self.lower, self.upper)
         self._target_list = self.target.tolist()
 
-    def magnet_scale_at(self, height_m: np.ndarray) -> np.ndarray:
-        """Fraction of the full magnetic pull at underside height `height_m` above the table."""
-        s = np.clip(1.0 - np.asarray(height_m) / self._release_m, 0.0, 1.0)
-        return s * s
-
     def _update_magnets(self, force_all: bool = False) -> None:
         """Each awake piece's pull for its underside height now (scalar code: a handful
         of bodies, where numpy's per-call overhead would dominate). A sleeping piece is at
@@ -197,6 +193,13 @@ class CellPhysics:
                 s = 0.0
             self.magnet_scale[k] = s
             gravcomp[b] = -self._pull_weights[k] * s
+
+    def piece2world(self, name: str) -> Pose2:
+        """Planar pose of a piece on the table now (its yaw from the body's x axis)."""
+        d = self.data
+        b = self.model.body(name).id
+        mat = d.xmat[b].reshape(3, 3)
+        return Pose2(float(d.xpos[b, 0]), float(d.xpos[b, 1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
 
     # --- slip recorder -----------------------------------------------------------------
     def piece_xy(self, k: int) -> np.ndarray:

@@ -46,13 +46,6 @@ class Truth:
     def placement(self, name: str):
         return self._placements[self._names.index(name)]
 
-    def start_pose(self, name: str) -> Pose2:
-        return self._start[name]
-
-    def mark_start(self) -> None:
-        """Take every piece's pose now as its start pose."""
-        self._start = {n: self.piece2world(n) for n in self._names}
-
     def displacement_from_start_m(self, name: str) -> float:
         """How far a piece's centre of gravity has moved on the table since the start."""
         a, b = self._start[name], self.piece2world(name)
@@ -61,10 +54,7 @@ class Truth:
     # --- pieces -------------------------------------------------------------------------
     def piece2world(self, name: str) -> Pose2:
         """Planar pose of a piece on the table (its yaw from the body's x axis)."""
-        d = self._physics.data
-        b = self._physics.model.body(name).id
-        mat = d.xmat[b].reshape(3, 3)
-        return Pose2(float(d.xpos[b, 0]), float(d.xpos[b, 1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
+        return self._physics.piece2world(name)
 
     def piece_height_m(self, name: str) -> float:
         """Height of the piece's underside (at its centre of gravity) above the table."""
