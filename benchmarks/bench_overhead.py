@@ -41,18 +41,28 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 class Timers:
+    """Exclusive wall time per stage: a timed call made inside another (the overview
+    frame rendered while the files are written, say) counts for its own stage only, so
+    the stages never add up to more than the wall time."""
+
     def __init__(self):
         self.s: dict[str, float] = {}
+        self._inner: list[float] = []  # time of timed calls nested in each open one
 
     def wrap(self, owner, name: str, key: str):
         original = getattr(owner, name)
 
         def timed(*args, **kwargs):
+            self._inner.append(0.0)
             t0 = time.perf_counter()
             try:
                 return original(*args, **kwargs)
             finally:
-                self.s[key] = self.s.get(key, 0.0) + time.perf_counter() - t0
+                elapsed = time.perf_counter() - t0
+                nested = self._inner.pop()
+                self.s[key] = self.s.get(key, 0.0) + elapsed - nested
+                if self._inner:
+                    self._inner[-1] += elapsed
 
         setattr(owner, name, timed)
         return original

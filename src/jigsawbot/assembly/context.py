@@ -124,12 +124,12 @@ class Context:
 
     @staticmethod
     def up_force(f: GripperForce, pose: ArmPose) -> float:
-        return float(f.in_world(pose)[2])
+        return f.in_world_xyz(pose)[2]
 
     @staticmethod
     def force_along(f: GripperForce, pose: ArmPose, direction_xy: np.ndarray) -> float:
-        w = f.in_world(pose)
-        return float(w[0] * direction_xy[0] + w[1] * direction_xy[1])
+        wx, wy, _ = f.in_world_xyz(pose)
+        return float(wx * direction_xy[0] + wy * direction_xy[1])
 
     def touch_up(self):
         """Stop condition: something pushes the held piece up."""

@@ -9,6 +9,7 @@ tuned per seed.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -58,7 +59,14 @@ class GripperForce:
 
     def in_world(self, pose: ArmPose) -> np.ndarray:
         """The resultant force in world axes, given the wrist pose it was read at."""
-        return gripper_to_world(pose) @ self.force_gripper
+        return np.array(self.in_world_xyz(pose))
+
+    def in_world_xyz(self, pose: ArmPose) -> tuple[float, float, float]:
+        """`in_world` as three floats (the protective stop and the guards read it every
+        control tick)."""
+        r = _rotation(pose.yaw, pose.pitch, pose.roll)
+        fx, fy, fz = self.force_gripper.tolist()
+        return (r[0] * fx + r[1] * fy + r[2] * fz, r[3] * fx + r[4] * fy + r[5] * fz, r[6] * fx + r[7] * fy + r[8] * fz)
 
     @property
     def tip_difference_n(self) -> float:
@@ -79,43 +87,76 @@ class GripperForce:
 def gripper_to_world(pose: ArmPose) -> np.ndarray:
     """Rotation matrix gripper frame -> world for the wrist angles (yaw about z, then
     pitch about the gripper's x, then roll about its y; `jigsawbot.hardware`):
-    Rz(yaw) Rx(pitch) Ry(roll), multiplied out (this runs every control tick)."""
-    cy, sy = math.cos(pose.yaw), math.sin(pose.yaw)
-    cp, sp = math.cos(pose.pitch), math.sin(pose.pitch)
-    cr, sr = math.cos(pose.roll), math.sin(pose.roll)
-    return np.array(
-        (
-            (cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr),
-            (sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr),
-            (-cp * sr, sp, cp * cr),
-        )
+    Rz(yaw) Rx(pitch) Ry(roll), multiplied out."""
+    return np.array(_rotation(pose.yaw, pose.pitch, pose.roll)).reshape(3, 3)
+
+
+@functools.lru_cache(maxsize=4)
+def _rotation(yaw: float, pitch: float, roll: float) -> tuple[float, ...]:
+    """`gripper_to_world`'s nine entries, row by row, as floats. Cached: within a control
+    tick the protective stop, the guard and the compliance all turn the same force by
+    the same wrist angles, and a held wrist keeps them from tick to tick."""
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    return (
+        cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr,
+        sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr,
+        -cp * sr, sp, cp * cr,
     )
 
 
 class ForceMonitor:
     """Reads the finger sensors, removes the offset found by `tare`, undoes the known
-    gains and keeps a moving average."""
+    gains and keeps a moving average.
+
+    The per-reading arithmetic is scalar code on the six channels (both fingers' tip,
+    side, pitch): it runs every control tick, where numpy's per-call overhead on (2, 3)
+    arrays would cost several times the arithmetic."""
 
     def __init__(self, sensors: ForceSensors, calibration: SensorCalibration = SensorCalibration()):
         self.sensors = sensors
         self.calibration = calibration
+        self._gains6 = calibration.gains().tolist() * 2
         self.offset = np.zeros((2, 3))
-        self._gains = calibration.gains()
-        self._last_key: bytes | None = None
-        # The moving average's samples as a ring buffer (this runs every control tick).
-        self._window = np.zeros((calibration.window, 2, 3))
+        self._last_key: list[float] | None = None
+        # The moving average's samples as a ring buffer of six-float lists.
+        self._ring: list[list[float]] = [[0.0] * 6 for _ in range(calibration.window)]
         self._count = 0
+        self._compensated = [0.0] * 6
         self.last_raw: FingerForces | None = None
-        self.last_compensated = np.zeros((2, 3))
         self.fault: str | None = None
         """Why the sensor stream cannot be trusted (non-finite or frozen readings), or None."""
         self._repeats = 0
+        worst_gain = float(calibration.gains().min())
+        self._noise_n = sensors.noise_std_n() / worst_gain / math.sqrt(calibration.window)
+
+    @property
+    def offset(self) -> np.ndarray:
+        """The offset `tare` found, (2, 3) raw units (a copy)."""
+        return np.array(self._offset6).reshape(2, 3)
+
+    @offset.setter
+    def offset(self, value) -> None:
+        value = np.asarray(value, float)
+        if value.shape != (2, 3):
+            raise ValueError(f"a sensor offset has shape (2, 3), got {value.shape}")
+        self._offset6 = value.ravel().tolist()
+
+    @property
+    def last_compensated(self) -> np.ndarray:
+        """The last reading, offset-compensated and divided by the gains, unfiltered (2, 3)."""
+        return np.array(self._compensated).reshape(2, 3)
+
+    @property
+    def last_compensated_list(self) -> list[float]:
+        """`last_compensated` as six floats, finger 0's (tip, side, pitch) then finger 1's."""
+        return self._compensated
 
     @property
     def noise_n(self) -> float:
         """Standard deviation of one filtered, compensated channel, in newtons."""
-        worst_gain = float(self.calibration.gains().min())
-        return self.sensors.noise_std_n() / worst_gain / np.sqrt(self.calibration.window)
+        return self._noise_n
 
     def tare(self, readings: list[FingerForces]) -> None:
         """Take the mean of readings made with no external load as the new offset
@@ -132,29 +173,32 @@ class ForceMonitor:
     def sample(self) -> GripperForce:
         """Take one reading and return the filtered, compensated forces."""
         raw = self.sensors.read()
-        values = raw.values
         self.last_raw = raw
-        if not math.isfinite(float(values.sum())):  # NaN and infinities survive a sum
+        v = raw.values.ravel().tolist()
+        if not math.isfinite(sum(v)):  # NaN and infinities survive a sum
             self.fault = "a finger sensor read NaN or infinity"
             # Keep the filter on the last good readings: a fault must stop the motion, not steer it.
-            fingers = self._mean()
-            return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=(fingers[0] + fingers[1])[::-1])
-        key = values.tobytes()
-        if key == self._last_key:
+            return self._filtered(raw.time_s)
+        if v == self._last_key:
             self._repeats += 1
             if self._repeats >= self.calibration.frozen_samples:
                 self.fault = f"the finger sensors repeated the same reading {self._repeats + 1} times running: the stream is frozen"
         else:
             self._repeats = 0
-        self._last_key = key
-        compensated = (values - self.offset) / self._gains
-        self.last_compensated = compensated  # unfiltered, for the force history
-        self._window[self._count % len(self._window)] = compensated
+        self._last_key = v
+        compensated = [(x - o) / g for x, o, g in zip(v, self._offset6, self._gains6)]
+        self._compensated = compensated  # unfiltered, for the force history
+        ring = self._ring
+        ring[self._count % len(ring)] = compensated
         self._count += 1
-        fingers = self._mean()
-        # Columns are (tip, side, pitch) = gripper (z, y, x); reversed: (x, y, z).
-        return GripperForce(time_s=raw.time_s, fingers=fingers, force_gripper=(fingers[0] + fingers[1])[::-1])
+        return self._filtered(raw.time_s)
 
-    def _mean(self) -> np.ndarray:
-        n = min(self._count, len(self._window))
-        return self._window[:n].sum(axis=0) / n if n else np.zeros((2, 3))
+    def _filtered(self, time_s: float) -> GripperForce:
+        n = min(self._count, len(self._ring))
+        if n:
+            m = [sum(column) / n for column in zip(*self._ring[:n])]
+        else:
+            m = [0.0] * 6
+        # Channels are (tip, side, pitch) = gripper (z, y, x); the resultant reversed: (x, y, z).
+        return GripperForce(time_s=time_s, fingers=np.array(m).reshape(2, 3),
+                            force_gripper=np.array((m[2] + m[5], m[1] + m[4], m[0] + m[3])))

@@ -90,8 +90,10 @@ class ForceHistory:
 
     rows: list[tuple] = field(default_factory=list)
 
-    def append(self, time_s: float, phase: str, fingers: np.ndarray, pose: ArmPose) -> None:
-        self.rows.append((time_s, phase, *fingers.ravel().tolist(), pose.x, pose.y, pose.z, pose.yaw, pose.pitch, pose.roll))
+    def append(self, time_s: float, phase: str, fingers, pose: ArmPose) -> None:
+        """One row: `fingers` (2, 3) as an array, or as six floats in the order of `COLUMNS`."""
+        values = fingers.ravel().tolist() if isinstance(fingers, np.ndarray) else fingers
+        self.rows.append((time_s, phase, *values, pose.x, pose.y, pose.z, pose.yaw, pose.pitch, pose.roll))
 
     COLUMNS = (
         "time_s",
@@ -154,7 +156,7 @@ class Motion:
         self.robot.wait(self.config.control_period_s)
         force = self.monitor.sample()
         self._measured = measured = self.robot.measured()
-        self.history.append(force.time_s, self.phase, self.monitor.last_compensated, measured)
+        self.history.append(force.time_s, self.phase, self.monitor.last_compensated_list, measured)
         self._last_force = force
         return force
 
@@ -310,7 +312,7 @@ class Motion:
     def _watch(self, force: GripperForce, move_start: ArmPose) -> None:
         """The protective stop: over a limit, halt, retreat towards where the move
         started by `backoff_m`, and raise."""
-        wx, wy, wz = force.in_world(self._measured if self._measured is not None else self.robot.measured()).tolist()
+        wx, wy, wz = force.in_world_xyz(self._measured if self._measured is not None else self.robot.measured())
         horizontal = math.hypot(wx, wy)
         total = math.hypot(horizontal, wz)
         self.peak_force_n = max(self.peak_force_n, total)

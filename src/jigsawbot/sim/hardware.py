@@ -135,7 +135,8 @@ class SimForceSensors:
 
     def read(self) -> FingerForces:
         p = self._physics
-        return FingerForces(time_s=p.time_s, values=self._unit.reading(p.finger_forces_true()))
+        values = np.array(self._unit.reading_list(p.finger_forces_list())).reshape(2, 3)
+        return FingerForces(time_s=float(p.data.time), values=values)
 
     def noise_std_n(self) -> float:
         return self._noise_std_n

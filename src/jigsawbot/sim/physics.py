@@ -379,6 +379,14 @@ class CellPhysics:
         f = -raw
         return f[:, [2, 1, 0]]
 
+    def finger_forces_list(self) -> list[float]:
+        """`finger_forces_true` as six floats, finger 0's (tip, side, pitch) then finger
+        1's: the sensor model's per-tick input without numpy's per-call overhead."""
+        if self._sensor_slice is None:
+            return self.finger_forces_true().ravel().tolist()
+        a0, a1, a2, b0, b1, b2 = self.data.sensordata[self._sensor_slice].tolist()
+        return [-a2, -a1, -a0, -b2, -b1, -b0]
+
     # --- rendering -----------------------------------------------------------------------
     def renderer(self, cols: int, rows: int) -> mujoco.Renderer:
         key = (cols, rows)

@@ -76,6 +76,11 @@ class SensorModel:
         return SensorUnit(self, coupling, offsets, rng)
 
 
+NOISE_BLOCK_READINGS = 512
+"""Readings' worth of noise drawn from the generator at a time (the same stream, in the
+same order, as one draw per reading: only the number of calls changes)."""
+
+
 class SensorUnit:
     """A drawn sensor set: `model` plus fixed `coupling` (fingers, 3, 3) and `offsets_n`
     (fingers, 3), with its own generator for the per-reading noise."""
@@ -87,6 +92,21 @@ class SensorUnit:
         self._rng = rng
         self._mech = np.array([1.0, model.nail_gain, model.nail_gain])
         self._coupled = coupling * self._mech[None, None, :]  # coupling @ diag(mech)
+        # The same figures as plain floats for `reading_list`, channel-major (finger, channel).
+        self._rows = [tuple(row) for row in self._coupled.reshape(-1, 3).tolist()]
+        self._offsets = offsets_n.ravel().tolist()
+        self._noise: list[float] = []
+        self._noise_at = 0
+
+    def _draw_noise(self) -> list[float]:
+        """The next reading's six noise values (see `NOISE_BLOCK_READINGS`)."""
+        i = self._noise_at
+        if i + 6 > len(self._noise):
+            n = 6 * NOISE_BLOCK_READINGS
+            self._noise = self._rng.normal(0.0, self.model.raw_noise_std_n, size=n).tolist()
+            i = 0
+        self._noise_at = i + 6
+        return self._noise[i : i + 6]
 
     def lut(self, f: np.ndarray) -> np.ndarray:
         """The calibration look-up table: x`lut_gain` up to the knee, slope 1 beyond (odd)."""
@@ -98,10 +118,29 @@ class SensorUnit:
 
     def reading(self, true_n: np.ndarray) -> np.ndarray:
         """Raw readings (fingers, 3) from true forces (fingers, 3), channels tip, side, pitch."""
+        true_n = np.asarray(true_n, float)
+        if true_n.shape != (2, 3):
+            raise ValueError(f"true forces must have shape (2, 3), got {true_n.shape}")
+        return np.array(self.reading_list(true_n.ravel().tolist())).reshape(2, 3)
+
+    def reading_list(self, true6: list[float]) -> list[float]:
+        """`reading` on plain floats, both fingers' (tip, side, pitch) in one list of six.
+        Scalar code: it runs every control tick, and numpy's per-call overhead on (2, 3)
+        arrays costs several times the arithmetic of six channels."""
         m = self.model
-        f = (self._coupled @ np.asarray(true_n, float)[:, :, None])[:, :, 0]  # nails' gain, then cross-coupling
-        f += self._rng.normal(0.0, m.raw_noise_std_n, size=f.shape)
-        r = self.lut(f)
-        r += self.offsets_n
-        r = np.rint(r * (1.0 / m.resolution_n)) * m.resolution_n
-        return r.clip(-m.range_n, m.range_n)
+        noise = self._draw_noise()
+        gain, knee, res, top = m.lut_gain, m.lut_knee_n, m.resolution_n, m.range_n
+        inv_res = 1.0 / res
+        out = []
+        for j in range(6):
+            base = j - j % 3
+            c0, c1, c2 = self._rows[j]
+            # nails' gain, then cross-coupling, then the strain gauge's noise
+            f = c0 * true6[base] + c1 * true6[base + 1] + c2 * true6[base + 2] + noise[j]
+            a = abs(f)
+            r = math.copysign(gain * a - (gain - 1.0) * (a - knee if a > knee else 0.0), f) + self._offsets[j]
+            x = r * inv_res
+            if math.isfinite(x):
+                r = round(x) * res  # round half to even, as numpy's rint
+            out.append(min(max(r, -top), top))
+        return out
