@@ -95,3 +95,24 @@ def test_missing_and_malformed_files(tmp_path):
     with pytest.raises(RunDataError, match=r"phases\[0\]"):
         read_run_log(res)
     assert issubclass(RunDataError, JigsawbotError)
+
+
+def test_force_data_from_rows_is_what_the_csv_reads_back(tmp_path):
+    """The run's plot is drawn from the rows in memory (`ForceData.from_rows`); it must be
+    the data `jigsawbot forces` later reads from the forces.csv written from them."""
+    from jigsawbot.experiments.forces import ForceData
+    from jigsawbot.experiments.outputs import RunWriter
+    from jigsawbot.hardware import ArmPose
+
+    rng = np.random.default_rng(3)
+    history = ForceHistory()
+    for i in range(50):
+        pose = ArmPose(*rng.normal(size=6).tolist())
+        history.append(i * 0.005 + 1e-9 * rng.random(), "phase" if i < 20 else "other", rng.normal(size=(2, 3)) / 3, pose)
+    RunWriter(tmp_path).csv("forces.csv", ForceHistory.COLUMNS, history.rows)
+    a, b = ForceData.from_rows(history.rows), read_forces(tmp_path / "forces.csv")
+    assert a.phase == b.phase
+    for name in ("time_s", "fingers_n", "pose"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    with pytest.raises(RunDataError, match="no force reading"):
+        ForceData.from_rows([])

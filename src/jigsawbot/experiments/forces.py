@@ -41,6 +41,21 @@ class ForceData:
     def __len__(self) -> int:
         return len(self.time_s)
 
+    @staticmethod
+    def from_rows(rows: list[tuple]) -> "ForceData":
+        """The rows of a `ForceHistory` as they are in memory: the same data `read_forces`
+        reads back from the forces.csv written from them (the CSV holds each float's
+        shortest exact repr)."""
+        if not rows:
+            raise RunDataError("the run logged no force reading")
+        values = np.array([row[2:] for row in rows], dtype=float)
+        return ForceData(
+            time_s=np.array([row[0] for row in rows], dtype=float),
+            phase=tuple(row[1] for row in rows),
+            fingers_n=values[:, :6].reshape(-1, 2, 3),
+            pose=values[:, 6:12],
+        )
+
 
 @dataclass(frozen=True)
 class Phase:

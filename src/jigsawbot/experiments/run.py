@@ -289,18 +289,18 @@ def _write_outputs(out: Path, result: dict, history: ForceHistory, images: dict,
     forces.csv whose run id is not result.json's."""
     import cv2
 
-    from jigsawbot.experiments.forces import plot_force_history, phases_from_forces, read_forces, run_log_from_result
+    from jigsawbot.experiments.forces import ForceData, plot_force_history, phases_from_forces, run_log_from_result
     from jigsawbot.experiments.outputs import RunWriter
 
     files = RunWriter(out)
-    forces_csv = files.csv("forces.csv", ForceHistory.COLUMNS, history.rows)
+    files.csv("forces.csv", ForceHistory.COLUMNS, history.rows)
     for name, img in images.items():
         files.png(name, img)
     files.png("overview.png", cv2.cvtColor(cell.render_overview(), cv2.COLOR_RGB2BGR))
     if result.get("video"):
         files.adopt(Path(result["video"]).name)
     try:  # from the data in hand: result.json does not exist yet
-        data = read_forces(forces_csv)
+        data = ForceData.from_rows(history.rows)
         log = run_log_from_result(result)
         if not log.phases:
             log = type(log)(phases_from_forces(data), log.events, log.result)

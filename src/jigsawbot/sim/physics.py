@@ -135,7 +135,7 @@ class CellPhysics:
         self.steps = 0
         self._update_sleepers()
         self._hooks: list[list] = []  # [callback, period_s, next_time_s]
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._frames: _Frames | None = None
         self._anchor: list[np.ndarray | None] = [None] * len(self.piece_names)
         self.slip_events: list[SlipEvent] = []
 
@@ -388,23 +388,68 @@ class CellPhysics:
         return [-a2, -a1, -a0, -b2, -b1, -b0]
 
     # --- rendering -----------------------------------------------------------------------
-    def renderer(self, cols: int, rows: int) -> mujoco.Renderer:
-        key = (cols, rows)
-        if key not in self._renderers:
-            self._renderers[key] = mujoco.Renderer(self.model, height=rows, width=cols)
-        return self._renderers[key]
-
     def render(self, camera: str, cols: int, rows: int) -> np.ndarray:
         """An RGB frame (rows, cols, 3) uint8 from the named camera."""
-        r = self.renderer(cols, rows)
-        r.update_scene(self.data, camera=camera)
-        return r.render()
+        if self._frames is None:
+            self._frames = _Frames(self.model)
+        return self._frames.render(self.data, camera, cols, rows)
 
     def render_overview(self) -> np.ndarray:
         c = self.config.camera
         return self.render(OVERVIEW_CAMERA, c.overview_cols, c.overview_rows)
 
     def close(self) -> None:
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
+
+
+class _Frames:
+    """One offscreen OpenGL context, MuJoCo render context and scene for frames of any
+    size up to the model's offscreen buffer, drawn as `mujoco.Renderer` draws them (its
+    default scene options, a fixed camera, RGB read back and flipped upright).
+
+    Written here because `mujoco.Renderer` is bound to one image size and makes its own
+    context, and the cell renders two sizes (the arm camera and the overview): a second
+    context costs about 0.1 s, a few per cent of a whole assembly."""
+
+    def __init__(self, model: mujoco.MjModel):
+        from mujoco.rendering.classic import gl_context  # the platform context mujoco.Renderer uses
+
+        self._model = model
+        width, height = model.vis.global_.offwidth, model.vis.global_.offheight
+        self._gl = gl_context.GLContext(width, height) if gl_context.GLContext is not None else None
+        if self._gl is not None:
+            self._gl.make_current()
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
+        self._option = mujoco.MjvOption()
+        self._perturb = mujoco.MjvPerturb()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._size = (width, height)
+
+    def render(self, data: mujoco.MjData, camera: str, cols: int, rows: int) -> np.ndarray:
+        width, height = self._size
+        if not (0 < cols <= width and 0 < rows <= height):
+            raise ConfigError(f"a {cols} x {rows} frame does not fit the model's {width} x {height} offscreen buffer")
+        cam_id = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_CAMERA.value, camera)
+        if cam_id < 0:
+            raise ConfigError(f"the model has no camera {camera!r}")
+        if self._gl is not None:
+            self._gl.make_current()
+        self._camera.fixedcamid = cam_id
+        mujoco.mjv_updateScene(self._model, data, self._option, self._perturb, self._camera,
+                               mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        rect = mujoco.MjrRect(0, 0, cols, rows)
+        mujoco.mjr_render(rect, self._scene, self._context)
+        image = np.empty((rows, cols, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(image, None, rect, self._context)
+        return np.flipud(image) if self._gl is not None else image
+
+    def close(self) -> None:
+        self._context.free()
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
