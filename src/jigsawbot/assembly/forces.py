@@ -44,18 +44,45 @@ class SensorCalibration:
         return np.array([self.tip_gain, self.side_gain, self.pitch_gain])
 
 
-@dataclass(frozen=True)
 class GripperForce:
-    """Offset-compensated, filtered forces, in newtons.
+    """Offset-compensated, filtered forces, in newtons, read at `time_s`.
 
     fingers: (2, 3) per finger (tip, side, pitch), the force on each finger in the
     gripper frame. force_gripper: the resultant force the environment exerts on the
     gripper, in the gripper frame (x = closing, y = side, z = up along the fingers).
-    """
 
-    time_s: float
-    fingers: np.ndarray
-    force_gripper: np.ndarray
+    Held as the six channels (finger 0's tip, side, pitch, then finger 1's) in plain
+    floats, the arrays made only when asked for: one is made every control tick and
+    most ticks only turn the resultant into world axes."""
+
+    __slots__ = ("time_s", "channels")
+
+    def __init__(self, time_s: float, channels):
+        self.time_s = time_s
+        self.channels = tuple(channels)
+        if len(self.channels) != 6:
+            raise ValueError(f"a gripper force has six channels (two fingers x tip, side, pitch), got {len(self.channels)}")
+
+    @classmethod
+    def from_fingers(cls, time_s: float, fingers) -> "GripperForce":
+        """From a (2, 3) array of per-finger (tip, side, pitch) forces."""
+        return cls(time_s, np.asarray(fingers, float).ravel().tolist())
+
+    def __repr__(self) -> str:
+        return f"GripperForce(time_s={self.time_s!r}, channels={self.channels!r})"
+
+    @property
+    def fingers(self) -> np.ndarray:
+        return np.array(self.channels).reshape(2, 3)
+
+    @property
+    def force_gripper(self) -> np.ndarray:
+        return np.array(self._resultant())
+
+    def _resultant(self) -> tuple[float, float, float]:
+        # Channels are (tip, side, pitch) = gripper (z, y, x); the resultant reversed: (x, y, z).
+        t0, s0, p0, t1, s1, p1 = self.channels
+        return (p0 + p1, s0 + s1, t0 + t1)
 
     def in_world(self, pose: ArmPose) -> np.ndarray:
         """The resultant force in world axes, given the wrist pose it was read at."""
@@ -65,7 +92,7 @@ class GripperForce:
         """`in_world` as three floats (the protective stop and the guards read it every
         control tick)."""
         r = _rotation(pose.yaw, pose.pitch, pose.roll)
-        fx, fy, fz = self.force_gripper.tolist()
+        fx, fy, fz = self._resultant()
         return (r[0] * fx + r[1] * fy + r[2] * fz, r[3] * fx + r[4] * fy + r[5] * fz, r[6] * fx + r[7] * fy + r[8] * fz)
 
     @property
@@ -74,14 +101,14 @@ class GripperForce:
         so a torque about the gripper's y axis loads one tip up and the other down: an
         upward push on the piece on the +x side (the paper's right elbow hit, with the
         gripper perpendicular to P1G1) makes this positive, on the -x side negative."""
-        return float(self.fingers[1, 0] - self.fingers[0, 0])
+        return self.channels[3] - self.channels[0]
 
     @property
     def side_difference_n(self) -> float:
         """Finger 1 minus finger 0 side force: a torque about the gripper's z axis (the
         piece twisted in the table plane) pushes the two fingers sideways in opposite
         directions, the mirror pattern of the paper's Fig. 8 (EFG against EHI)."""
-        return float(self.fingers[1, 1] - self.fingers[0, 1])
+        return self.channels[4] - self.channels[1]
 
 
 def gripper_to_world(pose: ArmPose) -> np.ndarray:
@@ -195,10 +222,6 @@ class ForceMonitor:
 
     def _filtered(self, time_s: float) -> GripperForce:
         n = min(self._count, len(self._ring))
-        if n:
-            m = [sum(column) / n for column in zip(*self._ring[:n])]
-        else:
-            m = [0.0] * 6
-        # Channels are (tip, side, pitch) = gripper (z, y, x); the resultant reversed: (x, y, z).
-        return GripperForce(time_s=time_s, fingers=np.array(m).reshape(2, 3),
-                            force_gripper=np.array((m[2] + m[5], m[1] + m[4], m[0] + m[3])))
+        if not n:
+            return GripperForce(time_s, (0.0,) * 6)
+        return GripperForce(time_s, [sum(column) / n for column in zip(*self._ring[:n])])

@@ -29,6 +29,9 @@ class SimRobot:
     def __init__(self, physics: CellPhysics, config: RobotConfig):
         self._physics = physics
         self._config = config
+        adr = physics.arm_qpos
+        # The six axes' qpos as one slice when they are contiguous (read every control tick).
+        self._axes = slice(int(adr[0]), int(adr[0]) + 6) if np.array_equal(adr, np.arange(adr[0], adr[0] + 6)) else adr
 
     def time_s(self) -> float:
         return self._physics.time_s
@@ -39,7 +42,7 @@ class SimRobot:
         self._physics.step(int(round(duration_s / self._physics.timestep_s)))
 
     def command(self, target: ArmPose) -> None:
-        self._physics.set_target(target.as_array())
+        self._physics.set_target((target.x, target.y, target.z, target.yaw, target.pitch, target.roll))
 
     def commanded(self) -> ArmPose:
         return ArmPose.from_array(self._physics.setpoint)
@@ -49,8 +52,7 @@ class SimRobot:
         return ArmPose.from_array(self._physics.target)
 
     def measured(self) -> ArmPose:
-        p = self._physics
-        return ArmPose.from_array(p.data.qpos[p.arm_qpos])
+        return ArmPose(*self._physics.data.qpos[self._axes].tolist())
 
     def limits(self) -> tuple[ArmPose, ArmPose]:
         return self._config.lower, self._config.upper

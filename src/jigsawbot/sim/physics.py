@@ -111,13 +111,15 @@ class CellPhysics:
         self._init_parking()
 
         home = rc.home.as_array()
-        self.target = home.copy()
-        """The servo target after clamping to the axis limits (the last command)."""
+        self._lower_list, self._upper_list = self.lower.tolist(), self.upper.tolist()
+        self._target_list = home.tolist()
+        self._target_array: np.ndarray | None = None
         self._setvel = [0.0] * 6
-        self._target_list = self.target.tolist()
-        self._arm_act_list = self._arm_act.tolist()
-        self._arm_actadr_list = self._arm_actadr.tolist()
         self._vmax_list = self._vmax.tolist()
+        self._zero6 = [0.0] * 6
+        self._ramp_idle = False
+        a = self._arm_actadr
+        self._arm_actadr_slice = slice(int(a[0]), int(a[0]) + 6) if np.array_equal(a, np.arange(a[0], a[0] + 6)) else None
         self._amax_list = self._amax.tolist()
         self.data.act[self._arm_actadr] = home
         self.data.ctrl[self._arm_act] = 0.0
@@ -197,32 +199,50 @@ class CellPhysics:
     def _ramp(self, duration_s: float) -> None:
         """Set the ramp velocity for the next `duration_s`: towards the target within the
         axis speed and acceleration limits, landing on it exactly when it is that close.
-        Scalar code over the six axes: it runs once per control tick, where numpy's
-        per-call overhead on 6-vectors would cost more than the arithmetic."""
-        act = self.data.act
-        ctrl = self.data.ctrl
+        Scalar code over the six axes on plain floats: it runs once per control tick,
+        where numpy's per-call overhead on 6-vectors would cost more than the arithmetic."""
+        act = self.data.act[self._arm_actadr_slice].tolist() if self._arm_actadr_slice else self.data.act[self._arm_actadr].tolist()
+        target = self._target_list
         vel = self._setvel
-        for i in range(6):
-            err = self._target_list[i] - act[self._arm_actadr_list[i]]
-            v0 = vel[i]
-            if err == 0.0 and v0 == 0.0:
-                ctrl[self._arm_act_list[i]] = 0.0
-                continue
-            amax = self._amax_list[i]
-            dv = amax * duration_s
-            v_stop = math.copysign(min(self._vmax_list[i], math.sqrt(2.0 * amax * abs(err))), err)
-            v = v0 + min(max(v_stop - v0, -dv), dv)
-            if abs(err) <= abs(v) * duration_s + 1e-12:
-                v = err / duration_s
-                vel[i] = 0.0
-            else:
-                vel[i] = v
-            ctrl[self._arm_act_list[i]] = v
+        if vel == self._zero6 and act == target:
+            if self._ramp_idle:
+                return  # at rest on the target: the controls are already zero
+            ctrl = [0.0] * 6
+        else:
+            ctrl = []
+            for i in range(6):
+                err = target[i] - act[i]
+                v0 = vel[i]
+                if err == 0.0 and v0 == 0.0:
+                    ctrl.append(0.0)
+                    continue
+                amax = self._amax_list[i]
+                dv = amax * duration_s
+                v_stop = math.copysign(min(self._vmax_list[i], math.sqrt(2.0 * amax * abs(err))), err)
+                v = v0 + min(max(v_stop - v0, -dv), dv)
+                if abs(err) <= abs(v) * duration_s + 1e-12:
+                    v = err / duration_s
+                    vel[i] = 0.0
+                else:
+                    vel[i] = v
+                ctrl.append(v)
+        self._ramp_idle = not any(ctrl)
+        self.data.ctrl[self._arm_act] = ctrl
 
-    def set_target(self, pose_array: np.ndarray) -> None:
-        """Command the servos towards `pose_array` (six axes), clamped to the axis limits."""
-        self.target = np.clip(pose_array, self.lower, self.upper)
-        self._target_list = self.target.tolist()
+    def set_target(self, pose) -> None:
+        """Command the servos towards `pose` (six axes, an array or a sequence of floats),
+        clamped to the axis limits. Scalar code: it runs every control tick."""
+        self._target_list = [min(max(float(v), lo), hi) for v, lo, hi in zip(pose, self._lower_list, self._upper_list)]
+        if len(self._target_list) != 6:
+            raise ValueError(f"a servo target has six axes, got {len(self._target_list)}")
+        self._target_array = None
+
+    @property
+    def target(self) -> np.ndarray:
+        """The servo target after clamping to the axis limits (the last command; a copy)."""
+        if self._target_array is None:
+            self._target_array = np.array(self._target_list)
+        return self._target_array.copy()
 
     # --- sleeping pieces: parking -------------------------------------------------------
     def _init_parking(self) -> None:
@@ -323,7 +343,7 @@ class CellPhysics:
         for k in (range(len(body_ids)) if force_all else self._awake_pieces):
             b = body_ids[k]
             # piece frame origin: centre of gravity projected on the underside
-            ox, oy, oz = xpos[b]
+            ox, oy, oz = xpos[b].tolist()
             if 0.0 < ox < sx and 0.0 < oy < sy and oz < release:
                 s = 1.0 - oz / release if oz > 0.0 else 1.0
                 s *= s
