@@ -3,7 +3,8 @@
 Names: every element carries a prefix, "table/", "robot/", "piece1/", "piece2/", ...
 (`piece_name(k)` for the k-th placement).
 Classes (Menagerie convention): "visual" geoms (group 2, no contact, no mass) and
-"collision" geoms (group 3, hidden in renders). Contact bits: the pieces' convex parts
+"collision" geoms (group 3, hidden in renders; a handle's cylinder is the one collision
+geom drawn, in group 2, with no visual twin). Contact bits: the pieces' convex parts
 and the handle are contype 1 / conaffinity 1 (they touch each other); each piece rests on
 the table through a thin skid (its outline's convex hull, contype 4 / conaffinity 0) that
 touches the table alone (contype 4 / conaffinity 6); the gripper's fingers and palm are
@@ -237,6 +238,9 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
         h = pc.handle_height_m - piece.thickness_m
         pos = [0.0, 0.0, piece.thickness_m + h / 2]
         kw = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[pc.handle_radius_m, h / 2, 0], pos=pos)
+        # The collision cylinder is drawn itself (the visual group, the handle's colour)
+        # rather than doubled by an identical visual cylinder: MuJoCo's broadphase visits
+        # every geom of every body each step (its centre and covariance), asleep or not.
         _geom(
             body,
             spec,
@@ -246,9 +250,10 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
             friction=[pc.friction, 0.005, 0.0001],
             contype=_CONTACT_WORLD[0],
             conaffinity=_CONTACT_WORLD[1],
+            group=spec.find_default("visual").geom.group,
+            rgba=[*pc.handle_rgb, 1.0],
             **kw,
         )
-        _geom(body, spec, "visual", name=f"{name}/handle_visual", rgba=[*pc.handle_rgb, 1.0], **kw)
         site = body.add_site()
         site.name = f"{name}/handle_top"
         site.pos = [0.0, 0.0, pc.handle_height_m]
