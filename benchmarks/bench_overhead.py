@@ -6,7 +6,8 @@ against a baseline measured in the same run. Prints one JSON object.
 For each seed it runs `jigsawbot.experiments.run.run_assembly` with an output folder and
 splits the wall time into model compilation, vision (the image processing the job calls),
 rendering (camera and overview frames), file output, and the rest: physics plus the
-controller. Meanwhile a snapshot of the full physics state (`mj_getState`, with controls
+controller, itself split into the time inside `mujoco.mj_step` and everything else (the
+controller, the cell's per-tick work and the job's own logic). Meanwhile a snapshot of the full physics state (`mj_getState`, with controls
 and applied forces) is taken every `--snapshot-steps` physics steps; afterwards each
 snapshot is restored and `mujoco.mj_step(model, data, n)` is timed from it for the same n
 steps. That sum is the raw physics figure: the same scene, in the same states, with the
@@ -87,6 +88,9 @@ def instrumented(timers: Timers, snapshots: list, snapshot_steps: int):
     saved.append((physics_mod.CellPhysics, "render", timers.wrap(physics_mod.CellPhysics, "render", "render")))
     saved.append((run_mod, "_write_outputs", timers.wrap(run_mod, "_write_outputs", "io")))
     saved.append((cell_mod.Cell, "__init__", timers.wrap(cell_mod.Cell, "__init__", "compile")))
+    # MuJoCo's own stepping inside the run (the cell calls mujoco.mj_step by attribute), so
+    # that physics and the controller can be told apart; restored before the raw replays.
+    saved.append((mujoco, "mj_step", timers.wrap(mujoco, "mj_step", "mj_step")))
 
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     original_init = cell_mod.Cell.__init__
@@ -151,6 +155,7 @@ def one_run(seed: int, snapshot_steps: int) -> dict:
     raw_s, raw_steps = raw_physics_s(snapshots, steps)
     parts = {k: timers.s.get(k, 0.0) for k in ("compile", "vision", "render", "io")}
     physics_controller = wall - sum(parts.values())
+    physics = timers.s.get("mj_step", 0.0)  # outside compile, vision, render and io
     return {
         "seed": seed,
         "success": result["success"],
@@ -160,9 +165,12 @@ def one_run(seed: int, snapshot_steps: int) -> dict:
         "raw_mj_step_s": raw_s,
         "raw_steps_per_s": raw_steps / raw_s,
         "split_s": {"physics_and_controller": physics_controller, **parts},
+        "physics_and_controller_split_s": {"mj_step_in_run": physics, "controller_and_rest": physics_controller - physics},
         "ratio_physics_and_controller_to_raw": physics_controller / raw_s,
+        "ratio_mj_step_in_run_to_raw": physics / raw_s,
         "ratio_whole_run_to_raw": wall / raw_s,
-        "share_of_wall": {k: v / wall for k, v in {"physics_and_controller": physics_controller, **parts}.items()},
+        "share_of_wall": {k: v / wall for k, v in {"mj_step_in_run": physics, "controller_and_rest": physics_controller - physics,
+                                                   **parts}.items()},
     }
 
 
@@ -188,6 +196,7 @@ def main() -> int:
             "wall_s": med("wall_s"),
             "raw_mj_step_s": med("raw_mj_step_s"),
             "ratio_physics_and_controller_to_raw": med("ratio_physics_and_controller_to_raw"),
+            "ratio_mj_step_in_run_to_raw": med("ratio_mj_step_in_run_to_raw"),
             "ratio_whole_run_to_raw": med("ratio_whole_run_to_raw"),
             "share_of_wall": {k: statistics.median(r["share_of_wall"][k] for r in runs) for k in runs[0]["share_of_wall"]},
         },
