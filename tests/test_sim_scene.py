@@ -100,3 +100,30 @@ def test_bad_config_names_the_value():
 def test_piece_outside_envelope_raises():
     with pytest.raises(ConfigError, match="outside the work envelope"):
         build_cell(seed=0, placements=[(0.6, 0.2, 0.0), (0.2, 0.2, 0.0)])
+
+
+def test_frames_of_every_size_match_mujoco_renderer(cell):
+    """The cell draws the arm camera and the overview into one render context
+    (`CellPhysics.render`) with a minimal shadow map (no light casts a shadow): both frames
+    must be pixel for pixel those of a `mujoco.Renderer` of each size with MuJoCo's
+    default shadow map."""
+    import mujoco
+
+    from jigsawbot.sim.scene import ARM_CAMERA, OVERVIEW_CAMERA
+
+    physics = cell.physics
+    model = physics.model
+    assert not model.light_castshadow.any() and model.vis.quality.shadowsize < 4096
+    cam = cell.config.camera
+    ours = {ARM_CAMERA: physics.render(ARM_CAMERA, cam.cols, cam.rows),
+            OVERVIEW_CAMERA: physics.render(OVERVIEW_CAMERA, cam.overview_cols, cam.overview_rows)}
+    saved = model.vis.quality.shadowsize
+    model.vis.quality.shadowsize = 4096
+    try:
+        for name, image in ours.items():
+            rows, cols = image.shape[:2]
+            with mujoco.Renderer(model, height=rows, width=cols) as r:
+                r.update_scene(physics.data, camera=name)
+                np.testing.assert_array_equal(image, r.render())
+    finally:
+        model.vis.quality.shadowsize = saved

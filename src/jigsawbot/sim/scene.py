@@ -158,6 +158,9 @@ def _add_table(spec, config: CellConfig) -> None:
     light.ambient = [0.05, 0.05, 0.05]
     light.specular = [0.0, 0.0, 0.0]
     light.castshadow = False
+    # No light casts a shadow, so the shadow map is never drawn into; MuJoCo's default
+    # 4096 x 4096 one is still allocated with every render context (about 30 ms each).
+    spec.visual.quality.shadowsize = 1
 
 
 def _add_calibration_target(spec, config: CellConfig, thickness_m: float) -> None:
