@@ -161,7 +161,7 @@ class CellPhysics:
         m, d = self.model, self.data
         tick = self._tick_steps
         while n > 0:
-            k = min(n, tick)
+            k = min(n, tick - self.steps % tick)
             if self._n_parked and (self._xfrc.tobytes() != self._xfrc_zero or self._qfrc.tobytes() != self._qfrc_zero):
                 self._unpark_pushed()  # MuJoCo's own test: any byte non-zero wakes
             self._ramp(k * m.opt.timestep)
