@@ -7,13 +7,25 @@ For each seed it runs `jigsawbot.experiments.run.run_assembly` with an output fo
 splits the wall time into model compilation, vision (the image processing the job calls),
 rendering (camera and overview frames), file output, and the rest: physics plus the
 controller, itself split into the time inside `mujoco.mj_step` and everything else (the
-controller, the cell's per-tick work and the job's own logic). Meanwhile a snapshot of the full physics state (`mj_getState`, with controls
-and applied forces) is taken every `--snapshot-steps` physics steps; afterwards each
-snapshot is restored and `mujoco.mj_step(model, data, n)` is timed from it for the same n
-steps. That sum is the raw physics figure: the same scene, in the same states, with the
-same sleep setting (a restored state starts awake; the replays collide every piece, as
-plain mj_step does, without the cell's parking of sleeping pieces, and compute sensors
-every step). The targets of issue 12 are read against it:
+controller, the cell's per-tick work and the job's own logic).
+
+The raw physics figure: every `--snapshot-steps` physics steps of the run the full state
+is saved (`mj_getState`, with controls and applied forces, and the magnets' pulls of the
+moment), and `mujoco.mj_step(model, data, n)` is timed from each snapshot for the n steps
+to the next, on a copy of the model: the same scene, in the same states, with the same
+sleep setting (a restored state starts awake; the replays collide every piece, as plain
+mj_step does, without the cell's parking of sleeping pieces, and compute the sensors
+every step). Two replays are timed (`InterleavedRaw`):
+
+- back to back after the run, on one MjData: warm caches, as if nothing ran between the
+  steps. The targets are read against this one, the conservative figure;
+- interleaved with the run, each segment replayed as soon as it is done: the run and
+  this baseline meet the same machine speed (on this shared virtual machine it drifts by
+  tens of per cent within a minute), but each replay starts on cold caches, which makes
+  it slower than the back-to-back figure. Reported beside it, as the other bound.
+
+The interleaved replays' own cost is taken out of the run's wall time. The targets of
+issue 12 are read against the back-to-back figure:
 
 - physics + controller <= 1.3 x raw,
 - the whole run <= 2 x raw.
@@ -70,9 +82,10 @@ class Timers:
 
 
 @contextmanager
-def instrumented(timers: Timers, snapshots: list, snapshot_steps: int):
+def instrumented(timers: Timers, replays: list, snapshot_steps: int):
     """Time the stages by wrapping the functions the run calls (each called a few hundred
-    times at most, so the wrappers cost nothing measurable), and take physics snapshots."""
+    times at most, so the wrappers cost nothing measurable), and measure the raw figure
+    alongside (`InterleavedRaw`)."""
     import mujoco
 
     import jigsawbot.assembly.job as job_mod
@@ -92,22 +105,16 @@ def instrumented(timers: Timers, snapshots: list, snapshot_steps: int):
     # that physics and the controller can be told apart; restored before the raw replays.
     saved.append((mujoco, "mj_step", timers.wrap(mujoco, "mj_step", "mj_step")))
 
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
     original_init = cell_mod.Cell.__init__
+    raw_step = saved[-1][2]  # the unwrapped mj_step
 
-    def init_with_snapshots(self, *args, **kwargs):
+    def init_with_replay(self, *args, **kwargs):
         original_init(self, *args, **kwargs)
-        phys = self.physics
-        period = snapshot_steps * phys.timestep_s
+        replay = InterleavedRaw(self.physics, raw_step, snapshot_steps)
+        replays.append(replay)
+        self.physics.add_frame_hook(replay.snap, every_s=snapshot_steps * self.physics.timestep_s)
 
-        def snap():
-            state = __import__("numpy").empty(mujoco.mj_stateSize(phys.model, spec))
-            mujoco.mj_getState(phys.model, phys.data, state, spec)
-            snapshots.append((phys.model, state, phys.steps, phys))
-
-        phys.add_frame_hook(snap, every_s=period)
-
-    cell_mod.Cell.__init__ = init_with_snapshots
+    cell_mod.Cell.__init__ = init_with_replay
     try:
         yield
     finally:
@@ -116,43 +123,103 @@ def instrumented(timers: Timers, snapshots: list, snapshot_steps: int):
             setattr(owner, name, original)
 
 
-def raw_physics_s(snapshots: list, end_steps: int) -> tuple[float, int]:
-    """Restore each snapshot and time mj_step over the steps until the next one."""
-    import mujoco
+class InterleavedRaw:
+    """The raw figure, measured while the run goes on: every `snapshot_steps` steps the
+    full physics state (`mj_getState`, with controls and applied forces) is saved, and
+    the segment since the previous snapshot is replayed there and then with plain
+    `mujoco.mj_step(model, data, n)` on a copy of the model, from the saved state, with
+    the magnets' pulls of that moment. The copy keeps every piece in collision detection
+    (plain mj_step has no parking) and computes the sensors every step. Because the
+    replays are interleaved with the run at 50 ms of simulated time, a change in this
+    (shared, virtual) machine's speed falls on the run and its baseline alike. What the
+    replays cost is taken out of the run's wall time."""
 
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    total, steps = 0.0, 0
-    data = None
-    if snapshots:
-        # A restored state starts awake, so every piece collides: undo the cell's parking
-        # of sleeping pieces (`CellPhysics.parked`), which plain mj_step does not do.
-        snapshots[0][3].unpark()
-    for i, (model, state, at, _) in enumerate(snapshots):
-        nxt = snapshots[i + 1][2] if i + 1 < len(snapshots) else end_steps
-        n = nxt - at
-        if n <= 0:
-            continue
-        if data is None:
-            data = mujoco.MjData(model)  # one model per run
-        mujoco.mj_setState(model, data, state, spec)
-        mujoco.mj_forward(model, data)
+    def __init__(self, physics, mj_step, snapshot_steps: int):
+        import copy
+
+        import mujoco
+
+        self._mujoco = mujoco
+        self._mj_step = mj_step
+        self.physics = physics
+        self.model = copy.copy(physics.model)
+        pb = physics.piece_body
+        contype, conaffinity = physics._piece_bits  # each piece's contact bits before any parking
+        self.model.body_contype[pb] = contype
+        self.model.body_conaffinity[pb] = conaffinity
+        self.data = mujoco.MjData(self.model)
+        self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.size = mujoco.mj_stateSize(self.model, self.spec)
+        self._last = None  # (state, gravcomp, steps) of the last snapshot
+        self.snapshots: list = []
+        self.raw_s = 0.0
+        self.raw_steps = 0
+        self.cost_s = 0.0  # the snapshots' and replays' own wall time, inside the run
+
+    def snap(self) -> None:
         t0 = time.perf_counter()
-        mujoco.mj_step(model, data, n)
-        total += time.perf_counter() - t0
-        steps += n
-    return total, steps
+        self._replay_to(self.physics.steps)
+        m = self._mujoco
+        state = __import__("numpy").empty(self.size)
+        m.mj_getState(self.physics.model, self.physics.data, state, self.spec)
+        self._last = (state, self.physics.model.body_gravcomp.copy(), self.physics.steps)
+        self.snapshots.append(self._last)
+        self.cost_s += time.perf_counter() - t0
+
+    def back_to_back(self, end_steps: int) -> tuple[float, int]:
+        """The conservative raw figure: every segment replayed again after the run, one
+        after another on one MjData (warm caches, as if no controller ran between the
+        steps). Returns (seconds, steps)."""
+        m = self._mujoco
+        total, steps = 0.0, 0
+        for i, (state, gravcomp, at) in enumerate(self.snapshots):
+            n = (self.snapshots[i + 1][2] if i + 1 < len(self.snapshots) else end_steps) - at
+            if n <= 0:
+                continue
+            self.model.body_gravcomp[:] = gravcomp
+            m.mj_setState(self.model, self.data, state, self.spec)
+            m.mj_forward(self.model, self.data)
+            t0 = time.perf_counter()
+            self._mj_step(self.model, self.data, n)
+            total += time.perf_counter() - t0
+            steps += n
+        return total, steps
+
+    def finish(self) -> None:
+        """Replay the last segment (after the run)."""
+        self._replay_to(self.physics.steps)
+        self._last = None
+
+    def _replay_to(self, steps: int) -> None:
+        if self._last is None:
+            return
+        state, gravcomp, at = self._last
+        n = steps - at
+        if n <= 0:
+            return
+        m = self._mujoco
+        self.model.body_gravcomp[:] = gravcomp
+        m.mj_setState(self.model, self.data, state, self.spec)
+        m.mj_forward(self.model, self.data)
+        t0 = time.perf_counter()
+        self._mj_step(self.model, self.data, n)
+        self.raw_s += time.perf_counter() - t0
+        self.raw_steps += n
 
 
 def one_run(seed: int, snapshot_steps: int) -> dict:
     from jigsawbot.experiments.run import run_assembly
 
-    timers, snapshots = Timers(), []
-    with tempfile.TemporaryDirectory() as tmp, instrumented(timers, snapshots, snapshot_steps):
+    timers, replays = Timers(), []
+    with tempfile.TemporaryDirectory() as tmp, instrumented(timers, replays, snapshot_steps):
         t0 = time.perf_counter()
         result = run_assembly(seed=seed, out_dir=tmp)
-        wall = time.perf_counter() - t0
-    steps = int(round(result["sim_time_s"] / snapshots[0][0].opt.timestep))
-    raw_s, raw_steps = raw_physics_s(snapshots, steps)
+        wall_with_replays = time.perf_counter() - t0
+    (replay,) = replays
+    wall = wall_with_replays - replay.cost_s
+    replay.finish()
+    raw_s, raw_steps = replay.back_to_back(replay.physics.steps)
+    interleaved_s = replay.raw_s
     parts = {k: timers.s.get(k, 0.0) for k in ("compile", "vision", "render", "io")}
     physics_controller = wall - sum(parts.values())
     physics = timers.s.get("mj_step", 0.0)  # outside compile, vision, render and io
@@ -162,8 +229,12 @@ def one_run(seed: int, snapshot_steps: int) -> dict:
         "physics_steps": raw_steps,
         "sim_time_s": result["sim_time_s"],
         "wall_s": wall,
+        "replay_cost_taken_out_s": replay.cost_s,
         "raw_mj_step_s": raw_s,
         "raw_steps_per_s": raw_steps / raw_s,
+        "raw_interleaved_mj_step_s": interleaved_s,
+        "ratio_physics_and_controller_to_interleaved_raw": physics_controller / interleaved_s,
+        "ratio_whole_run_to_interleaved_raw": wall / interleaved_s,
         "split_s": {"physics_and_controller": physics_controller, **parts},
         "physics_and_controller_split_s": {"mj_step_in_run": physics, "controller_and_rest": physics_controller - physics},
         "ratio_physics_and_controller_to_raw": physics_controller / raw_s,
@@ -198,6 +269,8 @@ def main() -> int:
             "ratio_physics_and_controller_to_raw": med("ratio_physics_and_controller_to_raw"),
             "ratio_mj_step_in_run_to_raw": med("ratio_mj_step_in_run_to_raw"),
             "ratio_whole_run_to_raw": med("ratio_whole_run_to_raw"),
+            "ratio_physics_and_controller_to_interleaved_raw": med("ratio_physics_and_controller_to_interleaved_raw"),
+            "ratio_whole_run_to_interleaved_raw": med("ratio_whole_run_to_interleaved_raw"),
             "share_of_wall": {k: statistics.median(r["share_of_wall"][k] for r in runs) for k in runs[0]["share_of_wall"]},
         },
         "targets": {"physics_and_controller_to_raw": 1.3, "whole_run_to_raw": 2.0},

@@ -225,3 +225,38 @@ def test_a_parked_piece_woken_without_a_touch_is_an_error():
     cell.step(5)
     assert _awake(cell, "piece1") and not cell.physics.parked[0]
     cell.close()
+
+
+def _grasp_and_press(stateless: bool):
+    """A grasp and a press on the table in calls of uneven length (the gripper's settle
+    steps leave the calls off the 5-step tick grid), recording the state and the finger
+    sensors after every call."""
+    from jigsawbot.hardware import ArmPose
+    from jigsawbot.sim import Truth
+
+    cell = build_cell(seed=0)
+    physics = cell.physics
+    physics._sensors_stateless = stateless  # False: MuJoCo computes the sensors every step
+    k = next(i for i, placement in enumerate(cell.placements) if placement.handle)
+    p = Truth(cell).piece2world(cell.piece_names[k])
+    grasp_z = cell.placements[k].piece.thickness_m + 0.006 + cell.config.gripper.length_m
+    cell.gripper.open()
+    cell.robot.move_to(ArmPose(p.x, p.y, grasp_z + 0.03))
+    cell.robot.move_to(ArmPose(p.x, p.y, grasp_z))
+    cell.gripper.close(6.0)
+    out = []
+    for i, n in enumerate([3, 5, 5, 1, 7, 5, 2] * 20):
+        cell.robot.command(ArmPose(p.x, p.y, grasp_z - 0.004 * min(1.0, i / 60)))
+        physics.step(n)
+        out.append(np.concatenate([cell.data.qpos, physics.finger_forces_true().ravel()]))
+    cell.close()
+    return np.array(out)
+
+
+def test_sensors_on_each_calls_last_step_change_nothing():
+    """The cell has MuJoCo compute the force sensors on the last step of each `step`
+    call only: the states and the readings between calls are the same, bit for bit, as
+    with the sensors computed on every step."""
+    skipped, every_step = _grasp_and_press(True), _grasp_and_press(False)
+    assert np.abs(every_step[:, -6:]).max() > 1.0  # the press loads the fingers
+    np.testing.assert_array_equal(skipped, every_step)

@@ -156,8 +156,9 @@ class CellPhysics:
         return self.data.act[self._arm_actadr].copy()
 
     def step(self, n: int = 1) -> None:
-        """Advance `n` physics steps, in chunks of at most one control tick: before each
-        chunk set the ramp velocity and the magnets, then `mj_step(model, data, chunk)`."""
+        """Advance `n` physics steps, in chunks that end on the control tick grid: before
+        each chunk set the ramp velocity and the magnets, then `mj_step(model, data, chunk)`.
+        The force sensors hold the values of the call's last step."""
         m, d = self.model, self.data
         tick = self._tick_steps
         while n > 0:
@@ -166,15 +167,20 @@ class CellPhysics:
                 self._unpark_pushed()  # MuJoCo's own test: any byte non-zero wakes
             self._ramp(k * m.opt.timestep)
             self._update_magnets()
-            if k > 1 and self._sensors_stateless:
+            if self._sensors_stateless and (k > 1 or n > k):
                 # Sensors are read between calls only, so MuJoCo computes them (and the
-                # post-constraint body forces they need) on the chunk's last step alone.
-                # The physics does not depend on them: the same states, bit for bit.
+                # post-constraint body forces they need) on the call's last step alone
+                # (a call that starts off the tick grid has two chunks a tick). The
+                # physics does not depend on them: the same states, bit for bit.
                 opt = self._opt
                 opt.disableflags |= _DSBL_SENSOR
-                mujoco.mj_step(m, d, k - 1)
+                if n > k:
+                    mujoco.mj_step(m, d, k)
+                else:
+                    mujoco.mj_step(m, d, k - 1)
+                    opt.disableflags &= ~_DSBL_SENSOR
+                    mujoco.mj_step(m, d, 1)
                 opt.disableflags &= ~_DSBL_SENSOR
-                mujoco.mj_step(m, d, 1)
             else:
                 mujoco.mj_step(m, d, k)
             self.steps += k
