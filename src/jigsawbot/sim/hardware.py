@@ -32,14 +32,17 @@ class SimRobot:
         adr = physics.arm_qpos
         # The six axes' qpos as one slice when they are contiguous (read every control tick).
         self._axes = slice(int(adr[0]), int(adr[0]) + 6) if np.array_equal(adr, np.arange(adr[0], adr[0] + 6)) else adr
+        self._wait_s, self._wait_steps = 0.0, 0
 
     def time_s(self) -> float:
         return self._physics.time_s
 
     def wait(self, duration_s: float) -> None:
-        if not duration_s >= 0:
-            raise ValueError(f"wait duration must be >= 0, got {duration_s}")
-        self._physics.step(int(round(duration_s / self._physics.timestep_s)))
+        if duration_s != self._wait_s:  # the controller waits one control period, tick after tick
+            if not duration_s >= 0:
+                raise ValueError(f"wait duration must be >= 0, got {duration_s}")
+            self._wait_s, self._wait_steps = duration_s, int(round(duration_s / self._physics.timestep_s))
+        self._physics.step(self._wait_steps)
 
     def command(self, target: ArmPose) -> None:
         self._physics.set_target((target.x, target.y, target.z, target.yaw, target.pitch, target.roll))
@@ -138,7 +141,7 @@ class SimForceSensors:
     def read(self) -> FingerForces:
         p = self._physics
         values = np.array(self._unit.reading_list(p.finger_forces_list())).reshape(2, 3)
-        return FingerForces(time_s=float(p.data.time), values=values)
+        return FingerForces(time_s=p.data.time, values=values)
 
     def noise_std_n(self) -> float:
         return self._noise_std_n

@@ -120,6 +120,8 @@ class CellPhysics:
         self._ramp_idle = False
         a = self._arm_actadr
         self._arm_actadr_slice = slice(int(a[0]), int(a[0]) + 6) if np.array_equal(a, np.arange(a[0], a[0] + 6)) else None
+        a = self._arm_act
+        self._arm_ctrl = slice(int(a[0]), int(a[0]) + 6) if np.array_equal(a, np.arange(a[0], a[0] + 6)) else a
         self._amax_list = self._amax.tolist()
         self.data.act[self._arm_actadr] = home
         self.data.ctrl[self._arm_act] = 0.0
@@ -233,7 +235,7 @@ class CellPhysics:
                     vel[i] = v
                 ctrl.append(v)
         self._ramp_idle = not any(ctrl)
-        self.data.ctrl[self._arm_act] = ctrl
+        self.data.ctrl[self._arm_ctrl] = ctrl
 
     def set_target(self, pose) -> None:
         """Command the servos towards `pose` (six axes, an array or a sequence of floats),
