@@ -143,3 +143,20 @@ def test_the_drawing_refuses_an_impossible_clearance():
     for bad in (-1e-3, float("nan"), float("inf")):
         with pytest.raises(ConfigError, match="clearance_m"):
             CellConfig().drawing(thickness_m=0.004, clearance_m=bad)
+
+
+def test_gripper_force_channels_match_the_array_forms():
+    """`GripperForce` holds six floats; its arrays, resultant, world-axis turn and finger
+    differences are those of the (2, 3) per-finger array it stands for."""
+    from jigsawbot.assembly.forces import GripperForce
+
+    rng = np.random.default_rng(5)
+    fingers = rng.normal(size=(2, 3))
+    f = GripperForce(1.5, fingers.ravel().tolist())
+    np.testing.assert_array_equal(f.fingers, fingers)
+    np.testing.assert_allclose(f.force_gripper, (fingers[0] + fingers[1])[::-1], rtol=0, atol=1e-15)
+    pose = ArmPose(0.1, 0.2, 0.3, 0.7, -0.2, 0.05)
+    np.testing.assert_allclose(f.in_world(pose), gripper_to_world(pose) @ f.force_gripper, rtol=0, atol=1e-12)
+    assert f.tip_difference_n == fingers[1, 0] - fingers[0, 0] and f.side_difference_n == fingers[1, 1] - fingers[0, 1]
+    with pytest.raises(ValueError, match="six channels"):
+        GripperForce(0.0, [1.0, 2.0])

@@ -63,11 +63,6 @@ class GripperForce:
         if len(self.channels) != 6:
             raise ValueError(f"a gripper force has six channels (two fingers x tip, side, pitch), got {len(self.channels)}")
 
-    @classmethod
-    def from_fingers(cls, time_s: float, fingers) -> "GripperForce":
-        """From a (2, 3) array of per-finger (tip, side, pitch) forces."""
-        return cls(time_s, np.asarray(fingers, float).ravel().tolist())
-
     def __repr__(self) -> str:
         return f"GripperForce(time_s={self.time_s!r}, channels={self.channels!r})"
 
