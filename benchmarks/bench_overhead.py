@@ -110,7 +110,7 @@ def instrumented(timers: Timers, replays: list, snapshot_steps: int):
 
     def init_with_replay(self, *args, **kwargs):
         original_init(self, *args, **kwargs)
-        replay = InterleavedRaw(self.physics, raw_step, snapshot_steps)
+        replay = InterleavedRaw(self.physics, raw_step)
         replays.append(replay)
         self.physics.add_frame_hook(replay.snap, every_s=snapshot_steps * self.physics.timestep_s)
 
@@ -134,7 +134,7 @@ class InterleavedRaw:
     (shared, virtual) machine's speed falls on the run and its baseline alike. What the
     replays cost is taken out of the run's wall time."""
 
-    def __init__(self, physics, mj_step, snapshot_steps: int):
+    def __init__(self, physics, mj_step):
         import copy
 
         import mujoco
@@ -150,61 +150,55 @@ class InterleavedRaw:
         self.data = mujoco.MjData(self.model)
         self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.size = mujoco.mj_stateSize(self.model, self.spec)
-        self._last = None  # (state, gravcomp, steps) of the last snapshot
-        self.snapshots: list = []
-        self.raw_s = 0.0
+        self.snapshots: list = []  # (state, gravcomp, steps)
+        self.raw_s = 0.0  # the interleaved replays
         self.raw_steps = 0
         self.cost_s = 0.0  # the snapshots' and replays' own wall time, inside the run
 
     def snap(self) -> None:
         t0 = time.perf_counter()
-        self._replay_to(self.physics.steps)
-        m = self._mujoco
-        state = __import__("numpy").empty(self.size)
-        m.mj_getState(self.physics.model, self.physics.data, state, self.spec)
-        self._last = (state, self.physics.model.body_gravcomp.copy(), self.physics.steps)
-        self.snapshots.append(self._last)
-        self.cost_s += time.perf_counter() - t0
+        self._replay_last()
+        import numpy as np
 
-    def back_to_back(self, end_steps: int) -> tuple[float, int]:
-        """The conservative raw figure: every segment replayed again after the run, one
-        after another on one MjData (warm caches, as if no controller ran between the
-        steps). Returns (seconds, steps)."""
-        m = self._mujoco
-        total, steps = 0.0, 0
-        for i, (state, gravcomp, at) in enumerate(self.snapshots):
-            n = (self.snapshots[i + 1][2] if i + 1 < len(self.snapshots) else end_steps) - at
-            if n <= 0:
-                continue
-            self.model.body_gravcomp[:] = gravcomp
-            m.mj_setState(self.model, self.data, state, self.spec)
-            m.mj_forward(self.model, self.data)
-            t0 = time.perf_counter()
-            self._mj_step(self.model, self.data, n)
-            total += time.perf_counter() - t0
-            steps += n
-        return total, steps
+        state = np.empty(self.size)
+        self._mujoco.mj_getState(self.physics.model, self.physics.data, state, self.spec)
+        self.snapshots.append((state, self.physics.model.body_gravcomp.copy(), self.physics.steps))
+        self.cost_s += time.perf_counter() - t0
 
     def finish(self) -> None:
         """Replay the last segment (after the run)."""
-        self._replay_to(self.physics.steps)
-        self._last = None
+        self._replay_last()
 
-    def _replay_to(self, steps: int) -> None:
-        if self._last is None:
-            return
-        state, gravcomp, at = self._last
-        n = steps - at
+    def back_to_back(self) -> tuple[float, int]:
+        """The conservative raw figure: every segment replayed again after the run, one
+        after another on one MjData (warm caches, as if no controller ran between the
+        steps). Returns (seconds, steps)."""
+        total, steps = 0.0, 0
+        ends = [at for _, _, at in self.snapshots[1:]] + [self.physics.steps]
+        for snapshot, end in zip(self.snapshots, ends):
+            n = end - snapshot[2]
+            total += self._replay(snapshot, n)
+            steps += max(n, 0)
+        return total, steps
+
+    def _replay_last(self) -> None:
+        if self.snapshots:
+            n = self.physics.steps - self.snapshots[-1][2]
+            self.raw_s += self._replay(self.snapshots[-1], n)
+            self.raw_steps += max(n, 0)
+
+    def _replay(self, snapshot, n: int) -> float:
+        """Seconds of `mj_step` for `n` steps from `snapshot` (0 for none)."""
         if n <= 0:
-            return
+            return 0.0
+        state, gravcomp, _ = snapshot
         m = self._mujoco
         self.model.body_gravcomp[:] = gravcomp
         m.mj_setState(self.model, self.data, state, self.spec)
         m.mj_forward(self.model, self.data)
         t0 = time.perf_counter()
         self._mj_step(self.model, self.data, n)
-        self.raw_s += time.perf_counter() - t0
-        self.raw_steps += n
+        return time.perf_counter() - t0
 
 
 def one_run(seed: int, snapshot_steps: int) -> dict:
@@ -218,7 +212,7 @@ def one_run(seed: int, snapshot_steps: int) -> dict:
     (replay,) = replays
     wall = wall_with_replays - replay.cost_s
     replay.finish()
-    raw_s, raw_steps = replay.back_to_back(replay.physics.steps)
+    raw_s, raw_steps = replay.back_to_back()
     interleaved_s = replay.raw_s
     parts = {k: timers.s.get(k, 0.0) for k in ("compile", "vision", "render", "io")}
     physics_controller = wall - sum(parts.values())

@@ -13,7 +13,7 @@ import numpy as np
 from jigsawbot.errors import ConfigError
 from jigsawbot.hardware import ArmPose, FingerForces
 from jigsawbot.sim.config import CameraConfig, GripperConfig, RobotConfig
-from jigsawbot.sim.physics import CellPhysics
+from jigsawbot.sim.physics import CellPhysics, as_index
 from jigsawbot.sim.scene import ARM_CAMERA
 from jigsawbot.sim.sensors import SensorUnit
 
@@ -29,9 +29,7 @@ class SimRobot:
     def __init__(self, physics: CellPhysics, config: RobotConfig):
         self._physics = physics
         self._config = config
-        adr = physics.arm_qpos
-        # The six axes' qpos as one slice when they are contiguous (read every control tick).
-        self._axes = slice(int(adr[0]), int(adr[0]) + 6) if np.array_equal(adr, np.arange(adr[0], adr[0] + 6)) else adr
+        self._axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
         self._wait_s, self._wait_steps = 0.0, 0
 
     def time_s(self) -> float:

@@ -38,6 +38,15 @@ PARK_RECHECK_MAX_TICKS = 20
 """Longest wait, in control ticks, between two parking checks."""
 
 
+def as_index(indices) -> slice | np.ndarray:
+    """`indices` as a slice when they run consecutively (numpy then reads and writes a
+    view, with no gather: these indices are used every control tick), else as an array."""
+    a = np.asarray(indices, dtype=int)
+    if len(a) and np.array_equal(a, np.arange(a[0], a[0] + len(a))):
+        return slice(int(a[0]), int(a[0]) + len(a))
+    return a
+
+
 @dataclass(frozen=True)
 class SlipEvent:
     """A piece held by its magnet moved on the table by more than the slip tolerance."""
@@ -89,9 +98,8 @@ class CellPhysics:
         self.finger_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in FINGER_JOINTS])
         self.finger_act = np.array([m.actuator(f"{n}_motor").id for n in FINGER_JOINTS])
         adr = [int(m.sensor_adr[m.sensor(n).id]) for n in FORCE_SENSORS]
-        # Both 3-axis force sensors in one slice when MuJoCo laid them out side by side.
-        self._sensor_slice = slice(adr[0], adr[0] + 6) if adr[1] == adr[0] + 3 else None
-        self._sensor_adr = np.array(adr)
+        # Both 3-axis force sensors' six values (one slice when MuJoCo laid them side by side).
+        self._sensor_index = as_index([a + i for a in adr for i in range(3)])
         self.piece_body = np.array([m.body(n).id for n in self.piece_names], dtype=int)
         self.gripper_body = m.body("robot/gripper").id
         rc = config.robot
@@ -118,10 +126,8 @@ class CellPhysics:
         self._vmax_list = self._vmax.tolist()
         self._zero6 = [0.0] * 6
         self._ramp_idle = False
-        a = self._arm_actadr
-        self._arm_actadr_slice = slice(int(a[0]), int(a[0]) + 6) if np.array_equal(a, np.arange(a[0], a[0] + 6)) else None
-        a = self._arm_act
-        self._arm_ctrl = slice(int(a[0]), int(a[0]) + 6) if np.array_equal(a, np.arange(a[0], a[0] + 6)) else a
+        self._arm_act_state = as_index(self._arm_actadr)
+        self._arm_ctrl = as_index(self._arm_act)
         self._amax_list = self._amax.tolist()
         self.data.act[self._arm_actadr] = home
         self.data.ctrl[self._arm_act] = 0.0
@@ -209,7 +215,7 @@ class CellPhysics:
         axis speed and acceleration limits, landing on it exactly when it is that close.
         Scalar code over the six axes on plain floats: it runs once per control tick,
         where numpy's per-call overhead on 6-vectors would cost more than the arithmetic."""
-        act = self.data.act[self._arm_actadr_slice].tolist() if self._arm_actadr_slice else self.data.act[self._arm_actadr].tolist()
+        act = self.data.act[self._arm_act_state].tolist()
         target = self._target_list
         vel = self._setvel
         if vel == self._zero6 and act == target:
@@ -397,22 +403,15 @@ class CellPhysics:
     def finger_forces_true(self) -> np.ndarray:
         """(2, 3) the force the environment exerts on each finger, gripper frame, channels
         (tip, side, pitch) = (+z, y, x), noise-free (for the sensor model and for truth)."""
-        if self._sensor_slice is not None:
-            raw = self.data.sensordata[self._sensor_slice].reshape(2, 3)
-        else:
-            raw = np.stack([self.data.sensordata[a : a + 3] for a in self._sensor_adr])
-        # MuJoCo's force sensor gives the force the parent (gripper) exerts on the finger
-        # body, in the site frame; at rest that balances the environment's force on the
-        # finger, hence the minus sign (checked in tests/test_sim_cell.py).
-        f = -raw
-        return f[:, [2, 1, 0]]
+        return np.array(self.finger_forces_list()).reshape(2, 3)
 
     def finger_forces_list(self) -> list[float]:
         """`finger_forces_true` as six floats, finger 0's (tip, side, pitch) then finger
         1's: the sensor model's per-tick input without numpy's per-call overhead."""
-        if self._sensor_slice is None:
-            return self.finger_forces_true().ravel().tolist()
-        a0, a1, a2, b0, b1, b2 = self.data.sensordata[self._sensor_slice].tolist()
+        # MuJoCo's force sensor gives the force the parent (gripper) exerts on the finger
+        # body, in the site frame, (x, y, z); at rest that balances the environment's force
+        # on the finger, hence the minus sign (checked in tests/test_sim_cell.py).
+        a0, a1, a2, b0, b1, b2 = self.data.sensordata[self._sensor_index].tolist()
         return [-a2, -a1, -a0, -b2, -b1, -b0]
 
     # --- rendering -----------------------------------------------------------------------

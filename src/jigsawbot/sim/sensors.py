@@ -90,10 +90,10 @@ class SensorUnit:
         self.coupling = coupling
         self.offsets_n = offsets_n
         self._rng = rng
-        self._mech = np.array([1.0, model.nail_gain, model.nail_gain])
-        self._coupled = coupling * self._mech[None, None, :]  # coupling @ diag(mech)
-        # The same figures as plain floats for `reading_list`, channel-major (finger, channel).
-        self._rows = [tuple(row) for row in self._coupled.reshape(-1, 3).tolist()]
+        mech = np.array([1.0, model.nail_gain, model.nail_gain])
+        coupled = coupling * mech[None, None, :]  # coupling @ diag(mech)
+        # As plain floats for `reading_list`, one row per (finger, channel).
+        self._rows = [tuple(row) for row in coupled.reshape(-1, 3).tolist()]
         self._offsets = offsets_n.ravel().tolist()
         self._noise: list[float] = []
         self._noise_at = 0
@@ -107,14 +107,6 @@ class SensorUnit:
             i = 0
         self._noise_at = i + 6
         return self._noise[i : i + 6]
-
-    def lut(self, f: np.ndarray) -> np.ndarray:
-        """The calibration look-up table: x`lut_gain` up to the knee, slope 1 beyond (odd)."""
-        m = self.model
-        a = np.abs(f)
-        # gain * a up to the knee, then slope 1: gain * a - (gain - 1) * (a - knee)
-        out = m.lut_gain * a - (m.lut_gain - 1.0) * np.maximum(a - m.lut_knee_n, 0.0)
-        return np.copysign(out, f)
 
     def reading(self, true_n: np.ndarray) -> np.ndarray:
         """Raw readings (fingers, 3) from true forces (fingers, 3), channels tip, side, pitch."""
