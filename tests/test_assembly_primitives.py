@@ -160,3 +160,50 @@ def test_gripper_force_channels_match_the_array_forms():
     assert f.tip_difference_n == fingers[1, 0] - fingers[0, 0] and f.side_difference_n == fingers[1, 1] - fingers[0, 1]
     with pytest.raises(ValueError, match="six channels"):
         GripperForce(0.0, [1.0, 2.0])
+
+
+def test_finger_forces_from_six_floats_or_an_array_are_the_same_reading():
+    """`FingerForces` made from the six channels (as the simulated sensors give them
+    every tick) and from the (2, 3) array read the same both ways, and stay read-only."""
+    from jigsawbot.hardware import FingerForces
+
+    values = np.random.default_rng(6).normal(size=(2, 3))
+    a, b = FingerForces(0.5, values), FingerForces(0.5, values.ravel().tolist())
+    np.testing.assert_array_equal(b.values, values)
+    assert a.channels() == b.channels() == values.ravel().tolist()
+    assert b.values is b.values  # made once
+    np.testing.assert_array_equal(b.channel("side"), values[:, 1])
+    with pytest.raises(AttributeError, match="read-only"):
+        b.time_s = 1.0
+    with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
+        FingerForces(0.0, np.zeros(6))
+    with pytest.raises(ValueError, match="six channels"):
+        FingerForces(0.0, [1.0, 2.0, 3.0])
+
+
+def test_moving_average_sums_the_window_in_slot_order():
+    """The force monitor's filter: the mean of the last `window` compensated readings,
+    also while the window is still filling after a tare."""
+    from jigsawbot.hardware import FingerForces
+
+    class Feed:
+        def __init__(self):
+            self.t, self.rows = 0.0, iter(np.random.default_rng(7).normal(size=(40, 6)).tolist())
+
+        def read(self):
+            self.t += 0.005
+            return FingerForces(self.t, next(self.rows))
+
+        def noise_std_n(self):
+            return 0.1
+
+    feed = Feed()
+    monitor = ForceMonitor(feed)
+    window, gains = monitor.calibration.window, monitor.calibration.gains().tolist() * 2
+    seen = []
+    for i in range(3 * window):
+        f = monitor.sample()
+        seen.append(monitor.last_compensated_list)
+        last = seen[-min(len(seen), window):]
+        np.testing.assert_allclose(f.channels, np.mean(last, axis=0), rtol=0, atol=1e-12)
+    assert seen[0] == [v / g for v, g in zip(np.random.default_rng(7).normal(size=(40, 6))[0].tolist(), gains)]

@@ -143,7 +143,10 @@ class ForceMonitor:
         self.offset = np.zeros((2, 3))
         self._last_key: list[float] | None = None
         # The moving average's samples as a ring buffer of six-float lists.
-        self._ring: list[list[float]] = [[0.0] * 6 for _ in range(calibration.window)]
+        # The moving average's window, one list per channel (slot = reading count modulo
+        # the window), so that each channel's sum is one `sum` over a list.
+        self._window = calibration.window
+        self._columns: list[list[float]] = [[0.0] * self._window for _ in range(6)]
         self._count = 0
         self._compensated = [0.0] * 6
         self.last_raw: FingerForces | None = None
@@ -196,7 +199,7 @@ class ForceMonitor:
         """Take one reading and return the filtered, compensated forces."""
         raw = self.sensors.read()
         self.last_raw = raw
-        v = raw.values.ravel().tolist()
+        v = raw.channels()
         if not math.isfinite(sum(v)):  # NaN and infinities survive a sum
             self.fault = "a finger sensor read NaN or infinity"
             # Keep the filter on the last good readings: a fault must stop the motion, not steer it.
@@ -210,13 +213,17 @@ class ForceMonitor:
         self._last_key = v
         compensated = [(x - o) / g for x, o, g in zip(v, self._offset6, self._gains6)]
         self._compensated = compensated  # unfiltered, for the force history
-        ring = self._ring
-        ring[self._count % len(ring)] = compensated
+        slot = self._count % self._window
+        for column, value in zip(self._columns, compensated):
+            column[slot] = value
         self._count += 1
         return self._filtered(raw.time_s)
 
     def _filtered(self, time_s: float) -> GripperForce:
-        n = min(self._count, len(self._ring))
+        window = self._window
+        n = min(self._count, window)
         if not n:
             return GripperForce(time_s, (0.0,) * 6)
-        return GripperForce(time_s, [sum(column) / n for column in zip(*self._ring[:n])])
+        if n == window:
+            return GripperForce(time_s, [sum(column) / n for column in self._columns])
+        return GripperForce(time_s, [sum(column[:n]) / n for column in self._columns])

@@ -29,7 +29,10 @@ class SimRobot:
     def __init__(self, physics: CellPhysics, config: RobotConfig):
         self._physics = physics
         self._config = config
-        self._axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
+        axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
+        # A view into MjData's qpos when the axes lie side by side (MjData is never reallocated).
+        self._axes_view = physics.data.qpos[axes] if isinstance(axes, slice) else None
+        self._axes = axes
         self._wait_s, self._wait_steps = 0.0, 0
 
     def time_s(self) -> float:
@@ -53,7 +56,8 @@ class SimRobot:
         return ArmPose.from_array(self._physics.target)
 
     def measured(self) -> ArmPose:
-        return ArmPose(*self._physics.data.qpos[self._axes].tolist())
+        view = self._axes_view
+        return ArmPose(*(view if view is not None else self._physics.data.qpos[self._axes]).tolist())
 
     def limits(self) -> tuple[ArmPose, ArmPose]:
         return self._config.lower, self._config.upper
@@ -138,8 +142,7 @@ class SimForceSensors:
 
     def read(self) -> FingerForces:
         p = self._physics
-        values = np.array(self._unit.reading_list(p.finger_forces_list())).reshape(2, 3)
-        return FingerForces(time_s=p.data.time, values=values)
+        return FingerForces(p.data.time, self._unit.reading_list(p.finger_forces_list()))
 
     def noise_std_n(self) -> float:
         return self._noise_std_n

@@ -128,6 +128,12 @@ class CellPhysics:
         self._ramp_idle = False
         self._arm_act_state = as_index(self._arm_actadr)
         self._arm_ctrl = as_index(self._arm_act)
+        # The ramp reads the set-point and writes the servo controls every control tick:
+        # through views into MjData's own buffers when the axes lie side by side (they
+        # never move; MjData is not reallocated), else by index.
+        d = self.data
+        self._act_view = d.act[self._arm_act_state] if isinstance(self._arm_act_state, slice) else None
+        self._ctrl_view = d.ctrl[self._arm_ctrl] if isinstance(self._arm_ctrl, slice) else None
         self._amax_list = self._amax.tolist()
         self.data.act[self._arm_actadr] = home
         self.data.ctrl[self._arm_act] = 0.0
@@ -146,7 +152,7 @@ class CellPhysics:
         self._update_sleepers()
         self._hooks: list[list] = []  # [callback, period_s, next_time_s]
         self._frames: _Frames | None = None
-        self._anchor: list[np.ndarray | None] = [None] * len(self.piece_names)
+        self._anchor: list[tuple[float, float] | None] = [None] * len(self.piece_names)
         self.slip_events: list[SlipEvent] = []
 
     # --- time ----------------------------------------------------------------------------
@@ -181,14 +187,17 @@ class CellPhysics:
                 # (a call that starts off the tick grid has two chunks a tick). The
                 # physics does not depend on them: the same states, bit for bit.
                 opt = self._opt
-                opt.disableflags |= _DSBL_SENSOR
-                if n > k:
-                    mujoco.mj_step(m, d, k)
-                else:
-                    mujoco.mj_step(m, d, k - 1)
-                    opt.disableflags &= ~_DSBL_SENSOR
-                    mujoco.mj_step(m, d, 1)
-                opt.disableflags &= ~_DSBL_SENSOR
+                flags = opt.disableflags
+                opt.disableflags = flags | _DSBL_SENSOR
+                try:
+                    if n > k:
+                        mujoco.mj_step(m, d, k)
+                    else:
+                        mujoco.mj_step(m, d, k - 1)
+                        opt.disableflags = flags
+                        mujoco.mj_step(m, d, 1)
+                finally:
+                    opt.disableflags = flags
             else:
                 mujoco.mj_step(m, d, k)
             self.steps += k
@@ -215,7 +224,8 @@ class CellPhysics:
         axis speed and acceleration limits, landing on it exactly when it is that close.
         Scalar code over the six axes on plain floats: it runs once per control tick,
         where numpy's per-call overhead on 6-vectors would cost more than the arithmetic."""
-        act = self.data.act[self._arm_act_state].tolist()
+        view = self._act_view
+        act = (view if view is not None else self.data.act[self._arm_act_state]).tolist()
         target = self._target_list
         vel = self._setvel
         if vel == self._zero6 and act == target:
@@ -241,14 +251,23 @@ class CellPhysics:
                     vel[i] = v
                 ctrl.append(v)
         self._ramp_idle = not any(ctrl)
-        self.data.ctrl[self._arm_ctrl] = ctrl
+        if self._ctrl_view is not None:
+            self._ctrl_view[:] = ctrl
+        else:
+            self.data.ctrl[self._arm_ctrl] = ctrl
 
     def set_target(self, pose) -> None:
         """Command the servos towards `pose` (six axes, an array or a sequence of floats),
         clamped to the axis limits. Scalar code: it runs every control tick."""
-        self._target_list = [min(max(float(v), lo), hi) for v, lo, hi in zip(pose, self._lower_list, self._upper_list)]
-        if len(self._target_list) != 6:
-            raise ValueError(f"a servo target has six axes, got {len(self._target_list)}")
+        target = [float(v) for v in pose]
+        if len(target) != 6:
+            raise ValueError(f"a servo target has six axes, got {len(target)}")
+        lower, upper = self._lower_list, self._upper_list
+        for i in range(6):  # clamp; most targets lie inside the limits
+            v = target[i]
+            if not lower[i] <= v <= upper[i]:
+                target[i] = min(max(v, lower[i]), upper[i])
+        self._target_list = target
         self._target_array = None
 
     @property
@@ -275,11 +294,9 @@ class CellPhysics:
                 b = m.geom_bodyid[g]
                 radius[b] = max(radius[b], float(np.linalg.norm(m.geom_pos[g])) + float(m.geom_rbound[g]))
         robot_root = m.body_rootid[self.gripper_body]
-        self._robot_colliders = np.array(
-            [b for b in range(1, m.nbody) if m.body_rootid[b] == robot_root and (m.body_contype[b] or m.body_conaffinity[b])],
-            dtype=int)
-        self._radius = radius
-        self._piece_radius = radius[pb]
+        self._robot_collider_list = [
+            b for b in range(1, m.nbody) if m.body_rootid[b] == robot_root and (m.body_contype[b] or m.body_conaffinity[b])]
+        self._radius_list = radius.tolist()
         self._n_parked = 0
         d = self.data
         self._xfrc, self._qfrc = d.xfrc_applied, d.qfrc_applied
@@ -316,34 +333,56 @@ class CellPhysics:
         """After a change of sleep state (or when the last clearance runs out): the list of
         awake pieces (the magnets and the slip recorder work on those only), and which
         sleeping pieces are parked (see the class docstring)."""
-        d, m = self.data, self.model
-        self._sleep_sig = self._awake.tobytes()
-        pb = self.piece_body
-        awake = self._awake[pb] != 0
-        self._awake_pieces = np.flatnonzero(awake).tolist()
+        # Scalar code: it runs every few control ticks on a handful of bodies, where
+        # numpy's per-call overhead was most of its cost; the same arithmetic, in the
+        # same order, as the array form (`((dx*dx + dy*dy) + dz*dz)`, then the radii).
+        flags = self._awake
+        self._sleep_sig = flags.tobytes()
+        body_ids = self._body_ids
+        awake_flags = flags.tolist()
+        awake = [awake_flags[b] != 0 for b in body_ids]
+        self._awake_pieces = [k for k, a in enumerate(awake) if a]
         tick = self._tick_steps
         if not self.parking:
             self._park_next = self.steps + PARK_RECHECK_MAX_TICKS * tick
             return
-        if (awake & self.parked).any():
+        parked = self.parked.tolist()
+        woken = [k for k in self._awake_pieces if parked[k]]
+        if woken:
             # Woken while parked, so not by a touch nor by an applied force: a write to
             # its qpos or qvel without `unpark()`. It has been stepping without contacts.
-            names = [self.piece_names[k] for k in np.flatnonzero(awake & self.parked)]
+            names = [self.piece_names[k] for k in woken]
             self.unpark()
             raise RuntimeError(f"parked piece(s) {names} woke without a touch: call CellPhysics.unpark() "
                                "before writing a piece's qpos or qvel")
-        movers = np.concatenate([self._robot_colliders, pb[awake]])
-        diff = d.xpos[pb][:, None, :] - d.xpos[movers][None, :, :]
-        clearance = np.sqrt((diff * diff).sum(axis=2)) - self._piece_radius[:, None] - self._radius[movers][None, :]
-        gap = clearance.min(axis=1)
+        xpos = self.data.xpos.tolist()
+        radius = self._radius_list
+        movers = [(xpos[b], radius[b]) for b in self._robot_collider_list]
+        movers += [(xpos[body_ids[k]], radius[body_ids[k]]) for k in self._awake_pieces]
         # How far anything moves in a control tick, at most.
-        reach = (PARK_PIECE_SPEED_BOUND_M_S if awake.any() else self._robot_speed_bound) * tick * m.opt.timestep
-        park = ~awake & (gap > PARK_MARGIN_M + PARK_RECHECK_MIN_TICKS * reach)
-        self._set_parked(park)
+        reach = (PARK_PIECE_SPEED_BOUND_M_S if self._awake_pieces else self._robot_speed_bound) * tick * self.model.opt.timestep
+        threshold = PARK_MARGIN_M + PARK_RECHECK_MIN_TICKS * reach
+        park = [False] * len(body_ids)
+        nearest = math.inf  # the smallest clearance of a parked piece
+        for k, b in enumerate(body_ids):
+            if awake[k]:
+                continue
+            px, py, pz = xpos[b]
+            own = radius[b]
+            gap = math.inf
+            for (qx, qy, qz), r in movers:
+                dx, dy, dz = px - qx, py - qy, pz - qz
+                c = math.sqrt(dx * dx + dy * dy + dz * dz) - own - r
+                if c < gap:
+                    gap = c
+            if gap > threshold:
+                park[k] = True
+                nearest = min(nearest, gap)
+        self._set_parked(np.array(park, dtype=bool))
         # Next check: before anything could close the smallest clearance of a parked piece.
         ticks = PARK_RECHECK_MAX_TICKS
-        if park.any():
-            ticks = max(PARK_RECHECK_MIN_TICKS, min(ticks, int((float(gap[park].min()) - PARK_MARGIN_M) / reach)))
+        if nearest < math.inf:
+            ticks = max(PARK_RECHECK_MIN_TICKS, min(ticks, int((nearest - PARK_MARGIN_M) / reach)))
         self._park_next = self.steps + ticks * tick
 
     def _update_magnets(self, force_all: bool = False) -> None:
@@ -381,23 +420,23 @@ class CellPhysics:
         """Forget slip history and re-anchor the pieces held by their magnets."""
         self.slip_events.clear()
         for k in range(len(self.piece_names)):
-            self._anchor[k] = self.piece_xy(k) if self.magnet_scale[k] > 0.5 else None
+            self._anchor[k] = tuple(self.piece_xy(k).tolist()) if self.magnet_scale[k] > 0.5 else None
 
     def _record_slip(self) -> None:
+        xpos = self.data.xpos
         for k in self._awake_pieces:  # a sleeping piece does not move
-            name = self.piece_names[k]
             if self.magnet_scale[k] <= 0.5:
                 self._anchor[k] = None
                 continue
-            xy = self.piece_xy(k)
+            x, y, _ = xpos[self._body_ids[k]].tolist()
             a = self._anchor[k]
             if a is None:
-                self._anchor[k] = xy
+                self._anchor[k] = (x, y)
                 continue
-            dist = float(np.hypot(*(xy - a)))
+            dist = float(np.hypot(x - a[0], y - a[1]))  # numpy's hypot, as on the arrays before
             if dist > SLIP_TOLERANCE_M:
-                self.slip_events.append(SlipEvent(self.time_s, name, dist))
-                self._anchor[k] = xy
+                self.slip_events.append(SlipEvent(self.time_s, self.piece_names[k], dist))
+                self._anchor[k] = (x, y)
 
     # --- sensing -------------------------------------------------------------------------
     def finger_forces_true(self) -> np.ndarray:
