@@ -1,7 +1,7 @@
 """Overhead of a whole two-piece assembly over its own physics, in one process, as ratios
 against a baseline measured in the same run. Prints one JSON object.
 
-    python benchmarks/bench_overhead.py [--seeds 1 2 3] [--out FILE] [--profile FILE]
+    python benchmarks/bench_overhead.py [--seeds 1 2 3] [--warmup-seed 0] [--out FILE] [--profile FILE]
 
 For each seed it runs `jigsawbot.experiments.run.run_assembly` with an output folder and
 splits the wall time into model compilation, vision (the image processing the job calls),
@@ -29,6 +29,11 @@ issue 12 are read against the back-to-back figure:
 
 - physics + controller <= 1.3 x raw,
 - the whole run <= 2 x raw.
+
+Before the timed runs one assembly (`--warmup-seed`, default 0) runs untimed, so that the
+first timed seed does not pay the modules `run_assembly` imports on its first call in a
+process (0.1-0.15 s, which no stage would claim and which fell to "controller and the
+rest"); `--warmup-seed -1` skips it.
 
 `--profile FILE` also writes a cProfile summary (top 30 by total time) of one more run.
 """
@@ -245,7 +250,15 @@ def main() -> int:
     ap.add_argument("--snapshot-steps", type=int, default=50)
     ap.add_argument("--out", type=Path)
     ap.add_argument("--profile", type=Path, help="write a cProfile summary of one more run (seed of --seeds[0])")
+    ap.add_argument("--warmup-seed", type=int, default=0, help="one untimed assembly first (-1: none)")
     args = ap.parse_args()
+    warmup_s = None
+    if args.warmup_seed >= 0:
+        from jigsawbot.experiments.run import run_assembly
+
+        t0 = time.perf_counter()
+        run_assembly(seed=args.warmup_seed)
+        warmup_s = time.perf_counter() - t0
     runs = []
     for seed in args.seeds:
         r = one_run(seed, args.snapshot_steps)
@@ -257,6 +270,7 @@ def main() -> int:
     report = {
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
         "seeds": args.seeds,
+        "warmup": {"seed": args.warmup_seed if warmup_s is not None else None, "wall_s": warmup_s},
         "median": {
             "wall_s": med("wall_s"),
             "raw_mj_step_s": med("raw_mj_step_s"),

@@ -116,6 +116,9 @@ class CellPhysics:
         # gravcomp = -1 adds one body weight; the full pull is this many weights.
         self._pull_weights = [float(f) / (float(m.body_mass[b]) * g) for f, b in zip(pull_n, self._body_ids)]
         self._awake = self.data.body_awake
+        # Views into MjData's and MjModel's own buffers, read or written every control
+        # tick (neither is ever reallocated).
+        self._xpos, self._gravcomp = self.data.xpos, m.body_gravcomp
         self._init_parking()
 
         home = rc.home.as_array()
@@ -139,6 +142,7 @@ class CellPhysics:
         self.data.ctrl[self._arm_act] = 0.0
         self.data.ctrl[self.finger_act] = -config.gripper.open_force_n
         self._tick_steps = max(1, int(round(config.control_period_s / m.opt.timestep)))
+        self._dt = float(m.opt.timestep)
         self._opt = m.opt
         # Sensors without history, delay or sampling interval hold nothing from one step
         # to the next; sensing not disabled already.
@@ -179,7 +183,7 @@ class CellPhysics:
             k = min(n, tick - self.steps % tick)
             if self._n_parked and (self._xfrc.tobytes() != self._xfrc_zero or self._qfrc.tobytes() != self._qfrc_zero):
                 self._unpark_pushed()  # MuJoCo's own test: any byte non-zero wakes
-            self._ramp(k * m.opt.timestep)
+            self._ramp(k * self._dt)
             self._update_magnets()
             if self._sensors_stateless and (k > 1 or n > k):
                 # Sensors are read between calls only, so MuJoCo computes them (and the
@@ -286,6 +290,7 @@ class CellPhysics:
         pb = self.piece_body
         self._piece_bits = (m.body_contype[pb].copy(), m.body_conaffinity[pb].copy())
         self.parked = np.zeros(len(pb), dtype=bool)
+        self._parked_list = [False] * len(pb)
         """Which pieces are parked now (left out of collision detection; read-only)."""
         # Bounding sphere of each body's colliding geoms about the body origin.
         radius = np.zeros(m.nbody)
@@ -307,15 +312,21 @@ class CellPhysics:
         self._robot_speed_bound = 3.0 * (rc.max_speed_m_s + rc.max_rot_speed_rad_s * self.config.gripper.length_m)
         self._piece_dofs = np.array([m.jnt_dofadr[m.body_jntadr[b]] for b in pb], dtype=int)[:, None] + np.arange(6)
 
-    def _set_parked(self, park: np.ndarray) -> None:
+    def _set_parked(self, park) -> None:
+        """Park the pieces `park` (one bool a piece, a list or an array) says, unpark the rest."""
+        park = [bool(p) for p in park]
+        if park == self._parked_list:
+            return
         m = self.model
         contype, conaffinity = self._piece_bits
-        for k in np.flatnonzero(park != self.parked).tolist():
-            b = self.piece_body[k]
-            m.body_contype[b] = 0 if park[k] else contype[k]
-            m.body_conaffinity[b] = 0 if park[k] else conaffinity[k]
-        self.parked = park
-        self._n_parked = int(park.sum())
+        for k, (now, was) in enumerate(zip(park, self._parked_list)):
+            if now != was:
+                b = self.piece_body[k]
+                m.body_contype[b] = 0 if now else contype[k]
+                m.body_conaffinity[b] = 0 if now else conaffinity[k]
+        self._parked_list = park
+        self.parked = np.array(park, dtype=bool)
+        self._n_parked = sum(park)
 
     def unpark(self) -> None:
         """Let every piece take part in collision detection again (until the next check)."""
@@ -346,7 +357,7 @@ class CellPhysics:
         if not self.parking:
             self._park_next = self.steps + PARK_RECHECK_MAX_TICKS * tick
             return
-        parked = self.parked.tolist()
+        parked = self._parked_list
         woken = [k for k in self._awake_pieces if parked[k]]
         if woken:
             # Woken while parked, so not by a touch nor by an applied force: a write to
@@ -378,7 +389,7 @@ class CellPhysics:
             if gap > threshold:
                 park[k] = True
                 nearest = min(nearest, gap)
-        self._set_parked(np.array(park, dtype=bool))
+        self._set_parked(park)
         # Next check: before anything could close the smallest clearance of a parked piece.
         ticks = PARK_RECHECK_MAX_TICKS
         if nearest < math.inf:
@@ -389,7 +400,7 @@ class CellPhysics:
         """Each awake piece's pull for its underside height now (scalar code: a handful
         of bodies, where numpy's per-call overhead would dominate). A sleeping piece is at
         rest on the table with its last pull, and MuJoCo wakes it on a touch."""
-        xpos, gravcomp = self.data.xpos, self.model.body_gravcomp
+        xpos, gravcomp = self._xpos, self._gravcomp
         sx, sy = self._table_xy
         release = self._release_m
         body_ids = self._body_ids
@@ -423,7 +434,7 @@ class CellPhysics:
             self._anchor[k] = tuple(self.piece_xy(k).tolist()) if self.magnet_scale[k] > 0.5 else None
 
     def _record_slip(self) -> None:
-        xpos = self.data.xpos
+        xpos = self._xpos
         for k in self._awake_pieces:  # a sleeping piece does not move
             if self.magnet_scale[k] <= 0.5:
                 self._anchor[k] = None

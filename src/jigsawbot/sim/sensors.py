@@ -98,15 +98,10 @@ class SensorUnit:
         self._noise: list[float] = []
         self._noise_at = 0
 
-    def _draw_noise(self) -> list[float]:
-        """The next reading's six noise values (see `NOISE_BLOCK_READINGS`)."""
-        i = self._noise_at
-        if i + 6 > len(self._noise):
-            n = 6 * NOISE_BLOCK_READINGS
-            self._noise = self._rng.normal(0.0, self.model.raw_noise_std_n, size=n).tolist()
-            i = 0
-        self._noise_at = i + 6
-        return self._noise[i : i + 6]
+    def _refill_noise(self) -> None:
+        """The next `NOISE_BLOCK_READINGS` readings' noise, six values a reading."""
+        self._noise = self._rng.normal(0.0, self.model.raw_noise_std_n, size=6 * NOISE_BLOCK_READINGS).tolist()
+        self._noise_at = 0
 
     def reading(self, true_n: np.ndarray) -> np.ndarray:
         """Raw readings (fingers, 3) from true forces (fingers, 3), channels tip, side, pitch."""
@@ -120,7 +115,11 @@ class SensorUnit:
         Scalar code: it runs every control tick, and numpy's per-call overhead on (2, 3)
         arrays costs several times the arithmetic of six channels."""
         m = self.model
-        noise = self._draw_noise()
+        if self._noise_at + 6 > len(self._noise):
+            self._refill_noise()
+        i = self._noise_at
+        self._noise_at = i + 6
+        noise = self._noise
         gain, knee, res, top = m.lut_gain, m.lut_knee_n, m.resolution_n, m.range_n
         inv_res = 1.0 / res
         out = []
@@ -128,7 +127,7 @@ class SensorUnit:
             base = j - j % 3
             c0, c1, c2 = self._rows[j]
             # nails' gain, then cross-coupling, then the strain gauge's noise
-            f = c0 * true6[base] + c1 * true6[base + 1] + c2 * true6[base + 2] + noise[j]
+            f = c0 * true6[base] + c1 * true6[base + 1] + c2 * true6[base + 2] + noise[i + j]
             a = abs(f)
             r = math.copysign(gain * a - (gain - 1.0) * (a - knee if a > knee else 0.0), f) + self._offsets[j]
             x = r * inv_res
