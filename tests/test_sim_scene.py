@@ -127,3 +127,27 @@ def test_frames_of_every_size_match_mujoco_renderer(cell):
                 np.testing.assert_array_equal(image, r.render())
     finally:
         model.vis.quality.shadowsize = saved
+
+
+def test_cells_sharing_the_process_gl_context_draw_their_own_frames(cell):
+    """Cells made in one process share one OpenGL context (each keeps its own render
+    context): with two cells alive, each frame is that cell's own, before and after the
+    other draws or is closed."""
+    import mujoco
+
+    from jigsawbot.sim import build_cell
+    from jigsawbot.sim.scene import ARM_CAMERA
+
+    cam = cell.config.camera
+    first = cell.physics.render(ARM_CAMERA, cam.cols, cam.rows)
+    other = build_cell(seed=3)
+    try:
+        theirs = other.physics.render(ARM_CAMERA, cam.cols, cam.rows)
+        assert not np.array_equal(first, theirs)  # other pieces, another frame
+        np.testing.assert_array_equal(cell.physics.render(ARM_CAMERA, cam.cols, cam.rows), first)
+        with mujoco.Renderer(other.physics.model, height=cam.rows, width=cam.cols) as r:
+            r.update_scene(other.physics.data, camera=ARM_CAMERA)
+            np.testing.assert_array_equal(theirs, r.render())
+    finally:
+        other.close()
+    np.testing.assert_array_equal(cell.physics.render(ARM_CAMERA, cam.cols, cam.rows), first)

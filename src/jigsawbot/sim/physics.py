@@ -9,6 +9,8 @@ Scoring (`jigsawbot.sim.truth`) reads it from outside, dm_control-style.
 from __future__ import annotations
 
 import math
+import os
+import threading
 from dataclasses import dataclass
 
 import mujoco
@@ -481,23 +483,44 @@ class CellPhysics:
             self._frames = None
 
 
+_GL_CONTEXTS: dict[tuple[int, int, int, int], object] = {}
+"""The process's offscreen OpenGL contexts, one per (process, thread, width, height), kept
+for the process's life: see `_Frames`."""
+
+
+def _gl_context(width: int, height: int):
+    """An offscreen OpenGL context for frames up to `width` x `height`, made current; one
+    per process and thread, reused by every cell made there (None when MuJoCo renders
+    without one)."""
+    from mujoco.rendering.classic import gl_context  # the platform context mujoco.Renderer uses
+
+    if gl_context.GLContext is None:
+        return None
+    key = (os.getpid(), threading.get_ident(), width, height)
+    gl = _GL_CONTEXTS.get(key)
+    if gl is None:
+        gl = _GL_CONTEXTS[key] = gl_context.GLContext(width, height)
+    gl.make_current()
+    return gl
+
+
 class _Frames:
-    """One offscreen OpenGL context, MuJoCo render context and scene for frames of any
-    size up to the model's offscreen buffer, drawn as `mujoco.Renderer` draws them (its
-    default scene options, a fixed camera, RGB read back and flipped upright).
+    """A MuJoCo render context and scene for frames of any size up to the model's
+    offscreen buffer, drawn as `mujoco.Renderer` draws them (its default scene options, a
+    fixed camera, RGB read back and flipped upright).
 
     Written here because `mujoco.Renderer` is bound to one image size and makes its own
-    context, and the cell renders two sizes (the arm camera and the overview): a second
-    context costs about 0.1 s, a few per cent of a whole assembly."""
+    OpenGL context, and the cell renders two sizes (the arm camera and the overview). The
+    OpenGL context is the process's own (`_gl_context`), shared by the cells made one
+    after another in a process, as a sweep's worker does: on a fresh context MuJoCo's
+    render context takes about 0.1 s to make (the software renderer's first use), on a
+    used one about 7 ms. Each cell still has its own render context (the model's meshes
+    and textures)."""
 
     def __init__(self, model: mujoco.MjModel):
-        from mujoco.rendering.classic import gl_context  # the platform context mujoco.Renderer uses
-
         self._model = model
         width, height = model.vis.global_.offwidth, model.vis.global_.offheight
-        self._gl = gl_context.GLContext(width, height) if gl_context.GLContext is not None else None
-        if self._gl is not None:
-            self._gl.make_current()
+        self._gl = _gl_context(width, height)
         self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
         self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
@@ -516,6 +539,8 @@ class _Frames:
             raise ConfigError(f"the model has no camera {camera!r}")
         if self._gl is not None:
             self._gl.make_current()
+        # Bind this cell's own offscreen buffer: another cell may share the GL context.
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
         self._camera.fixedcamid = cam_id
         mujoco.mjv_updateScene(self._model, data, self._option, self._perturb, self._camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
@@ -526,7 +551,10 @@ class _Frames:
         return np.flipud(image) if self._gl is not None else image
 
     def close(self) -> None:
-        self._context.free()
+        """Free the render context (the OpenGL context stays, for the process's next cell)."""
+        if self._context is None:
+            return
         if self._gl is not None:
-            self._gl.free()
-            self._gl = None
+            self._gl.make_current()
+        self._context.free()
+        self._context = None
