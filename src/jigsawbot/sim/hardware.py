@@ -13,7 +13,7 @@ import numpy as np
 from jigsawbot.errors import ConfigError
 from jigsawbot.hardware import ArmPose, FingerForces
 from jigsawbot.sim.config import CameraConfig, GripperConfig, RobotConfig
-from jigsawbot.sim.physics import CellPhysics, as_index
+from jigsawbot.sim.physics import CellPhysics, as_index, buffer_view
 from jigsawbot.sim.scene import ARM_CAMERA
 from jigsawbot.sim.sensors import SensorUnit
 
@@ -29,10 +29,8 @@ class SimRobot:
     def __init__(self, physics: CellPhysics, config: RobotConfig):
         self._physics = physics
         self._config = config
-        axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
-        # A view into MjData's qpos when the axes lie side by side (MjData is never reallocated).
-        self._axes_view = physics.data.qpos[axes] if isinstance(axes, slice) else None
-        self._axes = axes
+        self._axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
+        self._axes_view = buffer_view(physics.data.qpos, self._axes)
         self._wait_s, self._wait_steps = 0.0, 0
 
     def time_s(self) -> float:

@@ -40,6 +40,13 @@ PARK_RECHECK_MAX_TICKS = 20
 """Longest wait, in control ticks, between two parking checks."""
 
 
+def buffer_view(buffer: np.ndarray, index) -> np.ndarray | None:
+    """`buffer[index]` as a view into MuJoCo's own buffer when `index` is a slice (see
+    `as_index`), made once and read or written every control tick: MjData and MjModel
+    never reallocate their buffers. None otherwise: the caller indexes the buffer."""
+    return buffer[index] if isinstance(index, slice) else None
+
+
 def as_index(indices) -> slice | np.ndarray:
     """`indices` as a slice when they run consecutively (numpy then reads and writes a
     view, with no gather: these indices are used every control tick), else as an array."""
@@ -133,12 +140,9 @@ class CellPhysics:
         self._ramp_idle = False
         self._arm_act_state = as_index(self._arm_actadr)
         self._arm_ctrl = as_index(self._arm_act)
-        # The ramp reads the set-point and writes the servo controls every control tick:
-        # through views into MjData's own buffers when the axes lie side by side (they
-        # never move; MjData is not reallocated), else by index.
-        d = self.data
-        self._act_view = d.act[self._arm_act_state] if isinstance(self._arm_act_state, slice) else None
-        self._ctrl_view = d.ctrl[self._arm_ctrl] if isinstance(self._arm_ctrl, slice) else None
+        # The ramp reads the set-point and writes the servo controls every control tick.
+        self._act_view = buffer_view(self.data.act, self._arm_act_state)
+        self._ctrl_view = buffer_view(self.data.ctrl, self._arm_ctrl)
         self._amax_list = self._amax.tolist()
         self.data.act[self._arm_actadr] = home
         self.data.ctrl[self._arm_act] = 0.0
@@ -291,9 +295,7 @@ class CellPhysics:
         `unpark()`) to keep every piece in collision detection, e.g. to compare."""
         pb = self.piece_body
         self._piece_bits = (m.body_contype[pb].copy(), m.body_conaffinity[pb].copy())
-        self.parked = np.zeros(len(pb), dtype=bool)
-        self._parked_list = [False] * len(pb)
-        """Which pieces are parked now (left out of collision detection; read-only)."""
+        self._parked_list = [False] * len(pb)  # one bool a piece: see `parked`
         # Bounding sphere of each body's colliding geoms about the body origin.
         radius = np.zeros(m.nbody)
         for g in range(m.ngeom):
@@ -327,20 +329,25 @@ class CellPhysics:
                 m.body_contype[b] = 0 if now else contype[k]
                 m.body_conaffinity[b] = 0 if now else conaffinity[k]
         self._parked_list = park
-        self.parked = np.array(park, dtype=bool)
         self._n_parked = sum(park)
+
+    @property
+    def parked(self) -> np.ndarray:
+        """Which pieces are parked now (left out of collision detection; a copy)."""
+        return np.array(self._parked_list, dtype=bool)
 
     def unpark(self) -> None:
         """Let every piece take part in collision detection again (until the next check)."""
-        self._set_parked(np.zeros_like(self.parked))
+        self._set_parked([False] * len(self._parked_list))
         self._park_next = self.steps
 
     def _unpark_pushed(self) -> None:
         """Unpark the parked pieces that a force in `xfrc_applied`/`qfrc_applied` will wake."""
         d = self.data
         pushed = d.xfrc_applied[self.piece_body].any(axis=1) | d.qfrc_applied[self._piece_dofs].any(axis=1)
-        if (pushed & self.parked).any():
-            self._set_parked(self.parked & ~pushed)
+        parked = self.parked
+        if (pushed & parked).any():
+            self._set_parked(parked & ~pushed)
 
     def _update_sleepers(self) -> None:
         """After a change of sleep state (or when the last clearance runs out): the list of
@@ -368,12 +375,12 @@ class CellPhysics:
             self.unpark()
             raise RuntimeError(f"parked piece(s) {names} woke without a touch: call CellPhysics.unpark() "
                                "before writing a piece's qpos or qvel")
-        xpos = self.data.xpos.tolist()
+        xpos = self._xpos.tolist()
         radius = self._radius_list
         movers = [(xpos[b], radius[b]) for b in self._robot_collider_list]
         movers += [(xpos[body_ids[k]], radius[body_ids[k]]) for k in self._awake_pieces]
         # How far anything moves in a control tick, at most.
-        reach = (PARK_PIECE_SPEED_BOUND_M_S if self._awake_pieces else self._robot_speed_bound) * tick * self.model.opt.timestep
+        reach = (PARK_PIECE_SPEED_BOUND_M_S if self._awake_pieces else self._robot_speed_bound) * tick * self._dt
         threshold = PARK_MARGIN_M + PARK_RECHECK_MIN_TICKS * reach
         park = [False] * len(body_ids)
         nearest = math.inf  # the smallest clearance of a parked piece
