@@ -142,7 +142,6 @@ class ForceMonitor:
         self._gains6 = calibration.gains().tolist() * 2
         self.offset = np.zeros((2, 3))
         self._last_key: list[float] | None = None
-        # The moving average's samples as a ring buffer of six-float lists.
         # The moving average's window, one list per channel (slot = reading count modulo
         # the window), so that each channel's sum is one `sum` over a list.
         self._window = calibration.window
