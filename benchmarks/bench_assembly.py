@@ -7,9 +7,10 @@ with the median (and range) of wall and simulated time over the seeds.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
+
+from _report import emit
 
 
 def main() -> None:
@@ -26,16 +27,14 @@ def main() -> None:
         print(f"seed {seed}: {r['wall_time_s']:.1f} s wall, {r['sim_time_s']:.1f} s simulated", file=sys.stderr)
     walls = [r["wall_time_s"] for r in runs]
     sims = [r["sim_time_s"] for r in runs]
-    print(
-        json.dumps(
-            {
-                "runs": runs,
-                "wall_time_s": {"median": statistics.median(walls), "min": min(walls), "max": max(walls)},
-                "sim_time_s": {"median": statistics.median(sims), "min": min(sims), "max": max(sims)},
-                "real_time_factor_median": statistics.median(s / w for s, w in zip(sims, walls)),
-            },
-            indent=1,
-        )
+    emit(
+        {
+            "runs": runs,
+            "wall_time_s": {"median": statistics.median(walls), "min": min(walls), "max": max(walls)},
+            "sim_time_s": {"median": statistics.median(sims), "min": min(sims), "max": max(sims)},
+            "real_time_factor_median": statistics.median(s / w for s, w in zip(sims, walls)),
+        },
+        None,
     )
 
 

@@ -11,11 +11,12 @@ convex parts; `1x2` the smallest cell (one tab and one blank).
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import sys
 import time
+
+from _report import emit
 
 from jigsawbot.hardware import ArmPose
 from jigsawbot.sim import Truth, build_cell
@@ -70,8 +71,7 @@ def main() -> None:
         cell.step(args.steps)
         grasped.append(args.steps / (time.perf_counter() - t))
     cell.close()
-    print(
-        json.dumps(
+    emit(
             {
                 "benchmark": "cell",
                 "seed": args.seed,
@@ -88,8 +88,8 @@ def main() -> None:
                 "ngeom": int(cell.model.ngeom),
                 "python": platform.python_version(),
                 "machine": platform.machine(),
-            }
-        )
+            },
+            None,
     )
 
 

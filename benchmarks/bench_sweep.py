@@ -14,7 +14,6 @@ as a real sweep pays it."""
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -22,6 +21,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _report import emit
 
 from jigsawbot.experiments.sweep import Grid, run_sweep
 
@@ -92,7 +93,7 @@ def main(argv=None) -> int:
         })
     by = {r["workers"]: r["trials_per_hour_median"] for r in results}
     all_crashed = all(run["crashed"] == run["trials"] for r in results for run in r["runs"])
-    print(json.dumps({
+    emit({
         "benchmark": "sweep_trials_per_hour",
         "trial_fn": args.trial if args.trial != "synthetic" else f"synthetic ({args.trial_ms:g} ms CPU)",
         "trials_per_run": seeds * len(grid_rots),
@@ -103,7 +104,7 @@ def main(argv=None) -> int:
         "python": platform.python_version(),
         "machine": platform.machine(),
         "warning": "every trial crashed: these are not assembly timings (see trials.csv errors)" if all_crashed else None,
-    }, indent=2))
+    }, None)
     return 1 if all_crashed else 0
 
 

@@ -26,15 +26,30 @@ Also times the table scan (`find_blobs`) on compressed vs full-resolution frames
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
+from _report import emit
 
 from jigsawbot.frames import wrap_angle
-from jigsawbot.vision import PAPER_CLEARANCE_M, PlaneFrame, extract_shape, find_blobs, find_corners, match_features
-from jigsawbot.vision.synthetic import ImageConditions, camera_for, random_pair_scene, render, true_side_index, piece_view
+from jigsawbot.vision import (
+    PAPER_CLEARANCE_M,
+    PlaneFrame,
+    extract_shape,
+    find_blobs,
+    find_corners,
+    match_features,
+)
+from jigsawbot.vision.synthetic import (
+    ImageConditions,
+    camera_for,
+    piece_view,
+    random_pair_scene,
+    render,
+    true_side_index,
+)
 
 PROFILES = {
     "camera": dict(shape=(256, 256), mm_per_px=0.5, xscale=1.03),
@@ -237,11 +252,7 @@ def main() -> None:
         else:
             report["profiles"].append(evaluate(profile, args.n_photo if profile == "photo" else args.n, args.seed + 1000 * k))
     report["table_scan"] = scan_speedup(args.seed)
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text + "\n")
+    emit(report, Path(args.out) if args.out else None)
 
 
 if __name__ == "__main__":

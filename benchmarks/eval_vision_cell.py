@@ -13,12 +13,13 @@ percentile <= 1 deg, handle target error 95th percentile <= 0.5 mm; calibration 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
+from _report import emit
 
 
 def _one(seed: int) -> dict:
@@ -77,11 +78,7 @@ def main() -> None:
         "elapsed_s": time.perf_counter() - t0,
         "workers": args.workers,
     }
-    text = json.dumps(out, indent=1)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
-    print(text)
+    emit(out, Path(args.out) if args.out else None)
 
 
 if __name__ == "__main__":

@@ -210,7 +210,11 @@ class RunWriter:
         return self._done(self.folder / name)
 
     def finish(self, name: str, result: dict) -> Path:
-        """Write the result JSON last, with the run id and the list of this run's files."""
+        """Write the result JSON last, with the run id, the versions that made it and the
+        list of this run's files."""
+        from jigsawbot.experiments.provenance import versions
+
         result[RUN_ID_KEY] = self.run_id
+        result["versions"] = versions()
         result["files"] = sorted({*self.files, name})
         return self.json(name, result)

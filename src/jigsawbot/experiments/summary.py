@@ -15,6 +15,7 @@ from pathlib import Path
 
 from jigsawbot.experiments import stats
 from jigsawbot.experiments.errors import RunDataError
+from jigsawbot.experiments.provenance import versions
 from jigsawbot.experiments.triallog import STATUS_CRASHED, STATUS_OK, TrialLog, latest_rows, read_sweep_json
 
 PAPER_PSEUDO_RADIUS_IN = 0.25
@@ -269,6 +270,7 @@ def write_summary(out_dir: Path | str, theoretical_limit_deg: float | None = Non
         "throughput": throughput(meta, rows),
         "command": meta.get("command"),
         "grid": meta.get("grid"),
+        "versions": versions(),  # of the process that wrote this summary; each invocation in sweep.json has its own
     }
     summary_json = out_dir / "summary.json"
     tmp = summary_json.with_name(f".{summary_json.name}.{os.getpid()}.tmp")

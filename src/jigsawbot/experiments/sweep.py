@@ -44,6 +44,7 @@ from jigsawbot.experiments.executors import TrialFn, TrialTimeout, execute_trial
 from jigsawbot.experiments.grid import MAX_TRIALS, Grid, TrialSpec, parse_values, trial_key
 from jigsawbot.experiments.lock import folder_lock
 from jigsawbot.experiments.outputs import ensure_output_dir
+from jigsawbot.experiments.provenance import versions
 from jigsawbot.experiments.triallog import (
     CSV_FIELDS,
     RESULT_FIELDS,
@@ -199,6 +200,7 @@ def run_sweep(
             "ray_address": ray_address,
             "host": socket.gethostname(),
             "cpu_count": os.cpu_count(),
+            "versions": versions(),
             "interrupted": False,
         }
         meta.setdefault("created_unix", invocation["started_unix"])
