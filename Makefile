@@ -1,17 +1,25 @@
 # Two entry points for a fresh machine: `make demo` (the main job) and `make test`.
-# Both create the virtual environment .venv from pyproject.toml on first use.
+# Both create the virtual environment .venv on first use and install the exact versions of
+# requirements.lock (hash-checked), then jigsawbot itself without resolving anything.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+STAMP_RAY := $(VENV)/.installed-ray
+UV ?= uv
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml requirements.lock
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[dev]"
+	$(BIN)/pip install --quiet --require-hashes --no-deps -r requirements.lock
+	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
-.PHONY: install demo demo-puzzle test test-all
+# Ray is optional: only `sweep --ray` and its one test use it.
+$(STAMP_RAY): $(STAMP) requirements-ray.lock
+	$(BIN)/pip install --quiet --require-hashes --no-deps -r requirements-ray.lock
+	touch $(STAMP_RAY)
+
+.PHONY: install demo demo-puzzle test test-all lock
 install: $(STAMP)
 
 demo: $(STAMP)
@@ -26,5 +34,14 @@ demo-puzzle: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow" -q
 
-test-all: $(STAMP)
+test-all: $(STAMP_RAY)
 	$(BIN)/python -m pytest -q
+
+# Remake the lock files from pyproject.toml (needs uv: `pip install uv`), for Python 3.11 on
+# Linux: one version of each package, with the hashes of all its wheels (any CPU). The Ray
+# lock is constrained by the main one, so the packages they share have the same versions.
+lock:
+	$(UV) pip compile pyproject.toml --extra dev --python-version 3.11 --python-platform linux --generate-hashes \
+		-c lock-constraints.txt -o requirements.lock --quiet
+	$(UV) pip compile pyproject.toml --extra dev --extra ray --python-version 3.11 --python-platform linux --generate-hashes \
+		-c lock-constraints.txt -c requirements.lock -o requirements-ray.lock --quiet
