@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 TESTS = Path(__file__).resolve().parent
+SRC = TESTS.parent / "src"  # this checkout's code, whatever the installed package points at
 SCRIPT = Path(sys.executable).with_name("jigsawbot")
 COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-c", "from jigsawbot.cli import main; main()"]
 
@@ -35,7 +36,7 @@ def poison(tmp_path_factory) -> Path:
 
 def jigsawbot(*args, cwd: Path, pythonpath: Path | None = None, calls: Path | None = None, timeout: float = 120):
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(str(p) for p in (pythonpath, TESTS) if p)
+    env["PYTHONPATH"] = os.pathsep.join(str(p) for p in (pythonpath, SRC, TESTS) if p)
     if calls is not None:
         env["JIGSAWBOT_TEST_CALLS"] = str(calls)
     return subprocess.run([*COMMAND, *map(str, args)], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
@@ -182,7 +183,7 @@ MATCH_CASES = [
     (["a.png", "damaged.png"], ["damaged.png", "damaged image data"]),
     (["a.png", "noise.png"], ["noise.png", "no piece"]),
     (["a.png", "b.png", "--overlay", "overlay"], ["--overlay overlay: no file extension", "overlay.png"]),
-    (["a.png", "b.png", "--overlay", "overlay.xyz"], ["OpenCV cannot write '.xyz'"]),
+    (["a.png", "b.png", "--overlay", "overlay.xyz"], ["cannot write '.xyz' images"]),
     (["a.png", "b.png", "--overlay", "folder"], ["--overlay folder: is a folder"]),
 ]
 
@@ -356,7 +357,7 @@ def _rows(path: Path) -> list[dict]:
 
 
 def _start_sweep(tmp_path: Path, calls: Path) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=str(TESTS), JIGSAWBOT_TEST_CALLS=str(calls))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(TESTS)]), JIGSAWBOT_TEST_CALLS=str(calls))
     args = ["sweep", "--rot-errors", "0:9:1", "--trials", "4", "--out", "sw", "--workers", "2", "--no-progress",
             "--trial", "_trials:slow_trial"]
     return subprocess.Popen([*COMMAND, *args], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

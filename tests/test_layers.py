@@ -10,11 +10,12 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "jigsawbot"
 
-BASE = {"units", "frames", "errors"}
+BASE = {"units", "frames", "errors", "workers"}
 ALLOWED = {
     "units": set(),
     "frames": set(),
     "errors": set(),
+    "workers": set(),
     "paper": {"units", "frames"},
     "geometry": BASE | {"paper"},
     "hardware": BASE,
@@ -25,7 +26,7 @@ ALLOWED = {
     "experiments": None,  # everything
     "cli": None,
 }
-NO_SIMULATOR = {"units", "frames", "errors", "paper", "geometry", "hardware", "vision", "solve", "assembly"}
+NO_SIMULATOR = {"units", "frames", "errors", "workers", "paper", "geometry", "hardware", "vision", "solve", "assembly"}
 
 
 def _layer(path: Path) -> str:

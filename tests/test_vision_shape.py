@@ -9,7 +9,7 @@ from shapely.geometry import Polygon
 from jigsawbot.errors import AmbiguousImage, NoPieceFound, VisionError
 from jigsawbot.frames import Pose2
 from jigsawbot.geometry import PuzzleConfig, generate_puzzle
-from jigsawbot.vision import extract_shape, find_blobs, load_image
+from jigsawbot.vision import extract_shape, find_blobs, read_image
 from jigsawbot.vision.shape import signed_area_px
 from jigsawbot.vision.synthetic import ImageConditions, camera_for, random_pose_under_camera, render, render_piece
 
@@ -107,13 +107,13 @@ def test_colour_and_float_images_are_accepted():
     assert abs(a.area_px - b.area_px) < 1.0
 
 
-def test_load_image_errors(tmp_path):
+def test_read_image_errors(tmp_path):
     with pytest.raises(VisionError, match="no such file"):
-        load_image(tmp_path / "missing.png")
+        read_image(tmp_path / "missing.png")
     junk = tmp_path / "junk.png"
     junk.write_text("not an image")
     with pytest.raises(VisionError):
-        load_image(junk)
+        read_image(junk)
 
 
 def test_table_scan_finds_every_blob_on_a_compressed_image():

@@ -41,3 +41,8 @@ class AssemblyFailed(JigsawbotError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
+
+
+class WorkerDied(JigsawbotError):
+    """A worker process died (killed, out of memory, a crash in a library) while it ran
+    a piece of a command's work; the message names what it was working on."""

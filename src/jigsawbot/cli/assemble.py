@@ -29,9 +29,11 @@ def assemble(
 
     Every file is written whole under a temporary name and renamed; result.json comes
     last and lists the files of this run, each stamped with its run_id."""
+    from jigsawbot.experiments.grid import check_injected_errors
     from jigsawbot.experiments.outputs import ensure_output_dir
     from jigsawbot.geometry import PuzzleConfig
 
+    check_injected_errors(rot_error, trans_error)
     PuzzleConfig(clearance_m=clearance_mm * 1e-3)  # the puzzle's own checks (ConfigError), before any work
     rows_cols = None
     if grid is not None:

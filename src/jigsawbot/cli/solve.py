@@ -2,26 +2,35 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import typer
 
 from jigsawbot.cli import app
-from jigsawbot.errors import ConfigError, VisionError
+from jigsawbot.cli._checks import MAX_PIECES, interrupt_note
+from jigsawbot.errors import ConfigError, VisionError, WorkerDied
 from jigsawbot.solve import Solution, solve_layout
 from jigsawbot.vision.folder import FoundPiece, image_files, pieces_in_folder
+from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name
 from jigsawbot.vision.overlay import draw_contact_sheet, draw_layout
+from jigsawbot.workers import usable_cores
 
 CANDIDATES = 5
 """Candidates listed per side: the best over every side of every other piece."""
+
+SLOTS_PER_PIECE = 4
+"""--rows x --cols may exceed the pieces found (an incomplete set is normal), but not by
+more than this factor: a grid mostly of holes is a typing error, and the layout's cost
+grows with the slots."""
+
+FILES = ("solved.png", "pieces.png", "solution.json")
 
 
 def _progress(stage: str):
@@ -38,35 +47,29 @@ def _progress(stage: str):
     return report
 
 
-def _check_out(out: Path) -> None:
-    """The output folder must be a writable folder, or creatable: checked before any work."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} exists and is not a folder")
+def _check_folder(folder: Path) -> None:
+    """The input must be a folder that can be entered; the reason otherwise."""
+    name = display_name(folder)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
-            pass
+        os.stat(folder)
     except OSError as exc:
-        raise ConfigError(f"--out {out} is not a writable folder ({exc.strerror or exc})") from exc
+        if exc.errno == errno.ENOENT:
+            raise ConfigError(f"{name}: no such folder") from None
+        if exc.errno == errno.ELOOP:
+            raise ConfigError(f"{name}: a loop of symbolic links, not a folder") from None
+        raise ConfigError(f"{name}: cannot open the folder ({exc.strerror or type(exc).__name__})") from None
+    if not folder.is_dir():
+        raise ConfigError(f"{name} is not a folder: give the folder that holds the piece images")
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write to a temporary name in the same folder, then rename over the target."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _png(image: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", image)
-    if not ok:
-        raise VisionError("cannot encode a PNG image")
-    return buf.tobytes()
+def _workers(asked: int | None, files: int) -> int:
+    """Worker processes: as asked (default: the usable cores), capped at the cores and at
+    the files; a cap below what was asked is said on stderr."""
+    cores = usable_cores()
+    n = min(cores if asked is None else asked, cores, max(1, files))
+    if asked is not None and n < asked:
+        print(f"solve: --workers {asked} capped at {n} ({cores} usable core(s), {files} image file(s))", file=sys.stderr)
+    return n
 
 
 def solution_json(found: list[FoundPiece], sol: Solution, rejected: list[dict], timings: dict) -> dict:
@@ -101,74 +104,96 @@ def solution_json(found: list[FoundPiece], sol: Solution, rejected: list[dict], 
 @app.command()
 def solve(
     folder: Path = typer.Argument(..., help="Folder of piece images (PNG, JPEG, BMP, TIFF): one or several pieces each."),
-    rows: int | None = typer.Option(None, "--rows", help="Grid rows (with --cols); inferred from the pieces if omitted."),
+    rows: int | None = typer.Option(None, "--rows", help=f"Grid rows (with --cols); inferred from the pieces if omitted. Rows x cols may be up to {SLOTS_PER_PIECE} x the pieces found, and at most {MAX_PIECES}."),
     cols: int | None = typer.Option(None, "--cols", help="Grid columns (with --rows)."),
-    out: Path | None = typer.Option(None, "--out", help="Folder for solution.json, solved.png and pieces.png."),
+    out: Path | None = typer.Option(None, "--out", help="Folder for solution.json, solved.png and pieces.png (not the input folder); checked before the work."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
-    workers: int = typer.Option(1, "--workers", help="Processes for the per-piece work (SHAPE, CORNER) and the precise side fits."),
+    workers: int | None = typer.Option(None, "--workers", help="Processes for the per-piece work (SHAPE, CORNER) and the precise side fits; default: the usable cores. Capped at the cores and the image files."),
+    max_pixels: int = typer.Option(DEFAULT_MAX_PIXELS, "--max-pixels", min=1, help="Refuse images declaring more pixels than this (read from the file's header, before decoding)."),
 ) -> None:
     """Solve a whole puzzle from photographs of its pieces, by their shapes only.
 
     Side scores are fit errors in pixels (lower is better). The layout is right up to a
     turn of the whole puzzle; rotation_deg is each piece's counter-clockwise turn in its
-    image into the layout.
+    image into the layout. With --out, each file is written whole under a temporary name
+    and renamed, stamped with the run's run_id; solution.json comes last and lists them.
     """
+    from jigsawbot.experiments.outputs import RunWriter, check_targets, new_run_id
+
     t0 = time.perf_counter()
     if (rows is None) != (cols is None):
         raise ConfigError("give both --rows and --cols, or neither")
     if rows is not None and (rows < 1 or cols < 1):
         raise ConfigError(f"--rows and --cols must be >= 1, got {rows} x {cols}")
-    if workers < 1:
+    if rows is not None and rows * cols > MAX_PIECES:
+        raise ConfigError(f"--rows {rows} --cols {cols} is {rows * cols} slots, more than the limit of {MAX_PIECES} pieces")
+    if workers is not None and workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
-    if not folder.exists():
-        raise ConfigError(f"{folder}: no such folder")
-    if not folder.is_dir():
-        raise ConfigError(f"{folder} is not a folder: give the folder that holds the piece images")
+    _check_folder(folder)
+    writer = None
     if out is not None:
-        _check_out(out)
-    if not any(folder.iterdir()):
-        raise VisionError(f"{folder} is empty: put the piece images in it")
+        if out.exists() and out.resolve() == folder.resolve():
+            raise ConfigError(f"--out {display_name(out)} is the input folder; give another folder for the results (its pictures would be read as pieces next time)")
+        writer = RunWriter(out)
+        check_targets(out, FILES)
+    run_id = writer.run_id if writer is not None else new_run_id()
     files = image_files(folder)
     if not files:
-        raise VisionError(f"{folder} holds no image file (PNG, JPEG, BMP or TIFF)")
-    print(f"solve: {len(files)} image file(s) in {folder}", file=sys.stderr)
-    found, rejected = pieces_in_folder(files, workers, _progress("pieces"))
-    rejected_json = [{"file": r.file, "reason": r.reason} for r in rejected]
-    t1 = time.perf_counter()
-    readable = len(files) - sum(1 for r in rejected if r.reason.startswith("cannot read image file"))
-    if readable == 0:
-        raise VisionError(f"{folder} holds no readable image ({len(files)} file(s) could not be read)")
-    if len(found) < 2:
-        raise VisionError(f"found {len(found)} whole piece(s) in {folder}; a puzzle needs at least 2")
-    if rows is not None and len(found) > rows * cols:
-        raise ConfigError(f"{len(found)} pieces found, more than --rows x --cols = {rows} x {cols} = {rows * cols} slots")
-    print(f"solve: {len(found)} piece(s), {len(rejected)} rejected; side costs", file=sys.stderr)
-    sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers)
-    t2 = time.perf_counter()
-    timings = {"pieces": t1 - t0, "solve": t2 - t1}
-    if out is not None:
-        placements = []
-        for r, row in enumerate(sol.layout.grid):
-            for c, p in enumerate(row):
-                if p is not None:
-                    placements.append((found[p].thumb, found[p].thumb_map, found[p].features, r, c, float(sol.rotation_deg[p]), (-sol.layout.rot[r][c]) % 4))
-        _write_atomic(out / "solved.png", _png(draw_layout(placements, sol.layout.rows, sol.layout.cols)))
-        tile = 220 if len(found) <= 100 else 140  # a sheet of 1000 pieces stays below 5000 px a side
-        _write_atomic(out / "pieces.png", _png(draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile)))
-        timings["render"] = time.perf_counter() - t2
-    timings["total"] = time.perf_counter() - t0
-    report = solution_json(found, sol, rejected_json, timings)
-    if out is not None:
-        # Last, so a solution.json beside the pictures means they are complete.
-        _write_atomic(out / "solution.json", (json.dumps(report, indent=1) + "\n").encode())
+        if not any(folder.iterdir()):
+            raise VisionError(f"{display_name(folder)} is empty: put the piece images in it")
+        raise VisionError(f"{display_name(folder)} holds no image file (PNG, JPEG, BMP or TIFF)")
+    workers = _workers(workers, len(files))
+    print(f"solve: {len(files)} image file(s) in {display_name(folder)}, {workers} worker(s)", file=sys.stderr)
+    where = "nothing was written" if out is None else (
+        f"{display_name(out)}/solution.json is not from this run (files stamped with another run_id, or none, are from an earlier run)")
+    with interrupt_note(f"solve interrupted; {where}"):
+        try:
+            report, found, sol = _solve(folder, files, rows, cols, workers, max_pixels, writer, run_id, t0)
+        except WorkerDied as exc:
+            raise WorkerDied(f"{exc}; {where}") from None
     if as_json:
         typer.echo(json.dumps(report))
         return
     lay = sol.layout
     placed = sum(p is not None for row in lay.grid for p in row)
-    typer.echo(f"{lay.rows} x {lay.cols} layout, {placed} of {len(found)} pieces placed, {len(rejected)} file(s) rejected")
+    typer.echo(f"{lay.rows} x {lay.cols} layout, {placed} of {len(found)} pieces placed, {len(report['rejected'])} file(s) rejected")
     width = max(len(p.id) for p in found)
     for row in report["layout"]["grid"]:
         typer.echo(" ".join(f"{(x if x is not None else '.'):>{width}}" for x in row))
     if out is not None:
-        typer.echo(f"files in {out}: solution.json, solved.png, pieces.png")
+        typer.echo(f"files in {display_name(out)}: {', '.join(FILES)} (run {run_id})")
+
+
+def _solve(folder: Path, files: list[Path], rows, cols, workers: int, max_pixels: int, writer, run_id: str, t0: float):
+    found, rejected = pieces_in_folder(files, workers, _progress("pieces"), max_pixels=max_pixels)
+    rejected_json = [{"file": r.file, "reason": r.reason} for r in rejected]
+    t1 = time.perf_counter()
+    readable = len(files) - sum(1 for r in rejected if r.reason.startswith("cannot read image file"))
+    if readable == 0:
+        raise VisionError(f"{display_name(folder)} holds no readable image ({len(files)} file(s) could not be read)")
+    if len(found) < 2:
+        raise VisionError(f"found {len(found)} whole piece(s) in {display_name(folder)}; a puzzle needs at least 2")
+    if rows is not None and len(found) > rows * cols:
+        raise ConfigError(f"{len(found)} pieces found, more than --rows x --cols = {rows} x {cols} = {rows * cols} slots")
+    if rows is not None and rows * cols > SLOTS_PER_PIECE * len(found):
+        raise ConfigError(f"--rows x --cols = {rows} x {cols} = {rows * cols} slots, more than {SLOTS_PER_PIECE} x the {len(found)} pieces found")
+    print(f"solve: {len(found)} piece(s), {len(rejected)} rejected; side costs", file=sys.stderr)
+    sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers)
+    t2 = time.perf_counter()
+    timings = {"pieces": t1 - t0, "solve": t2 - t1}
+    if writer is not None:
+        placements = []
+        for r, row in enumerate(sol.layout.grid):
+            for c, p in enumerate(row):
+                if p is not None:
+                    placements.append((found[p].thumb, found[p].thumb_map, found[p].features, r, c, float(sol.rotation_deg[p]), (-sol.layout.rot[r][c]) % 4))
+        writer.png("solved.png", draw_layout(placements, sol.layout.rows, sol.layout.cols))
+        tile = 220 if len(found) <= 100 else 140  # a sheet of 1000 pieces stays below 5000 px a side
+        writer.png("pieces.png", draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile))
+        timings["render"] = time.perf_counter() - t2
+    timings["total"] = time.perf_counter() - t0
+    report = solution_json(found, sol, rejected_json, timings)
+    report["run_id"] = run_id
+    if writer is not None:
+        writer.finish("solution.json", report)  # last: it lists the files of this run
+    return report, found, sol

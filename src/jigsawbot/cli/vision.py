@@ -11,8 +11,9 @@ from typing import TYPE_CHECKING
 import typer
 
 from jigsawbot.cli.app import app
-from jigsawbot.cli._checks import check_overlay_path, finite, interrupt_note, read_image_file
+from jigsawbot.cli._checks import check_overlay_path, finite, interrupt_note
 from jigsawbot.errors import VisionError
+from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS
 
 if TYPE_CHECKING:  # the vision stack is imported when `match` runs, not for every command
     import numpy as np
@@ -35,15 +36,16 @@ def _sides_json(features: PieceFeatures) -> list[dict]:
     ]
 
 
-def _piece(path: Path) -> tuple[np.ndarray, PieceFeatures]:
+def _piece(path: Path, max_pixels: int) -> tuple[np.ndarray, PieceFeatures]:
     from jigsawbot.vision import find_corners
+    from jigsawbot.vision.imagefile import display_name, read_image
     from jigsawbot.vision.shape import extract_shape
 
-    image = read_image_file(path)
+    image = read_image(path, max_pixels)
     try:
         return image, find_corners(extract_shape(image))
     except VisionError as exc:
-        raise type(exc)(f"{path}: {exc}") from exc
+        raise type(exc)(f"{display_name(path)}: {exc}") from exc
 
 
 @app.command()
@@ -53,6 +55,7 @@ def match(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     overlay: Path | None = typer.Option(None, "--overlay", help="Write a picture of both pieces with contours, corners and side kinds."),
     clearance_px: float = typer.Option(0.0, callback=finite(0.0), help="Fit clearance between mated outlines, pixels, >= 0 (0.762 mm at the image's scale)."),
+    max_pixels: int = typer.Option(DEFAULT_MAX_PIXELS, "--max-pixels", min=1, help="Refuse images declaring more pixels than this (read from the file's header, before decoding)."),
 ) -> None:
     """Find which sides of two pieces mate, and the rotation and translation that bring B onto A.
 
@@ -61,14 +64,15 @@ def match(
     screen; translation_px moves B's centre of gravity (after rotating B about it).
     """
     from jigsawbot.vision import PlaneFrame, match_features
+    from jigsawbot.vision.imagefile import display_name
     from jigsawbot.vision.match import scale_mismatch
     from jigsawbot.vision.overlay import draw_match
 
     if overlay is not None:
         check_overlay_path(overlay)  # before any vision work
     with interrupt_note("nothing was written"):
-        img_a, a = _piece(image_a)
-        img_b, b = _piece(image_b)
+        img_a, a = _piece(image_a, max_pixels)
+        img_b, b = _piece(image_b, max_pixels)
         if (warning := scale_mismatch(a.shape, b.shape)) is not None:
             typer.echo(f"warning: {warning}", err=True)
         result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
@@ -90,7 +94,7 @@ def match(
     }
     if overlay is not None:
         _write_overlay(overlay, draw_match(img_a, a, img_b, b, result))
-        report["overlay"] = str(overlay)
+        report["overlay"] = display_name(overlay)
     if as_json:
         typer.echo(json.dumps(report, indent=2))
         return
@@ -104,11 +108,7 @@ def match(
 
 def _write_overlay(path: Path, image: np.ndarray) -> None:
     """Encode in the format of the file's extension and write atomically."""
-    import cv2
-
     from jigsawbot.experiments.outputs import atomic_write_bytes
+    from jigsawbot.vision.imagefile import encode_image
 
-    ok, buf = cv2.imencode(path.suffix, image)
-    if not ok:
-        raise VisionError(f"cannot encode the overlay as {path.suffix!r} for {path}")
-    atomic_write_bytes(path, buf.tobytes())
+    atomic_write_bytes(path, encode_image(image, path.suffix.lower()))

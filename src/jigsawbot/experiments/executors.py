@@ -1,13 +1,12 @@
 """Where a sweep's trials run: `execute_trial` (one trial, anywhere, never raising), and
 the executors that feed it: in this process, in local worker processes, on Ray.
 
-Local workers watch their parent: a worker whose sweep process has died (SIGKILL, a
-crash) exits by itself within about a second, so no worker (and, once they are gone, no
-multiprocessing resource tracker) outlives its sweep."""
+Local workers are `jigsawbot.workers`' watched processes: a worker whose sweep process
+has died (SIGKILL, a crash) exits by itself within about a second, so no worker (and,
+once they are gone, no multiprocessing resource tracker) outlives its sweep."""
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import signal
 import socket
@@ -16,24 +15,17 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 
 from jigsawbot.experiments.errors import SweepError, TrialUnavailable
 from jigsawbot.experiments.grid import TrialSpec
 from jigsawbot.experiments.triallog import STATUS_CRASHED, STATUS_OK, crashed_row, make_row
+from jigsawbot.workers import run_each
 
 TrialFn = Callable[[TrialSpec], Mapping]
 OnRow = Callable[[dict], None]
-
-PARENT_POLL_S = 0.5
-"""How often a local worker checks that its sweep process is still alive, s."""
-
-WORKER_ORPHANED_EXIT = 3
-"""Exit status of a local worker that found its sweep process gone."""
-
 
 class TrialTimeout(Exception):
     """A trial ran past the sweep's per-trial time limit."""
@@ -97,42 +89,6 @@ def run_inline(pending: Sequence[TrialSpec], trial_fn: TrialFn, timeout_s: float
 # --- local worker processes ---------------------------------------------------------------
 
 
-def _watch_parent(parent_pid: int) -> None:
-    while True:
-        time.sleep(PARENT_POLL_S)
-        if os.getppid() != parent_pid:  # re-parented: the sweep process is gone
-            os._exit(WORKER_ORPHANED_EXIT)
-
-
-def _worker_init(parent_pid: int) -> None:
-    # Ctrl-C and SIGTERM are the parent's to handle: it stops the workers itself.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), name="jigsawbot-parent-watch", daemon=True).start()
-
-
-def _kill_workers(executor: ProcessPoolExecutor) -> None:
-    for proc in list((getattr(executor, "_processes", None) or {}).values()):
-        try:
-            proc.terminate()
-        except Exception:  # noqa: BLE001 - best effort on the way out
-            pass
-
-
-def _join_workers(executor: ProcessPoolExecutor, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    for proc in list((getattr(executor, "_processes", None) or {}).values()):
-        proc.join(max(0.0, deadline - time.monotonic()))
-        if proc.is_alive():
-            proc.kill()
-            proc.join(1.0)
-
-
-def _exit_codes(executor: ProcessPoolExecutor) -> str:
-    codes = [p.exitcode for p in (getattr(executor, "_processes", None) or {}).values() if p.exitcode is not None]
-    return f", exit code {codes[0]}" if codes else ""
-
-
 def run_local(
     pending: Sequence[TrialSpec],
     trial_fn: TrialFn,
@@ -141,54 +97,20 @@ def run_local(
     on_row: OnRow,
     start_method: str = "spawn",
 ) -> None:
-    """Each worker is its own one-process pool, fed one trial at a time: a trial that
-    kills its process breaks only its own pool, is recorded as crashed, and the pool is
-    replaced; the others run on undisturbed. Any exception here (Ctrl-C, SIGTERM turned
-    into one by the sweep) terminates and reaps every worker before it propagates."""
-    ctx = multiprocessing.get_context(start_method)
-    queue = deque(pending)
-    pools: list[ProcessPoolExecutor | None] = [None] * min(workers, len(queue))
-    inflight: dict = {}
-
-    def submit(slot: int) -> None:
-        if pools[slot] is None:
-            pools[slot] = ProcessPoolExecutor(
-                max_workers=1, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
-            )
-        spec = queue.popleft()
-        inflight[pools[slot].submit(execute_trial, trial_fn, spec, timeout_s)] = (slot, spec)
-
-    try:
-        for slot in range(len(pools)):
-            submit(slot)
-        while inflight:
-            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            for fut in done:
-                slot, spec = inflight.pop(fut)
-                try:
-                    row = fut.result()
-                except BrokenProcessPool:
-                    time.sleep(0.05)  # let the pool notice the exit code
-                    row = crashed_row(spec, f"worker process died while running this trial{_exit_codes(pools[slot])}")
-                    pools[slot].shutdown(wait=False, cancel_futures=True)
-                    pools[slot] = None
-                except Exception as exc:  # noqa: BLE001 - e.g. a result that does not pickle
-                    row = crashed_row(spec, _error_text(exc))
-                on_row(row)
-                if queue:
-                    submit(slot)
-    except BaseException:
-        for pool in pools:
-            if pool is not None:
-                _kill_workers(pool)
-        for pool in pools:
-            if pool is not None:
-                _join_workers(pool)
-        raise
-    finally:
-        for pool in pools:
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
+    """Each worker is its own one-process pool, fed one trial at a time
+    (`jigsawbot.workers.run_each`): a trial that kills its process breaks only its own
+    pool, is recorded as crashed, and the pool is replaced; the others run on
+    undisturbed. Any exception here (Ctrl-C, SIGTERM turned into one by the sweep)
+    terminates and reaps every worker before it propagates."""
+    run_each(
+        pending,
+        partial(execute_trial, trial_fn, timeout_s=timeout_s),
+        workers,
+        on_result=lambda spec, row: on_row(row),
+        on_error=lambda spec, exc: on_row(crashed_row(spec, _error_text(exc))),  # e.g. a result that does not pickle
+        on_died=lambda spec, detail: on_row(crashed_row(spec, f"worker process died while running this trial{detail}")),
+        start_method=start_method,
+    )
 
 
 # --- Ray -------------------------------------------------------------------------------------

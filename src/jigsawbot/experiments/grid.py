@@ -16,6 +16,27 @@ HARD_MAX_VALUES = 10_000_000
 """No value list may expand to more values than this, forced or not (it would not fit in memory)."""
 
 
+MAX_ROT_ERROR_DEG = 180.0
+"""Injected rotation errors are within +-180 deg: a larger turn is one of these."""
+
+MAX_TRANS_ERROR_MM = 80.0
+"""Injected translation errors are at most this: the smallest distance from the work
+area (where the pieces lie and every target is) to the table's edge, 100 mm in the
+two-piece cell and 80 mm in every `config_for_grid` cell, so that no error moves a piece
+off the table (a test checks it against the cells)."""
+
+
+def check_injected_errors(rot_deg: float, trans_mm: float, rot_name: str = "--rot-error", trans_name: str = "--trans-error") -> None:
+    """`ConfigError` naming the option for an injected error the cell cannot hold."""
+    if not math.isfinite(rot_deg) or abs(rot_deg) > MAX_ROT_ERROR_DEG:
+        raise ConfigError(f"{rot_name} {rot_deg:g}: an injected rotation error must be within +-{MAX_ROT_ERROR_DEG:g} deg")
+    if not math.isfinite(trans_mm) or not 0 <= trans_mm <= MAX_TRANS_ERROR_MM:
+        raise ConfigError(
+            f"{trans_name} {trans_mm:g}: an injected translation error must be 0 to {MAX_TRANS_ERROR_MM:g} mm "
+            "(a larger one could move the piece off the table)"
+        )
+
+
 def _fmt(x: float | None) -> str:
     if x is None:
         return "default"
@@ -74,8 +95,12 @@ class Grid:
                 raise ConfigError(f"grid {name} = {values} holds a value that is not a finite number")
             if len(set(values)) != len(values):
                 raise ConfigError(f"grid {name} = {values} repeats a value")
-        if any(v is not None and v < 0 for v in self.trans_errors_mm + self.clearances_mm):
-            raise ConfigError("translation errors and clearances must be >= 0 mm")
+        if any(v is not None and v < 0 for v in self.clearances_mm):
+            raise ConfigError("clearances must be >= 0 mm")
+        for rot in self.rot_errors_deg:
+            check_injected_errors(rot, 0.0, rot_name="--rot-errors")
+        for trans in self.trans_errors_mm:
+            check_injected_errors(0.0, trans, trans_name="--trans-errors")
         if self.trials < 1:
             raise ConfigError(f"trials must be >= 1, got {self.trials}")
 

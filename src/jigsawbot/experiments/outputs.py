@@ -66,6 +66,16 @@ def ensure_output_dir(path: Path | str, what: str = "--out") -> Path:
     return path
 
 
+def check_targets(folder: Path | str, names: Iterable[str], what: str = "--out") -> None:
+    """Before the work: none of a run's file names in `folder` may be taken by a folder
+    (or anything but a file), so that no run stops half-way through writing its files."""
+    folder = Path(folder)
+    for name in names:
+        target = folder / name
+        if target.is_dir() or (target.exists() and not target.is_file()):
+            raise OutputError(f"{what} {folder}: {target} is in the way (not a file); move it or choose another folder")
+
+
 def atomic_write_bytes(path: Path | str, data: bytes) -> Path:
     """Write `data` to `path` through a temporary file in the same folder (flushed and
     fsynced) and `os.replace`: readers see the old file or the new one, never a part.
@@ -152,15 +162,13 @@ def read_csv_run_id(path: Path | str) -> str | None:
 def encode_png(image: np.ndarray, name: str = "image") -> bytes:
     """PNG bytes of an 8-bit image (gray, BGR or BGRA as OpenCV takes them); `OutputError`
     if OpenCV cannot encode it."""
-    import cv2
+    from jigsawbot.errors import VisionError
+    from jigsawbot.vision.imagefile import encode_image
 
     try:
-        ok, buf = cv2.imencode(".png", image)
-    except cv2.error as exc:
-        raise OutputError(f"cannot encode {name} as PNG ({str(exc).strip().splitlines()[-1]})") from None
-    if not ok:
-        raise OutputError(f"cannot encode {name} as PNG")
-    return buf.tobytes()
+        return encode_image(image, ".png")
+    except VisionError as exc:
+        raise OutputError(f"{name}: {exc}") from None
 
 
 def write_png(path: Path | str, image: np.ndarray, run_id: str | None = None) -> Path:

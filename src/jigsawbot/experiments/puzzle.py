@@ -96,6 +96,7 @@ def run_puzzle(
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
+    config = _job_config(seed, rot_error_deg, trans_error_mm, None)
     cell = build_puzzle_cell(rows, cols, seed, clearance_mm)
     out = Path(out_dir) if out_dir is not None else None
     writer = None
@@ -109,7 +110,6 @@ def run_puzzle(
     def name_at(xy) -> str:
         return min(start, key=lambda n: float(np.linalg.norm(start[n] - np.asarray(xy))))
 
-    config = _job_config(seed, rot_error_deg, trans_error_mm, None)
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), config,
                       progress=lambda m: _progress(m, quiet))
     names_by_view: dict[int, str] = {}

@@ -74,6 +74,10 @@ def start_video(cell, out: Path | None, every_s: float):
 
 
 def _job_config(seed: int, rot_error_deg: float, trans_error_mm: float, assembly: AssemblyConfig | None) -> JobConfig:
+    """The job's configuration with the injected error (refused first if the cell cannot hold it)."""
+    from jigsawbot.experiments.grid import check_injected_errors
+
+    check_injected_errors(rot_error_deg, trans_error_mm, "rot_error_deg", "trans_error_mm")
     rng = np.random.default_rng([seed, 7])
     direction = rng.uniform(-math.pi, math.pi)
     trans = mm(trans_error_mm) * np.array([math.cos(direction), math.sin(direction)])
@@ -102,6 +106,7 @@ def run_assembly(
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
+    config = _job_config(seed, rot_error_deg, trans_error_mm, assembly)
     cell = build_two_piece_cell(seed, clearance_mm, obstacles)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
@@ -110,7 +115,6 @@ def run_assembly(
     if video:
         # One frame per 0.2 s of simulated time played at 20 fps: four times real speed.
         writer = start_video(cell, out, every_s=0.2)
-    config = _job_config(seed, rot_error_deg, trans_error_mm, assembly)
     sensors = cell.sensors if sensor_fault is None else FaultySensors(cell.sensors, sensor_fault)
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, sensors, cell.drawing(), config, progress=lambda m: _progress(m, quiet))
     done = job.run()

@@ -22,15 +22,16 @@ Units: the pieces' own (pixel or metric) units; scores are RMS distances in thos
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 
+from jigsawbot.errors import WorkerDied
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.corner import PieceFeatures
 from jigsawbot.vision.match import cut_line, fit_reversed_side
+from jigsawbot.workers import run_each
 
 PROFILE_SAMPLES = 48
 """Arc-length samples per side for the pre-filter (a tab is resolved by about 15 of them)."""
@@ -168,29 +169,42 @@ def _fit_pairs(pairs: list[tuple[int, int]]) -> list[float]:
     return [fit_reversed_side(_SIDES[i], _SIDES[j], trim=_TRIM)[1] for i, j in pairs]
 
 
+def _fit_chunk(item: tuple[int, list[tuple[int, int]]]) -> list[float]:
+    return _fit_pairs(item[1])
+
+
 def _precise_fits(sides: list[np.ndarray], pairs: list[tuple[int, int]], workers: int, progress, trim: float = 0.0) -> list[float]:
-    """`fit_reversed_side` RMS of each pair, on `workers` processes (each receives the
-    sides once); the results do not depend on the number of workers."""
+    """`fit_reversed_side` RMS of each pair, on `workers` watched processes
+    (`jigsawbot.workers`; each receives the sides once); the results do not depend on
+    the number of workers. A worker that dies raises `WorkerDied`."""
     chunk = FIT_CHUNK
     chunks = [pairs[k : k + chunk] for k in range(0, len(pairs), chunk)]
-    out: list[float] = []
+    parts: dict[int, list[float]] = {}
+    done = [0]
+
+    def take(k, part: list[float]) -> None:
+        parts[k if isinstance(k, int) else k[0]] = part
+        done[0] += len(part)
+        if progress is not None:
+            progress(done[0], len(pairs))
+
     if workers <= 1 or len(chunks) < 2:
         _init_worker(sides, trim)
-        results = map(_fit_pairs, chunks)
-        pool = None
+        try:
+            for k in range(len(chunks)):
+                take(k, _fit_pairs(chunks[k]))
+        finally:
+            _init_worker([])
     else:
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(sides, trim))
-        results = pool.map(_fit_pairs, chunks)
-    try:
-        for part in results:
-            out.extend(part)
-            if progress is not None:
-                progress(len(out), len(pairs))
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-        _init_worker([])
-    return out
+        def failed(item, exc: BaseException):
+            raise exc
+
+        def died(item, detail: str):
+            raise WorkerDied(f"a worker process died during the precise side fits{detail} (killed, or out of memory?)")
+
+        run_each(enumerate(chunks), _fit_chunk, workers, take, failed, died,
+                 initializer=_init_worker, initargs=(sides, trim))
+    return [x for k in range(len(chunks)) for x in parts[k]]
 
 
 def side_costs(

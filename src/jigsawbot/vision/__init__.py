@@ -3,7 +3,7 @@
 * `extract_shape` (SHAPE): one whole piece's sub-pixel boundary (a piece is a region of
   plausible size, solidity and outline smoothness; noise is none); `extract_shapes`: every
   whole piece of an image in reading order; `find_blobs`: the table scan on compressed
-  images. `folder.pieces_in_folder`: SHAPE and CORNER for a folder of piece photos.
+  images. `read_image`: the one reader of image files (`imagefile`). `folder.pieces_in_folder`: SHAPE and CORNER for a folder of piece photos.
 * `find_corners` (CORNER): four corners and four sides classified flat / tab / blank.
 * `match_features`, `match_images`, `match_on_table` (MATCH): 16 kind-gated side-pair
   scores, the best pair's rotation and translation; `paper_targets`: eq. (4)-(7).
@@ -28,6 +28,7 @@ from jigsawbot.vision.match import (
     match_on_table,
     paper_targets,
 )
+from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, read_image
 from jigsawbot.vision.shape import (
     Blob,
     PieceShape,
@@ -35,7 +36,6 @@ from jigsawbot.vision.shape import (
     extract_shape,
     extract_shapes,
     find_blobs,
-    load_image,
     normalise,
     to_gray_float,
 )
@@ -59,7 +59,8 @@ __all__ = [
     "extract_shapes",
     "find_blobs",
     "find_corners",
-    "load_image",
+    "read_image",
+    "DEFAULT_MAX_PIXELS",
     "match_features",
     "match_images",
     "match_on_table",

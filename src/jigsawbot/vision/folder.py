@@ -2,7 +2,8 @@
 
 An image may hold one piece or several whole pieces (a scan of many pieces on a plain
 background): one piece takes the file's stem as its id, several take `<stem>-<k>`,
-k = 1, 2, ... in reading order (`extract_shapes`). Regions cut by the image border are
+k = 1, 2, ... in reading order (`extract_shapes`); where these collide, the whole file
+name stands for the stem (`unique_ids`). Regions cut by the image border are
 ignored. A file that cannot be read or holds no whole piece is *rejected* with a reason
 and the rest go on.
 """
@@ -10,17 +11,19 @@ and the rest go on.
 from __future__ import annotations
 
 import re
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 import cv2
 import numpy as np
 
-from jigsawbot.errors import VisionError
+from jigsawbot.errors import JigsawbotError, VisionError, WorkerDied
 from jigsawbot.vision.corner import PieceFeatures, find_corners
-from jigsawbot.vision.shape import extract_shapes, load_image
+from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name, read_image
+from jigsawbot.vision.shape import extract_shapes
+from jigsawbot.workers import run_each
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -68,53 +71,117 @@ def _natural_key(path: Path) -> list:
 
 
 def image_files(folder: Path) -> list[Path]:
-    """The image files of a folder (by suffix, case-insensitive), in natural name order."""
-    return sorted((p for p in Path(folder).iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key)
+    """The image files of a folder (by suffix, case-insensitive), in natural name order.
+    `VisionError` for a folder that cannot be listed or entered."""
+    name = display_name(folder)
+    try:
+        entries = [p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_SUFFIXES]
+        return sorted((p for p in entries if p.is_file()), key=_natural_key)
+    except PermissionError:
+        raise VisionError(f"{name}: permission denied: the folder cannot be listed or entered (it needs read and execute permission)") from None
+    except OSError as exc:
+        raise VisionError(f"{name}: cannot read the folder ({exc.strerror or type(exc).__name__})") from None
 
 
-def pieces_in_file(path: Path) -> tuple[list[FoundPiece], list[Rejected]]:
+def unique_ids(found: list[FoundPiece], files: list[Path]) -> list[FoundPiece]:
+    """Give every piece a distinct id: a file's stem (`<stem>-<k>` for its k-th piece), or
+    its whole name where stems collide (a.png and a.jpg) or where `<stem>-<k>` is another
+    file's id (m.png's second piece and m-2.png); `VisionError` if names still collide."""
+    stems: dict[str, int] = {}
+    for f in files:
+        stems[display_name(f.stem)] = stems.get(display_name(f.stem), 0) + 1
+    by_file: dict[str, list[FoundPiece]] = {}
+    for p in found:
+        by_file.setdefault(p.file, []).append(p)
+    stem_of = {display_name(f.name): display_name(f.stem) for f in files}
+    base = {name: (stem_of.get(name, name) if stems.get(stem_of.get(name, name), 0) <= 1 else name) for name in by_file}
+
+    def ids(name: str) -> list[str]:
+        n = len(by_file[name])
+        return [base[name]] if n == 1 else [f"{base[name]}-{k}" for k in range(1, n + 1)]
+
+    def clashes() -> set[str]:
+        seen: dict[str, list[str]] = {}
+        for name in by_file:
+            for pid in ids(name):
+                seen.setdefault(pid, []).append(name)
+        return {name for names in seen.values() if len(names) > 1 for name in names}
+
+    clash = clashes()
+    for name in clash:
+        if len(by_file[name]) > 1:  # its `<stem>-<k>` is taken: number the whole name instead
+            base[name] = name
+    if clash and (clash := clashes()):
+        raise VisionError(f"piece ids collide for the files {', '.join(sorted(clash))}; rename one of them")
+    out = {}
+    for name in by_file:
+        for p, pid in zip(by_file[name], ids(name)):
+            out[id(p)] = replace(p, id=pid)
+    return [out[id(p)] for p in found]
+
+
+def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> tuple[list[FoundPiece], list[Rejected]]:
     """SHAPE + CORNER for every whole piece of one image file."""
     path = Path(path)
+    name, stem = display_name(path.name), display_name(path.stem)
     try:
-        image = load_image(path)
+        image = read_image(path, max_pixels)
         seg = extract_shapes(image)
     except VisionError as exc:
-        return [], [Rejected(path.name, str(exc))]
+        return [], [Rejected(name, str(exc))]
+    except MemoryError:
+        return [], [Rejected(name, "not enough memory to read and segment it (a smaller --max-pixels refuses such images first)")]
     if not seg.shapes:
         why = f"{seg.fragments} piece(s) cut by the image border" if seg.fragments else (seg.rejected[0] if seg.rejected else "nothing stands out of the background")
-        return [], [Rejected(path.name, f"no whole piece in the image ({why})")]
+        return [], [Rejected(name, f"no whole piece in the image ({why})")]
     found, rejected = [], []
     for k, shape in enumerate(seg.shapes, 1):
-        pid = path.stem if len(seg.shapes) == 1 else f"{path.stem}-{k}"
+        pid = stem if len(seg.shapes) == 1 else f"{stem}-{k}"
         try:
             features = find_corners(shape)
-            found.append(FoundPiece(pid, path.name, features, *_thumb(image, features)))
+            found.append(FoundPiece(pid, name, features, *_thumb(image, features)))
         except VisionError as exc:
-            rejected.append(Rejected(path.name if len(seg.shapes) == 1 else f"{path.name} (piece {k})", str(exc)))
+            rejected.append(Rejected(name if len(seg.shapes) == 1 else f"{name} (piece {k})", str(exc)))
     if seg.fragments:
-        rejected.append(Rejected(path.name, f"{seg.fragments} piece(s) cut by the image border, ignored"))
+        rejected.append(Rejected(name, f"{seg.fragments} piece(s) cut by the image border, ignored"))
     return found, rejected
 
 
 def pieces_in_folder(
-    files: list[Path], workers: int = 1, progress: Callable[[int, int], None] | None = None
+    files: list[Path],
+    workers: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
 ) -> tuple[list[FoundPiece], list[Rejected]]:
-    """`pieces_in_file` over `files` (in order), on `workers` processes. Results do not
-    depend on the number of workers."""
-    found: list[FoundPiece] = []
-    rejected: list[Rejected] = []
+    """`pieces_in_file` over `files`, on `workers` processes (`jigsawbot.workers`), the
+    results in the order of `files`: they do not depend on the number of workers. A
+    worker that dies raises `WorkerDied` naming the file it was reading, after every
+    worker is reaped."""
+    results: dict[int, tuple] = {}
 
-    def take(k: int, result) -> None:
-        found.extend(result[0])
-        rejected.extend(result[1])
+    def take(k, result) -> None:
+        results[k if isinstance(k, int) else k[0]] = result
         if progress is not None:
-            progress(k, len(files))
+            progress(len(results), len(files))
+
+    def failed(item, exc: BaseException):
+        raise JigsawbotError(f"internal error while reading {display_name(item[1])}: {type(exc).__name__}: {exc}") from exc
+
+    def died(item, detail: str):
+        raise WorkerDied(f"the worker process reading {display_name(item[1])} died{detail} (killed, or out of memory?)")
 
     if workers <= 1 or len(files) < 2:
-        for k, f in enumerate(files, 1):
-            take(k, pieces_in_file(f))
+        for k, f in enumerate(files):
+            take(k, pieces_in_file(f, max_pixels))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for k, result in enumerate(pool.map(pieces_in_file, files), 1):
-                take(k, result)
-    return found, rejected
+        run_each(enumerate(files), partial(_pieces_in_item, max_pixels=max_pixels), workers, take, failed, died)
+    found: list[FoundPiece] = []
+    rejected: list[Rejected] = []
+    for k in range(len(files)):
+        found.extend(results[k][0])
+        rejected.extend(results[k][1])
+    return unique_ids(found, files), rejected
+
+
+def _pieces_in_item(item: tuple[int, Path], max_pixels: int | None) -> tuple[list[FoundPiece], list[Rejected]]:
+    return pieces_in_file(item[1], max_pixels)

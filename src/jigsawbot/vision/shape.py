@@ -18,7 +18,6 @@ whichever was brighter; the background is whatever dominates the image border.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -73,16 +72,6 @@ class PieceShape:
 
 
 # --- input ------------------------------------------------------------------------------
-
-
-def load_image(path) -> np.ndarray:
-    """Read an image file (any format OpenCV reads) as it is stored (gray or colour)."""
-    if not Path(path).is_file():
-        raise VisionError(f"cannot read image file {path!s}: no such file")
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise VisionError(f"cannot read image file {path!s}: missing, not an image, or an unsupported format")
-    return image
 
 
 def to_gray_float(image) -> np.ndarray:
