@@ -68,7 +68,8 @@ PARSE_CASES = [
     (["assemble", "--rot-error", "nan"], ["'--rot-error'", "nan is not a finite number"]),
     (["assemble", "--trans-error", "inf"], ["'--trans-error'", "inf is not a finite number"]),
     (["assemble", "--clearance-mm", "nan"], ["'--clearance-mm'", "not a finite number"]),
-    (["assemble", "--clearance-mm", "-1"], ["error: clearance_m must be >= 0"]),  # the puzzle's own check, before the cell
+    (["assemble", "--clearance-mm", "-1"], ["'--clearance-mm'", "-1 is out of range, must be >= 0"]),
+    (["puzzle", "--piece-size-mm", "1e308"], ["'--piece-size-mm'", "1e+308 is out of range, must be <= 1e+06"]),
     (["match", "a.png", "b.png", "--clearance-px", "nan"], ["'--clearance-px'", "not a finite number"]),
     (["match", "a.png", "b.png", "--clearance-px", "-1000"], ["'--clearance-px'", "-1000 is out of range"]),
     (["tolerance", "--pseudo-radius-in", "nan"], ["'--pseudo-radius-in'", "not a finite number"]),

@@ -204,3 +204,325 @@ def test_the_translation_bound_keeps_every_cell_on_its_table():
         (x0, y0), (x1, y1) = config.work_area()
         margin_mm = 1000 * min(x0, y0, config.table.size_x_m - x1, config.table.size_y_m - y1)
         assert MAX_TRANS_ERROR_MM <= margin_mm + 1e-9
+
+
+# --- helpers for the data cases ---------------------------------------------------------------
+
+
+def as_user(*args, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    """The command as an ordinary user would meet permissions: for root, with the
+    capabilities that override them dropped."""
+    prefix = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", "--"] if os.geteuid() == 0 else []
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(TESTS)]))
+    return subprocess.run([*prefix, *COMMAND, *map(str, args)], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def small(n: int, scale: float = 0.4):
+    import cv2
+
+    from jigsawbot.vision.imagefile import read_image
+
+    return cv2.resize(read_image(PHOTOS / f"{n}.jpeg"), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+
+
+def write_png(path: Path, image) -> Path:
+    from jigsawbot.vision.imagefile import encode_image
+
+    path.write_bytes(encode_image(image, ".png"))
+    return path
+
+
+def progress_only(stderr: str) -> bool:
+    """Every stderr line is one of solve's own (no codec line without a file's name)."""
+    return all(line.startswith(("solve:", "pieces:", "precise fits:")) for line in stderr.splitlines() if line.strip())
+
+
+# --- 7, 22: damaged files are rejected, each with its own reason -------------------------------
+
+
+@needs_photos
+def test_damaged_files_are_rejected_with_their_reasons(tmp_path):
+    d = photos(tmp_path / "d", [2, 5])
+    whole = (PHOTOS / "3.jpeg").read_bytes()
+    (d / "t1.jpeg").write_bytes(whole[:105438])
+    (d / "t2.jpeg").write_bytes(whole[:105438] + b"\xff\xd9")  # an end marker appended: still damaged
+    (d / "zero.png").write_bytes(b"")
+    png = write_png(tmp_path / "p.png", small(6, 0.3)).read_bytes()
+    (d / "trunc.png").write_bytes(png[: len(png) // 2])
+    (d / "locked.png").write_bytes(png)
+    (d / "locked.png").chmod(0)
+    res = as_user("solve", d, "--json", "--workers", "1", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr and progress_only(res.stderr), res.stderr
+    data = json.loads(res.stdout)
+    reasons = {r["file"]: r["reason"] for r in data["rejected"]}
+    assert set(reasons) == {"t1.jpeg", "t2.jpeg", "zero.png", "trunc.png", "locked.png"}
+    assert "a truncated JPEG (no end-of-image marker)" in reasons["t1.jpeg"]
+    assert "damaged image data, the decoder said: Corrupt JPEG data" in reasons["t2.jpeg"]
+    assert "the file is empty" in reasons["zero.png"]
+    assert "a truncated or damaged PNG" in reasons["trunc.png"]
+    assert "Permission denied" in reasons["locked.png"]
+    assert sorted(p["id"] for p in data["pieces"]) == ["2", "5"]
+    res = jigsawbot("match", d / "t2.jpeg", d / "2.jpeg", cwd=tmp_path)
+    line = assert_refused(res, "t2.jpeg", "Corrupt JPEG data")
+    assert [ln for ln in res.stderr.splitlines() if ln.strip()] == [line]
+
+
+# --- 10: ids ---------------------------------------------------------------------------------
+
+
+@needs_photos
+def test_piece_ids_are_unique(tmp_path):
+    import cv2
+    import numpy as np
+
+    d = tmp_path / "d"
+    d.mkdir()
+    write_png(d / "a.png", small(3))
+    (d / "a.jpg").write_bytes(cv2.imencode(".jpg", small(2))[1].tobytes())
+    a, b = small(5), small(6)
+    h = max(a.shape[0], b.shape[0])
+    pad = lambda x: cv2.copyMakeBorder(x, 0, h - x.shape[0], 0, 0, cv2.BORDER_REPLICATE)  # noqa: E731
+    write_png(d / "m.png", np.hstack([pad(a), pad(b)]))  # two pieces in one image
+    write_png(d / "m-1.png", small(4))
+    res = jigsawbot("solve", d, "--json", "--workers", "1", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    data = json.loads(res.stdout)
+    assert sorted(p["id"] for p in data["pieces"]) == sorted(["a.png", "a.jpg", "m.png-1", "m.png-2", "m-1"])
+    placed = [x for row in data["layout"]["grid"] for x in row if x is not None]
+    assert len(placed) == len(set(placed)) == 5
+
+
+# --- 11, 16, 24, 25: the output folder -----------------------------------------------------------
+
+
+@needs_photos
+def test_the_input_folder_is_refused_as_output(tmp_path):
+    e = photos(tmp_path / "e", [3, 2])
+    for out in ("e", "./e/", str(e)):
+        res = jigsawbot("solve", "e", "--out", out, cwd=tmp_path, timeout=60)
+        assert_refused(res, "is the input folder")
+    assert sorted(os.listdir(e)) == ["2.jpeg", "3.jpeg"]
+
+
+@needs_photos
+def test_solve_files_carry_one_run_id_and_are_checked_first(tmp_path):
+    from jigsawbot.experiments.outputs import read_png_run_id
+
+    d2 = photos(tmp_path / "d2", [3, 2])
+    out = tmp_path / "o"
+    res = jigsawbot("solve", d2, "--out", out, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert f"{min(len(os.sched_getaffinity(0)), 2)} worker(s)" in res.stderr  # the default: the cores, capped by the files
+    sol = json.loads((out / "solution.json").read_text())
+    run = sol["run_id"]
+    assert sol["files"] == ["pieces.png", "solution.json", "solved.png"]
+    assert read_png_run_id(out / "solved.png") == read_png_run_id(out / "pieces.png") == run
+    assert sorted(os.listdir(out)) == sol["files"]  # nothing else, no temporary file
+    for name in sol["files"]:
+        assert (out / name).stat().st_mode & 0o777 == 0o666 & ~_umask()
+    # A folder in the way of one of the files: refused before any work, nothing replaced.
+    (out / "pieces.png").unlink()
+    (out / "pieces.png").mkdir()
+    before = {name: (out / name).read_bytes() for name in ("solved.png", "solution.json")}
+    res = jigsawbot("solve", d2, "--out", out, cwd=tmp_path, timeout=60)
+    assert_refused(res, "pieces.png is in the way (not a file)")
+    assert "pieces:" not in res.stderr
+    assert {name: (out / name).read_bytes() for name in before} == before
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+# --- 17, 23: folders ----------------------------------------------------------------------------
+
+
+@needs_photos
+def test_folders_that_cannot_be_used_are_named(tmp_path):
+    locked = photos(tmp_path / "locked", [3, 2])
+    locked.chmod(0o444)  # listed, not entered
+    try:
+        res = as_user("solve", locked, cwd=tmp_path)
+    finally:
+        locked.chmod(0o755)
+    assert_refused(res, "locked: permission denied: the folder cannot be listed or entered")
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    assert_refused(jigsawbot("solve", "loop", cwd=tmp_path, timeout=60), "loop: a loop of symbolic links")
+    (tmp_path / "afile.txt").write_text("x")
+    assert_refused(jigsawbot("report", "afile.txt", cwd=tmp_path, timeout=60), "afile.txt: not a folder")
+
+
+# --- 18: workers --------------------------------------------------------------------------------
+
+
+@needs_photos
+@pytest.mark.parametrize("asked", ["2147483648", "1000"])
+def test_workers_are_capped_at_the_work_and_the_cores(tmp_path, asked):
+    d2 = photos(tmp_path / "d2", [3, 2])
+    cores = len(os.sched_getaffinity(0))
+    proc = popen("solve", d2, "--workers", asked, "--json", cwd=tmp_path)
+    most = 0
+    while proc.poll() is None:
+        most = max(most, len(pool_workers(proc.pid)))
+        time.sleep(0.05)
+    err = finish(proc)
+    assert proc.returncode == 0, err
+    assert f"--workers {asked} capped at {min(cores, 2)} ({cores} usable core(s), 2 image file(s))" in err
+    assert most <= min(cores, 2)
+
+
+# --- 19: oversized images -----------------------------------------------------------------------
+
+
+def _png_declaring(width: int, height: int) -> bytes:
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, payload: bytes) -> bytes:
+        return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 100000)) + chunk(b"IEND", b"")
+
+
+@needs_photos
+def test_oversized_images_are_refused_from_their_header(tmp_path):
+    d = photos(tmp_path / "d", [3, 2])
+    (d / "huge.png").write_bytes(_png_declaring(60000, 60000))
+    res = jigsawbot("solve", d, "--json", "--workers", "1", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr and progress_only(res.stderr), res.stderr
+    (reason,) = [r["reason"] for r in json.loads(res.stdout)["rejected"] if r["file"] == "huge.png"]
+    assert "60000 x 60000 = 3600 megapixels, over the limit of 100 megapixels" in reason and "--max-pixels" in reason
+    assert_refused(jigsawbot("match", d / "huge.png", d / "2.jpeg", cwd=tmp_path), "huge.png", "over the limit of 100 megapixels")
+    # The limit is the user's: below the photos' own size every file is refused.
+    res = jigsawbot("solve", d, "--max-pixels", "1000000", "--workers", "1", cwd=tmp_path)
+    assert_refused(res, "holds no readable image (3 file(s) could not be read)")
+    assert_refused(jigsawbot("match", d / "3.jpeg", d / "2.jpeg", "--max-pixels", "1000000", cwd=tmp_path),
+                   "3.jpeg", "over the limit of 1 megapixels")
+
+
+# --- 13, 20: forces on a run folder whose result.json is hostile or malformed -------------------
+
+
+def _puzzle_run(folder: Path, per_piece=None, top_phases=None, time_s: str = "0.5") -> Path:
+    import csv
+
+    from jigsawbot.experiments.forces import COLUMNS
+
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / "forces.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([*COLUMNS, "run_id"])
+        for k, t in enumerate(["0.0", time_s, "1.0"]):
+            w.writerow([t, "raw", *([0.1 * k] * (len(COLUMNS) - 2)), "r1"])
+    piece = {"id": "1", "slot": [0, 1], "strategy": "one_neighbour", "phases": [{"name": "raw", "start_s": 0.0, "end_s": 1.0}]}
+    result = {"run_id": "r1", "per_piece": [piece] if per_piece is None else per_piece}
+    if top_phases is not None:
+        result["phases"] = top_phases
+    (folder / "result.json").write_text(json.dumps(result))
+    return folder
+
+
+def test_forces_never_writes_outside_the_run_folder(tmp_path):
+    evil = {"id": "../../../escaped", "slot": [0, 0], "phases": [{"name": "raw", "start_s": 0.0, "end_s": 1.0}]}
+    run = _puzzle_run(tmp_path / "a" / "b" / "c" / "run", per_piece=[evil])
+    res = jigsawbot("forces", run, "--piece", "0,0", cwd=tmp_path, timeout=60)
+    assert res.returncode == 0, res.stderr
+    written = [p for p in tmp_path.rglob("*.png")]
+    assert [p.parent for p in written] == [run] and "/" not in written[0].name
+    assert res.stdout.strip() == str(written[0])
+
+
+@pytest.mark.parametrize("per_piece,top_phases,time_s,fragment", [
+    (5, None, "0.5", "per_piece = 5; expected a list of pieces"),
+    ([1, 2], None, "0.5", "per_piece[0] = 1; expected an object"),
+    ([{"id": "1", "slot": [0, 1], "phases": 5}], None, "0.5", "per_piece[0].phases = 5; expected a list"),
+    ([{"id": "1", "slot": 7, "phases": []}], None, "0.5", "per_piece[0].slot = 7; expected [row, col]"),
+    (None, 7, "0.5", "phases = 7; expected a list"),
+    (None, None, "inf", "line 3: column time_s = 'inf' is not a finite number"),
+], ids=["per_piece=5", "per_piece=[1,2]", "phases=5", "slot=7", "top-phases=7", "time_s=inf"])
+def test_forces_names_the_wrong_field(tmp_path, per_piece, top_phases, time_s, fragment):
+    run = _puzzle_run(tmp_path / "run", per_piece=per_piece, top_phases=top_phases, time_s=time_s)
+    res = jigsawbot("forces", run, "--piece", "0,1", cwd=tmp_path, timeout=60)
+    assert_refused(res, fragment)
+    assert not list(tmp_path.rglob("*.png"))
+
+
+# --- 14, 15, 21, 23: report reads and never repairs ---------------------------------------------
+
+
+@pytest.fixture
+def sweep_dir(tmp_path) -> Path:
+    res = jigsawbot("sweep", "--rot-errors", "0:3:1", "--trials", "2", "--out", "sw", "--workers", "0", "--no-progress",
+                    "--trial", "_trials:threshold_trial", cwd=tmp_path, timeout=120)
+    assert res.returncode == 0, res.stderr
+    return tmp_path / "sw"
+
+
+def _summary_n(sweep: Path) -> int:
+    return sum(c["n"] for c in json.loads((sweep / "summary.json").read_text())["cells"])
+
+
+def test_report_never_changes_trials_csv(sweep_dir):
+    log = sweep_dir / "trials.csv"
+    data = log.read_bytes()
+    assert data.endswith(b"\n")
+    log.write_bytes(data.rstrip(b"\r\n"))  # the last row whole, its line end lost
+    res = jigsawbot("report", sweep_dir, cwd=sweep_dir.parent, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert log.read_bytes() == data.rstrip(b"\r\n")
+    assert _summary_n(sweep_dir) == 8  # every row counted
+    log.write_bytes(data + b"0.5,raw\xff\xfe")
+    assert_refused(jigsawbot("report", sweep_dir, cwd=sweep_dir.parent, timeout=60), "trials.csv: not UTF-8 text (byte 0xff")
+    assert log.read_bytes() == data + b"0.5,raw\xff\xfe"
+
+
+def test_sweep_repairs_only_a_half_written_line(sweep_dir):
+    import csv
+
+    log = sweep_dir / "trials.csv"
+    data = log.read_bytes()
+    args = ("sweep", "--rot-errors", "0:4:1", "--trials", "2", "--out", "sw", "--workers", "0", "--no-progress",
+            "--trial", "_trials:threshold_trial")
+    log.write_bytes(data.rstrip(b"\r\n"))  # a whole last row: kept, and the sweep goes on after it
+    res = jigsawbot(*args, cwd=sweep_dir.parent, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout.splitlines()[-1])["skipped"] == 8
+    with log.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 10 and len({r["key"] for r in rows}) == 10
+    whole = log.read_bytes()
+    log.write_bytes(whole + whole.splitlines(keepends=True)[-1][:40])  # a provably half-written row
+    res = jigsawbot(*args, cwd=sweep_dir.parent, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert log.read_bytes() == whole
+
+
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_report_refuses_non_finite_errors(sweep_dir, value):
+    log = sweep_dir / "trials.csv"
+    lines = log.read_text().splitlines(keepends=True)
+    header = lines[0].rstrip("\r\n").split(",")
+    cells = lines[3].split(",")
+    cells[header.index("rot_error_deg")] = value
+    lines[3] = ",".join(cells)
+    log.write_text("".join(lines))
+    before = (sweep_dir / "summary.csv").read_bytes()
+    res = jigsawbot("report", sweep_dir, cwd=sweep_dir.parent, timeout=60)
+    assert_refused(res, f"trials.csv, line 4: column rot_error_deg = '{value}' is not a finite number")
+    assert (sweep_dir / "summary.csv").read_bytes() == before
+
+
+@pytest.mark.parametrize("content,fragment", [
+    (b"[1]", "sweep.json: expected a JSON object (as `jigsawbot sweep` writes), got list"),
+    (b'{"grid": 5}', "sweep.json: field grid = 5 has the wrong type"),
+    (b'{"command": "x\xff"}', "sweep.json: not UTF-8 text (byte 0xff at offset 14); a sweep.json written by `jigsawbot sweep` is UTF-8 JSON"),
+], ids=["list", "grid=5", "not-utf8"])
+def test_report_names_what_is_wrong_with_sweep_json(sweep_dir, content, fragment):
+    (sweep_dir / "sweep.json").write_bytes(content)
+    assert_refused(jigsawbot("report", sweep_dir, cwd=sweep_dir.parent, timeout=60), fragment)

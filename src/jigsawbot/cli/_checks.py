@@ -18,9 +18,9 @@ MAX_PIECES = 50_000
 """`jigsawbot puzzle` refuses more pieces than this unless --force is given."""
 
 
-def finite(minimum: float | None = None, *, strict: bool = False) -> Callable:
+def finite(minimum: float | None = None, *, strict: bool = False, maximum: float | None = None) -> Callable:
     """A typer callback refusing NaN, infinity and (optionally) values below `minimum`
-    (`strict`: values equal to it too), naming the option."""
+    (`strict`: values equal to it too) or above `maximum`, naming the option."""
 
     def check(ctx: typer.Context, param: typer.CallbackParam, value):
         if value is None:
@@ -31,6 +31,8 @@ def finite(minimum: float | None = None, *, strict: bool = False) -> Callable:
         if minimum is not None and (value < minimum or (strict and value == minimum)):
             rel = ">" if strict else ">="
             raise typer.BadParameter(f"{value:g} is out of range, must be {rel} {minimum:g}", param_hint=f"'{name}'")
+        if maximum is not None and value > maximum:
+            raise typer.BadParameter(f"{value:g} is out of range, must be <= {maximum:g}", param_hint=f"'{name}'")
         return value
 
     return check

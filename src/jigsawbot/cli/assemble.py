@@ -10,6 +10,7 @@ import typer
 
 from jigsawbot.cli.app import app
 from jigsawbot.cli._checks import finite, interrupt_note
+from jigsawbot.errors import ConfigError
 
 
 @app.command()
@@ -18,7 +19,7 @@ def assemble(
     seed: int = typer.Option(0, min=0, help="Seed of the puzzle, the placement and the sensors, >= 0 (same seed, same run)."),
     rot_error: float = typer.Option(0.0, "--rot-error", callback=finite(), help="Rotation error added to the vision solution, degrees (eq. 25)."),
     trans_error: float = typer.Option(0.0, "--trans-error", callback=finite(0.0), help="Translation error added to the handle target, mm (>= 0; its direction is drawn from the seed)."),
-    clearance_mm: float = typer.Option(0.762, callback=finite(), help="Fit clearance between the pieces, mm (paper: 0.03 in)."),
+    clearance_mm: float = typer.Option(0.762, callback=finite(0.0), help="Fit clearance between the pieces, mm, >= 0 (paper: 0.03 in)."),
     out: Path = typer.Option(Path("out/assembly"), help="Folder for result.json, forces.csv, images, plots (checked before the run)."),
     video: bool = typer.Option(False, "--video", help="Also write assembly.mp4 from the overview camera."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
@@ -34,7 +35,10 @@ def assemble(
     from jigsawbot.geometry import PuzzleConfig
 
     check_injected_errors(rot_error, trans_error)
-    PuzzleConfig(clearance_m=clearance_mm * 1e-3)  # the puzzle's own checks (ConfigError), before any work
+    try:
+        PuzzleConfig(clearance_m=clearance_mm * 1e-3)  # the puzzle's own checks, before any work
+    except ConfigError as exc:
+        raise ConfigError(f"--clearance-mm {clearance_mm:g}: {exc}") from None
     rows_cols = None
     if grid is not None:
         from jigsawbot.experiments.puzzle import parse_grid

@@ -13,13 +13,18 @@ from jigsawbot.cli._checks import MAX_PIECES, finite, interrupt_note
 from jigsawbot.errors import ConfigError
 
 
+MAX_PIECE_SIZE_MM = 1e6
+"""Pieces up to 1 km a side: far past any puzzle, and far below the sizes (about 1e100 mm)
+where the outlines' floating-point geometry breaks down."""
+
+
 @app.command()
 def puzzle(
     rows: int = typer.Option(2, min=1, help="Rows of pieces."),
     cols: int = typer.Option(2, min=1, help="Columns of pieces."),
     seed: int = typer.Option(0, min=0, help="Random seed, >= 0 (same seed, same puzzle)."),
     out: Path = typer.Option(Path("out/puzzle"), help="Folder for puzzle.svg and puzzle.json (checked before the puzzle is made)."),
-    piece_size_mm: float = typer.Option(40.0, callback=finite(0.0, strict=True), help="Grid cell side, mm (paper: 2-3 sq in pieces)."),
+    piece_size_mm: float = typer.Option(40.0, callback=finite(0.0, strict=True, maximum=MAX_PIECE_SIZE_MM), help=f"Grid cell side, mm, > 0 and <= {MAX_PIECE_SIZE_MM:g} (paper: 2-3 sq in pieces)."),
     clearance_mm: float = typer.Option(0.762, callback=finite(0.0), help="Gap between neighbours, mm (paper: 0.03 in)."),
     tab_size: float = typer.Option(0.20, callback=finite(0.0), help="Tab size as a fraction of the edge (jigsaw.js)."),
     jitter: float = typer.Option(0.04, callback=finite(0.0), help="Jitter as a fraction of the edge (jigsaw.js)."),

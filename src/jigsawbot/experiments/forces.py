@@ -9,6 +9,7 @@ import csv
 import io
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -121,6 +122,8 @@ def _read_forces(path: Path) -> ForceData:
             except ValueError:
                 bad = next(c for c in numeric if not _is_number(row[idx[c]]))
                 raise RunDataError(f"{path}, line {lineno}: column {bad} = {row[idx[bad]]!r} is not a number") from None
+            if not math.isfinite(vals[0]):
+                raise RunDataError(f"{path}, line {lineno}: column time_s = {row[idx['time_s']]!r} is not a finite number")
             times.append(vals[0])
             phases.append(row[idx["phase"]])
             values.append(vals[1:])
@@ -177,16 +180,25 @@ def run_log_from_result(result, path: Path | str = "result") -> RunLog:
     if not isinstance(result, dict):
         raise RunDataError(f"{path}: expected a JSON object, got {type(result).__name__}")
     phases, events = [], []
+    for name in ("phases", "events"):
+        if not isinstance(result.get(name) or [], list):
+            raise RunDataError(f"{path}: {name} = {json.dumps(result.get(name))[:60]}; expected a list")
     for i, p in enumerate(result.get("phases") or []):
         try:
-            phases.append(Phase(str(p["name"]), float(p["start_s"]), float(p["end_s"]), str(p.get("outcome") or "")))
-        except (KeyError, TypeError, ValueError):
-            raise RunDataError(f"{path}: phases[{i}] = {p!r}; each phase needs name, start_s, end_s (and optionally outcome)") from None
+            phase = Phase(str(p["name"]), float(p["start_s"]), float(p["end_s"]), str(p.get("outcome") or ""))
+            if not (math.isfinite(phase.start_s) and math.isfinite(phase.end_s)):
+                raise ValueError("not finite")
+            phases.append(phase)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise RunDataError(f"{path}: phases[{i}] = {p!r}; each phase needs name, start_s, end_s as finite numbers (and optionally outcome)") from None
     for i, e in enumerate(result.get("events") or []):
         try:
-            events.append(Event(str(e["name"]), float(e["time_s"])))
-        except (KeyError, TypeError, ValueError):
-            raise RunDataError(f"{path}: events[{i}] = {e!r}; each event needs name and time_s") from None
+            event = Event(str(e["name"]), float(e["time_s"]))
+            if not math.isfinite(event.time_s):
+                raise ValueError("not finite")
+            events.append(event)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise RunDataError(f"{path}: events[{i}] = {e!r}; each event needs name and time_s as a finite number") from None
     return RunLog(tuple(phases), tuple(events), result)
 
 
@@ -291,6 +303,19 @@ def piece_log(log: RunLog, piece: str, path: Path | str = "result.json") -> RunL
     pieces = log.result.get("per_piece")
     if not pieces:
         raise RunDataError(f"{path}: no per_piece entries; --piece needs a whole-puzzle run (jigsawbot assemble --grid)")
+    if not isinstance(pieces, list):
+        raise RunDataError(f"{path}: per_piece = {json.dumps(pieces)[:60]}; expected a list of pieces")
+    for i, p in enumerate(pieces):
+        if not isinstance(p, dict):
+            raise RunDataError(f"{path}: per_piece[{i}] = {json.dumps(p)[:60]}; expected an object with id, slot and phases")
+        slot = p.get("slot")
+        if slot is not None and not (isinstance(slot, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in slot)):
+            raise RunDataError(f"{path}: per_piece[{i}].slot = {json.dumps(slot)[:60]}; expected [row, col]")
+        if not isinstance(p.get("id", ""), (str, int)) or isinstance(p.get("id"), bool):
+            raise RunDataError(f"{path}: per_piece[{i}].id = {json.dumps(p.get('id'))[:60]}; expected a piece id")
+        for name in ("phases", "events"):
+            if not isinstance(p.get(name) or [], list):
+                raise RunDataError(f"{path}: per_piece[{i}].{name} = {json.dumps(p.get(name))[:60]}; expected a list")
     want = str(piece).replace(" ", "")
     for p in pieces:
         if str(p.get("id")) == want or ",".join(str(v) for v in p.get("slot") or ()) == want:
@@ -300,6 +325,13 @@ def piece_log(log: RunLog, piece: str, path: Path | str = "result.json") -> RunL
             return RunLog(sub.phases, sub.events, {**log.result, **p})
     ids = ", ".join(f"{p.get('id')} (slot {','.join(str(v) for v in p.get('slot') or ())})" for p in pieces)
     raise RunDataError(f"{path}: no piece {piece}; the run's pieces are {ids}")
+
+
+def plain_name(text) -> str:
+    """`text` reduced to a plain file name part (letters, digits, '.', '_', '-'; no
+    separator, no leading dot), so that no file content can steer a path out of its folder."""
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", str(text)).lstrip(".")
+    return name or "piece"
 
 
 def draw_run(run_dir: Path | str, out: Path | str | None = None, full: bool = False, piece: str | None = None) -> Path:
@@ -313,9 +345,9 @@ def draw_run(run_dir: Path | str, out: Path | str | None = None, full: bool = Fa
     if piece is not None:
         log = piece_log(log, piece, run_dir / "result.json")
         slot = ",".join(str(v) for v in log.result.get("slot") or ())
-        title += f", piece {log.result.get('id')} into slot {slot} ({log.result.get('strategy', '').replace('_', ' ')})"
+        title += f", piece {log.result.get('id')} into slot {slot} ({str(log.result.get('strategy') or '').replace('_', ' ')})"
         if out is None:
-            out = run_dir / f"force_history_piece-{log.result.get('id')}.png"
+            out = run_dir / f"force_history_piece-{plain_name(log.result.get('id'))}.png"
     if "success" in log.result:
         title += " (success)" if log.result.get("success") else f" (failed: {log.result.get('failure_reason') or 'unknown'})"
     return plot_force_history(data, log, out if out is not None else run_dir / "force_history.png", title=title, full=full,

@@ -223,6 +223,10 @@ def write_summary(out_dir: Path | str, theoretical_limit_deg: float | None = Non
     radius."""
     out_dir = Path(out_dir)
     log_path = out_dir / "trials.csv"
+    if not out_dir.exists():
+        raise RunDataError(f"{out_dir}: no such folder; give a sweep folder (`jigsawbot sweep --out DIR`)")
+    if not out_dir.is_dir():
+        raise RunDataError(f"{out_dir}: not a folder; give a sweep folder (`jigsawbot sweep --out DIR`), not a file in it")
     if not log_path.exists():
         raise RunDataError(f"{log_path}: no such file; run `jigsawbot sweep --out {out_dir}` first")
     rows = TrialLog(log_path).read()

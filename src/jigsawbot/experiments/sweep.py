@@ -160,7 +160,7 @@ def run_sweep(
     name = experiment or _fn_name(trial_fn)
     ensure_output_dir(out_dir)
     with folder_lock(out_dir), _sigterm_as_interrupt(out_dir):
-        trials_log = TrialLog(out_dir / "trials.csv")
+        trials_log = TrialLog(out_dir / "trials.csv", writable=True)
         rows = trials_log.read()
         meta = read_sweep_json(out_dir)
         recorded = meta.get("experiment", meta.get("trial_fn"))

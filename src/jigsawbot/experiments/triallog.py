@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import socket
 import time
@@ -88,23 +89,26 @@ def crashed_row(spec: TrialSpec, error: str, runner_wall_time_s: float | None = 
     return row
 
 
-def _not_utf8(path: Path, exc: UnicodeDecodeError) -> RunDataError:
-    return RunDataError(
-        f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
-        "a trials file written by `jigsawbot sweep` is UTF-8 CSV"
-    )
+def _not_utf8(path: Path, exc: UnicodeDecodeError, what: str = "a trials file written by `jigsawbot sweep` is UTF-8 CSV") -> RunDataError:
+    return RunDataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); {what}")
+
+
+NUMERIC_SPEC_FIELDS = ("rot_error_deg", "trans_error_mm", "seed")
+"""Columns every row must hold as a finite number (clearance_mm too, unless blank)."""
 
 
 class TrialLog:
-    """DIR/trials.csv: read what is there, append rows durably (flush + fsync each)."""
+    """DIR/trials.csv: read what is there; with `writable` (the sweep only), also append
+    rows durably (flush + fsync each), after making the file end on a whole line. Reading
+    never changes the file."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, writable: bool = False):
         self.path = Path(path)
         self.fieldnames = list(CSV_FIELDS)
+        self.writable = writable
         if self.path.is_dir():
             raise RunDataError(f"{self.path}: is a folder, not a trials file")
         if self.path.exists() and self.path.stat().st_size > 0:
-            self._repair_tail()
             try:
                 with self.path.open(newline="", encoding="utf-8") as f:
                     header = next(csv.reader(f), None)
@@ -113,33 +117,50 @@ class TrialLog:
             if not header or "key" not in header or "status" not in header:
                 raise RunDataError(f"{self.path}: not a trials file (header {header!r}); use another --out folder")
             self.fieldnames = header
+            if writable:
+                self._end_on_a_whole_line()
 
-    def _repair_tail(self) -> None:
-        # A sweep killed while writing leaves a partial last line: drop it (that trial
-        # simply runs again) so the next row does not glue onto it.
+    def _end_on_a_whole_line(self) -> None:
+        # The next row must not glue onto the last one. A last line without its line
+        # end is kept when it is a whole row (only the end was lost); it is dropped (that
+        # trial simply runs again) only when it is provably half-written: too few fields.
         with self.path.open("rb+") as f:
-            f.seek(0, os.SEEK_END)
-            size = f.tell()
-            f.seek(max(0, size - 1))
-            if f.read(1) == b"\n":
-                return
-            f.seek(0)
             data = f.read()
+            if data.endswith(b"\n"):
+                return
             cut = data.rfind(b"\n") + 1
-            f.truncate(cut)
+            try:
+                tail = data[cut:].decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise _not_utf8(self.path, UnicodeDecodeError(exc.encoding, data, cut + exc.start, cut + exc.end, exc.reason)) from None
+            fields = next(csv.reader([tail]), [])
+            if len(fields) == len(self.fieldnames) and _whole_last_field(self.fieldnames[-1], fields[-1]):
+                f.write(b"\r\n")  # the csv module's line end
+            else:
+                f.truncate(cut)
 
     def read(self) -> list[dict]:
-        """All complete rows, in file order (rows with a wrong number of fields skipped)."""
+        """All complete rows, in file order (a half-written row, with too few fields, is
+        skipped). `RunDataError` naming the line for a row whose injected errors or seed
+        are not finite numbers."""
         if not self.path.exists():
             return []
+        rows = []
         try:
             with self.path.open(newline="", encoding="utf-8") as f:
                 reader = csv.DictReader(f)
-                return [row for row in reader if None not in row and None not in row.values() and row.get("key")]
+                for row in reader:
+                    if None in row or None in row.values() or not row.get("key"):
+                        continue
+                    _check_numbers(self.path, reader.line_num, row)
+                    rows.append(row)
         except UnicodeDecodeError as exc:
             raise _not_utf8(self.path, exc) from None
+        return rows
 
     def append(self, row: Mapping) -> None:
+        if not self.writable:
+            raise RunDataError(f"{self.path}: opened for reading only")
         new = not self.path.exists() or self.path.stat().st_size == 0
         with self.path.open("a", newline="", encoding="utf-8") as f:
             writer = csv.DictWriter(f, fieldnames=self.fieldnames, extrasaction="ignore")
@@ -148,6 +169,28 @@ class TrialLog:
             writer.writerow({k: row.get(k, "") for k in self.fieldnames})
             f.flush()
             os.fsync(f.fileno())
+
+
+def _whole_last_field(name: str, value: str) -> bool:
+    """False when the last field is provably cut short (a JSON `extra` that does not parse)."""
+    if name != "extra" or not value:
+        return True
+    try:
+        json.loads(value)
+    except json.JSONDecodeError:
+        return False
+    return True
+
+
+def _check_numbers(path: Path, line: int, row: Mapping) -> None:
+    names = [*NUMERIC_SPEC_FIELDS, *(["clearance_mm"] if row.get("clearance_mm") not in (None, "") else [])]
+    for name in names:
+        try:
+            ok = math.isfinite(float(row.get(name)))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise RunDataError(f"{path}, line {line}: column {name} = {row.get(name)!r} is not a finite number")
 
 
 def latest_rows(rows: Iterable[Mapping]) -> dict[str, Mapping]:
@@ -166,14 +209,33 @@ def write_json(path: Path, data: Mapping) -> None:
     os.replace(tmp, path)
 
 
+SWEEP_JSON_TYPES = {
+    "grid": dict, "invocations": list, "command": str, "trial_fn": str, "experiment": str,
+    "theoretical_limit_deg": (int, float), "theoretical_limit_source": str,
+}
+"""The type of each sweep.json field that the summary and the report read."""
+
+
 def read_sweep_json(out_dir: Path | str) -> dict:
-    """DIR/sweep.json ({} when absent); `RunDataError` when unreadable."""
+    """DIR/sweep.json ({} when absent); `RunDataError` naming the field when unreadable or
+    of the wrong shape."""
     path = Path(out_dir) / "sweep.json"
     if not path.exists():
         return {}
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
-        raise _not_utf8(path, exc) from None
+        raise _not_utf8(path, exc, "a sweep.json written by `jigsawbot sweep` is UTF-8 JSON") from None
     except json.JSONDecodeError as exc:
         raise RunDataError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    except OSError as exc:
+        raise RunDataError(f"{path}: cannot read it ({exc.strerror or type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise RunDataError(f"{path}: expected a JSON object (as `jigsawbot sweep` writes), got {type(data).__name__}")
+    for name, kind in SWEEP_JSON_TYPES.items():
+        value = data.get(name)
+        if value is not None and (not isinstance(value, kind) or isinstance(value, bool)):
+            raise RunDataError(f"{path}: field {name} = {json.dumps(value)[:60]} has the wrong type")
+    if any(not isinstance(v, dict) for v in data.get("invocations") or []):
+        raise RunDataError(f"{path}: field invocations holds an entry that is not an object")
+    return data
