@@ -100,7 +100,7 @@ def test_assemble_command_rejects_an_impossible_configuration():
 
     out = CliRunner().invoke(app, ["assemble", "--clearance-mm", "-1"])
     assert out.exit_code != 0
-    assert "clearance" in str(out.exception or out.output)
+    assert "Invalid value for '--clearance-mm': -1 is out of range, must be >= 0" in out.output
 
 
 def test_command_line_prints_one_line_and_exits_non_zero():
@@ -108,7 +108,7 @@ def test_command_line_prints_one_line_and_exits_non_zero():
     import sys
 
     code = "import sys; from jigsawbot.cli import main; sys.argv[0] = 'jigsawbot'; main()"
-    out = subprocess.run([sys.executable, "-c", code, "assemble", "--clearance-mm", "-1"], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", code, "assemble", "--grid", "0x3"], capture_output=True, text=True)
     assert out.returncode == 2
-    assert out.stderr.strip().startswith("error: clearance_m must be >= 0")
+    assert out.stderr.strip().startswith("error: --grid 0x3: a puzzle of 2 to 100 pieces")
     assert "Traceback" not in out.stderr

@@ -526,3 +526,15 @@ def test_report_refuses_non_finite_errors(sweep_dir, value):
 def test_report_names_what_is_wrong_with_sweep_json(sweep_dir, content, fragment):
     (sweep_dir / "sweep.json").write_bytes(content)
     assert_refused(jigsawbot("report", sweep_dir, cwd=sweep_dir.parent, timeout=60), fragment)
+
+
+def test_the_header_gives_the_size_of_every_format_read():
+    import cv2
+    import numpy as np
+
+    from jigsawbot.vision.imagefile import declared_size
+
+    image = np.zeros((123, 457, 3), np.uint8)
+    for ext in (".png", ".jpg", ".bmp", ".tif"):
+        assert declared_size(cv2.imencode(ext, image)[1].tobytes()) == (457, 123), ext
+    assert declared_size(_png_declaring(60000, 60000)) == (60000, 60000)

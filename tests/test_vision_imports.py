@@ -7,7 +7,7 @@ from pathlib import Path
 
 VISION = Path(__file__).resolve().parents[1] / "src" / "jigsawbot" / "vision"
 ALLOWED_THIRD_PARTY = {"cv2", "numpy", "scipy", "shapely"}
-ALLOWED_JIGSAWBOT = {"paper", "geometry", "frames", "errors", "units", "vision"}
+ALLOWED_JIGSAWBOT = {"paper", "geometry", "frames", "errors", "units", "workers", "vision"}
 
 
 def test_vision_sources_import_only_what_the_layer_allows():

@@ -26,6 +26,17 @@ def _plt():
     return plt
 
 
+def _save(fig, out) -> None:
+    """The figure as PNG, whole or not at all (a temporary name, then a rename)."""
+    import io
+
+    from jigsawbot.experiments.outputs import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=120, format="png")
+    atomic_write_bytes(Path(out), buf.getvalue())
+
+
 def _series(cells: Sequence[Mapping]) -> dict[tuple, list[Mapping]]:
     """Cells grouped by (trans, clearance), each sorted by rotation error."""
     out: dict[tuple, list[Mapping]] = {}
@@ -65,7 +76,7 @@ def plot_success_vs_rotation(cells: Sequence[Mapping], out: Path, theoretical_li
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title("Assembly success against vision rotation error")
-    fig.savefig(out, dpi=120)
+    _save(fig, out)
     plt.close(fig)
     return out
 
@@ -99,7 +110,7 @@ def plot_success_map(cells: Sequence[Mapping], out: Path) -> Path:
         ax.set_title("Success map" + (f", clearance {clr:g} mm" if clr is not None else ""), fontsize=10)
     if mesh is not None:
         fig.colorbar(mesh, ax=axes[:, 0].tolist(), label="success rate", shrink=0.9)
-    fig.savefig(out, dpi=120)
+    _save(fig, out)
     plt.close(fig)
     return out
 
@@ -136,7 +147,7 @@ def plot_forces_and_slip(cells: Sequence[Mapping], out: Path) -> Path:
     ax_s.grid(True, alpha=0.3)
     ax_s.legend(fontsize=7)
     fig.suptitle("Peak forces, slip and rotation-error removal")
-    fig.savefig(out, dpi=120)
+    _save(fig, out)
     plt.close(fig)
     return out
 

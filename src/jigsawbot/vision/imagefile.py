@@ -89,8 +89,8 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
 
 
 def declared_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from an image file's header, without decoding it (PNG, JPEG, BMP;
-    TIFF and others through Pillow); None when the header does not say."""
+    """(width, height) from an image file's header, without decoding it (PNG, JPEG, BMP,
+    TIFF); None when the header does not say."""
     if data.startswith(_PNG) and len(data) >= 24 and data[12:16] == b"IHDR":
         return struct.unpack(">II", data[16:24])
     if data.startswith(b"\xff\xd8"):
@@ -98,21 +98,25 @@ def declared_size(data: bytes) -> tuple[int, int] | None:
     if data.startswith(b"BM") and len(data) >= 26:
         w, h = struct.unpack("<ii", data[18:26])
         return abs(w), abs(h)
+    if data[:4] in (b"II*\0", b"MM\0*"):
+        return _tiff_size(data)
+    return None
+
+
+def _tiff_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a TIFF's first image file directory (tags 256 and 257)."""
+    end = "<" if data[:2] == b"II" else ">"
     try:
-        import io
-        import warnings
-
-        from PIL import Image
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            with Image.open(io.BytesIO(data)) as im:
-                return im.size
-    except Exception as exc:  # noqa: BLE001 - Pillow raises many kinds on data it does not know
-        size = re.search(r"\((\d+) pixels\)", str(exc))  # its decompression-bomb refusal
-        if size:
-            return int(size.group(1)), 1
+        (ifd,) = struct.unpack(end + "I", data[4:8])
+        (count,) = struct.unpack(end + "H", data[ifd : ifd + 2])
+        size: dict[int, int] = {}
+        for k in range(count):
+            tag, kind, _n, value = struct.unpack(end + "HHI4s", data[ifd + 2 + 12 * k : ifd + 14 + 12 * k])
+            if tag in (256, 257):
+                size[tag] = struct.unpack(end + ("H" if kind == 3 else "I"), value[: 2 if kind == 3 else 4])[0]
+    except struct.error:
         return None
+    return (size[256], size[257]) if len(size) == 2 else None
 
 
 @contextmanager
