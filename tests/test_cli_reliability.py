@@ -14,6 +14,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from test_bad_inputs import COMMAND, SRC, TESTS, _session, _wait_for, assert_refused, jigsawbot, last_line, poison  # noqa: F401
@@ -46,6 +47,15 @@ def _cmdline(pid: int) -> str:
 def pool_workers(sid: int) -> list[int]:
     """The worker processes of the command started in session `sid`."""
     return [p for p in _session(sid) if p != sid and "spawn_main" in _cmdline(p) and "resource_tracker" not in _cmdline(p)]
+
+
+def catches_sigterm(pid: int) -> bool:
+    try:
+        status = (Path("/proc") / str(pid) / "status").read_text()
+    except OSError:
+        return False
+    caught = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), 16)
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
 
 
 def finish(proc: subprocess.Popen, timeout: float = 60) -> str:
@@ -131,6 +141,7 @@ def test_an_interrupted_solve_says_so_and_reaps_its_workers(tmp_path, sig, code,
     d = photos(tmp_path / "d30", range(1, 31))
     proc = popen("solve", d, "--workers", workers, "--out", tmp_path / "o", cwd=tmp_path)
     try:
+        _wait_for(lambda: catches_sigterm(proc.pid), 60, "the command's own signal handling")  # past its imports
         if workers > 1:
             _wait_for(lambda: len(pool_workers(proc.pid)) == 2, 60, "two workers")
         time.sleep(2.0)
@@ -538,3 +549,32 @@ def test_the_header_gives_the_size_of_every_format_read():
     for ext in (".png", ".jpg", ".bmp", ".tif"):
         assert declared_size(cv2.imencode(ext, image)[1].tobytes()) == (457, 123), ext
     assert declared_size(_png_declaring(60000, 60000)) == (60000, 60000)
+
+
+@pytest.mark.slow
+@needs_photos
+def test_a_solve_killed_while_writing_leaves_whole_files_told_apart_by_their_ids(tmp_path):
+    import cv2
+
+    from jigsawbot.experiments.outputs import read_png_run_id
+
+    d2 = photos(tmp_path / "d2", [3, 2])
+    out = tmp_path / "o"
+    assert jigsawbot("solve", d2, "--out", out, "--workers", "1", cwd=tmp_path).returncode == 0
+    old = json.loads((out / "solution.json").read_text())["run_id"]
+    proc = popen("solve", d2, "--out", out, "--workers", "1", cwd=tmp_path)
+    try:
+        _wait_for(lambda: read_png_run_id(out / "solved.png") != old, 120, "the new solved.png")
+        proc.kill()  # as soon as the first new file is in place
+        proc.wait(timeout=10)
+    finally:
+        finish(proc)
+    ids = {name: read_png_run_id(out / name) for name in ("solved.png", "pieces.png")}
+    ids["solution.json"] = json.loads((out / "solution.json").read_text())["run_id"]
+    assert ids["solved.png"] != old
+    for name in ("solved.png", "pieces.png"):
+        assert cv2.imdecode(np.frombuffer((out / name).read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED) is not None  # whole
+    if ids["solution.json"] == old:  # killed before the end: the new picture is told apart by its id
+        assert ids["solved.png"] != ids["solution.json"]
+    else:  # the run got to its end first: one run throughout
+        assert len(set(ids.values())) == 1

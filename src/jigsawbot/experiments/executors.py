@@ -27,6 +27,7 @@ from jigsawbot.workers import run_each
 TrialFn = Callable[[TrialSpec], Mapping]
 OnRow = Callable[[dict], None]
 
+
 class TrialTimeout(Exception):
     """A trial ran past the sweep's per-trial time limit."""
 
