@@ -84,10 +84,62 @@ def _exit_code(executor: ProcessPoolExecutor) -> str:
     return f", exit code {codes[0]}" if codes else ""
 
 
+class WorkerSet:
+    """Up to `n` watched one-process pools, kept across several `run_each` calls (the
+    stages of one command pay the workers' start-up once), and terminated and reaped by
+    `close` (on leaving a `with` block)."""
+
+    def __init__(self, n: int, start_method: str = "spawn"):
+        self.n = max(1, int(n))
+        self._ctx = multiprocessing.get_context(start_method)
+        self._pools: list[ProcessPoolExecutor | None] = [None] * self.n
+
+    def __enter__(self) -> "WorkerSet":
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        self.close(kill=exc is not None)
+
+    def pool(self, slot: int) -> ProcessPoolExecutor:
+        if self._pools[slot] is None:
+            self._pools[slot] = ProcessPoolExecutor(
+                max_workers=1, mp_context=self._ctx, initializer=worker_init, initargs=(os.getpid(),)
+            )
+        return self._pools[slot]
+
+    def died(self, slot: int) -> str:
+        """Forget the pool of `slot`, whose worker died; ', exit code N' when known."""
+        time.sleep(0.05)  # let the pool notice the exit code
+        pool, self._pools[slot] = self._pools[slot], None
+        detail = _exit_code(pool)
+        pool.shutdown(wait=False, cancel_futures=True)
+        return detail
+
+    def close(self, kill: bool = False) -> None:
+        pools = [p for p in self._pools if p is not None]
+        self._pools = [None] * self.n
+        if kill:
+            for pool in pools:
+                kill_workers(pool)
+            for pool in pools:
+                join_workers(pool)
+        for pool in pools:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def count(workers: "int | WorkerSet") -> int:
+    """How many workers `workers` (a number or a `WorkerSet`) stands for."""
+    return workers.n if isinstance(workers, WorkerSet) else int(workers)
+
+
+def _setup(initializer: Callable, initargs: tuple) -> None:
+    initializer(*initargs)
+
+
 def run_each(
     items: Iterable,
     task: Callable,
-    workers: int,
+    workers: "int | WorkerSet",
     on_result: Callable,
     on_error: Callable,
     on_died: Callable,
@@ -96,28 +148,31 @@ def run_each(
     initargs: tuple = (),
     start_method: str = "spawn",
 ) -> None:
-    """Run `task(item)` for each item on up to `workers` watched processes (see the
-    module's text). Called in this process, in completion order: `on_result(item,
-    result)`; `on_error(item, exc)` for an exception raised by the task (or a result that
-    does not pickle); `on_died(item, detail)` when the worker running it died (`detail`
-    names its exit code), after which its pool is replaced. Any exception here, including
-    one raised by a callback, Ctrl-C or SIGTERM turned into one, terminates and reaps
-    every worker before it propagates."""
-    ctx = multiprocessing.get_context(start_method)
+    """Run `task(item)` for each item on up to `workers` watched processes (a number, or
+    a `WorkerSet` kept by the caller across calls; see the module's text). Each worker
+    first runs `initializer(*initargs)`. Called in this process, in completion order:
+    `on_result(item, result)`; `on_error(item, exc)` for an exception raised by the task
+    (or a result that does not pickle); `on_died(item, detail)` when the worker running
+    it died (`detail` names its exit code), after which its pool is replaced. Any
+    exception here, including one raised by a callback, Ctrl-C or SIGTERM turned into
+    one, terminates and reaps every worker before it propagates."""
     queue = deque(items)
-    pools: list[ProcessPoolExecutor | None] = [None] * min(max(1, workers), len(queue))
+    own = not isinstance(workers, WorkerSet)
+    pools = WorkerSet(workers, start_method) if own else workers
+    slots = min(pools.n, len(queue))
+    ready = [False] * slots
     inflight: dict = {}
 
     def submit(slot: int) -> None:
-        if pools[slot] is None:
-            pools[slot] = ProcessPoolExecutor(
-                max_workers=1, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(), initializer, initargs)
-            )
+        pool = pools.pool(slot)
+        if initializer is not None and not ready[slot]:
+            pool.submit(_setup, initializer, initargs)  # runs first: one process, tasks in order
+        ready[slot] = True
         item = queue.popleft()
-        inflight[pools[slot].submit(task, item)] = (slot, item)
+        inflight[pool.submit(task, item)] = (slot, item)
 
     try:
-        for slot in range(len(pools)):
+        for slot in range(slots):
             submit(slot)
         while inflight:
             done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
@@ -126,11 +181,8 @@ def run_each(
                 try:
                     result = fut.result()
                 except BrokenProcessPool:
-                    time.sleep(0.05)  # let the pool notice the exit code
-                    detail = _exit_code(pools[slot])
-                    pools[slot].shutdown(wait=False, cancel_futures=True)
-                    pools[slot] = None
-                    on_died(item, detail)
+                    ready[slot] = False
+                    on_died(item, pools.died(slot))
                 except Exception as exc:  # noqa: BLE001 - the caller decides what a failed item is
                     on_error(item, exc)
                 else:
@@ -138,14 +190,7 @@ def run_each(
                 if queue:
                     submit(slot)
     except BaseException:
-        for pool in pools:
-            if pool is not None:
-                kill_workers(pool)
-        for pool in pools:
-            if pool is not None:
-                join_workers(pool)
+        pools.close(kill=True)
         raise
-    finally:
-        for pool in pools:
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
+    if own:
+        pools.close()

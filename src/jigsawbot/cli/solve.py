@@ -20,7 +20,7 @@ from jigsawbot.solve import Solution, solve_layout
 from jigsawbot.vision.folder import FoundPiece, image_files, pieces_in_folder
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name
 from jigsawbot.vision.overlay import draw_contact_sheet, draw_layout
-from jigsawbot.workers import usable_cores
+from jigsawbot.workers import WorkerSet, usable_cores
 
 CANDIDATES = 5
 """Candidates listed per side: the best over every side of every other piece."""
@@ -148,7 +148,8 @@ def solve(
         f"{display_name(out)}/solution.json is not from this run (files stamped with another run_id, or none, are from an earlier run)")
     with interrupt_note(f"solve interrupted; {where}"):
         try:
-            report, found, sol = _solve(folder, files, rows, cols, workers, max_pixels, writer, run_id, t0)
+            with WorkerSet(workers) as pool:  # one set of workers for every stage
+                report, found, sol = _solve(folder, files, rows, cols, pool, max_pixels, writer, run_id, t0)
         except WorkerDied as exc:
             raise WorkerDied(f"{exc}; {where}") from None
     if as_json:
@@ -164,7 +165,7 @@ def solve(
         typer.echo(f"files in {display_name(out)}: {', '.join(FILES)} (run {run_id})")
 
 
-def _solve(folder: Path, files: list[Path], rows, cols, workers: int, max_pixels: int, writer, run_id: str, t0: float):
+def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_pixels: int, writer, run_id: str, t0: float):
     found, rejected = pieces_in_folder(files, workers, _progress("pieces"), max_pixels=max_pixels)
     rejected_json = [{"file": r.file, "reason": r.reason} for r in rejected]
     t1 = time.perf_counter()

@@ -27,6 +27,7 @@ from jigsawbot.solve.costs import REFINE_MIN, SideCosts, side_costs
 from jigsawbot.solve.layout import Layout, SolveError, infer_grid, solve_grid
 from jigsawbot.solve.scale import image_scales as estimate_image_scales
 from jigsawbot.vision.corner import PieceFeatures
+from jigsawbot.workers import WorkerSet
 
 
 def turn_into_layout_deg(features: PieceFeatures, rot: int) -> float:
@@ -58,7 +59,7 @@ def solve_layout(
     cols: int | None = None,
     clearance: float = 0.0,
     progress: Callable[[int, int], None] | None = None,
-    workers: int = 1,
+    workers: int | WorkerSet = 1,
     image_scales: bool = True,
 ) -> Solution:
     """Side costs, then the global layout (see the module docstring). clearance: the fit

@@ -31,7 +31,7 @@ from jigsawbot.errors import WorkerDied
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.corner import PieceFeatures
 from jigsawbot.vision.match import cut_line, fit_reversed_side
-from jigsawbot.workers import run_each
+from jigsawbot.workers import WorkerSet, count, run_each
 
 PROFILE_SAMPLES = 48
 """Arc-length samples per side for the pre-filter (a tab is resolved by about 15 of them)."""
@@ -173,7 +173,7 @@ def _fit_chunk(item: tuple[int, list[tuple[int, int]]]) -> list[float]:
     return _fit_pairs(item[1])
 
 
-def _precise_fits(sides: list[np.ndarray], pairs: list[tuple[int, int]], workers: int, progress, trim: float = 0.0) -> list[float]:
+def _precise_fits(sides: list[np.ndarray], pairs: list[tuple[int, int]], workers: int | WorkerSet, progress, trim: float = 0.0) -> list[float]:
     """`fit_reversed_side` RMS of each pair, on `workers` watched processes
     (`jigsawbot.workers`; each receives the sides once); the results do not depend on
     the number of workers. A worker that dies raises `WorkerDied`."""
@@ -188,7 +188,7 @@ def _precise_fits(sides: list[np.ndarray], pairs: list[tuple[int, int]], workers
         if progress is not None:
             progress(done[0], len(pairs))
 
-    if workers <= 1 or len(chunks) < 2:
+    if count(workers) <= 1 or len(chunks) < 2:
         _init_worker(sides, trim)
         try:
             for k in range(len(chunks)):
@@ -212,7 +212,7 @@ def side_costs(
     clearance: float = 0.0,
     refine_top: int | None = None,
     progress: Callable[[int, int], None] | None = None,
-    workers: int = 1,
+    workers: int | WorkerSet = 1,
     scales: np.ndarray | None = None,
     trim: float | None = None,
     end_drops: bool = True,

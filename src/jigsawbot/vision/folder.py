@@ -23,7 +23,7 @@ from jigsawbot.errors import JigsawbotError, VisionError, WorkerDied
 from jigsawbot.vision.corner import PieceFeatures, find_corners
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name, read_image
 from jigsawbot.vision.shape import extract_shapes
-from jigsawbot.workers import run_each
+from jigsawbot.workers import WorkerSet, count, run_each
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -149,7 +149,7 @@ def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> t
 
 def pieces_in_folder(
     files: list[Path],
-    workers: int = 1,
+    workers: int | WorkerSet = 1,
     progress: Callable[[int, int], None] | None = None,
     max_pixels: int | None = DEFAULT_MAX_PIXELS,
 ) -> tuple[list[FoundPiece], list[Rejected]]:
@@ -170,7 +170,7 @@ def pieces_in_folder(
     def died(item, detail: str):
         raise WorkerDied(f"the worker process reading {display_name(item[1])} died{detail} (killed, or out of memory?)")
 
-    if workers <= 1 or len(files) < 2:
+    if count(workers) <= 1 or len(files) < 2:
         for k, f in enumerate(files):
             take(k, pieces_in_file(f, max_pixels))
     else:
