@@ -1,7 +1,7 @@
-"""Rectangular jigsaw puzzles with classic tabs and blanks.
+"""Jigsaw puzzles with classic tabs and blanks, on a regular or an irregular grid.
 
 The cut lines follow the edge convention of Draradech's widely used `jigsaw.js`
-generator: every interior edge between two pieces is three cubic Béziers whose control
+generator (style `regular`): every interior edge between two pieces is three cubic Béziers whose control
 points are set by a tab size `t` (default 20 %, t = 0.1 of the edge length) and a jitter
 `j` (default 4 %), with a random tab/blank direction per edge and smooth continuation of
 the jitter from one edge to the next along a cut line. Outer sides are flat.
@@ -26,6 +26,9 @@ from shapely.geometry import Polygon
 
 from jigsawbot.errors import ConfigError, GeometryError
 from jigsawbot.frames import Pose2
+from jigsawbot.geometry import cuts
+from jigsawbot.geometry.cuts import bezier as _bezier
+from jigsawbot.geometry.cuts import parse_style
 from jigsawbot.paper import FIT_TOLERANCE_M
 from jigsawbot.units import mm
 
@@ -64,6 +67,17 @@ class PuzzleConfig:
     samples_per_curve: int = 6
     """Points per cubic Bézier of a cut. Few points keep the convex partition (and so the
     physics) cheap; 6 per curve keeps the polyline within about 0.1 mm of the curve."""
+    style: str = "regular"
+    """Cut style: `regular` (jigsaw.js on a square grid), or any of `irregular`,
+    `varied-tabs`, `wavy` joined by `+` (`jigsawbot.geometry.cuts`)."""
+    node_jitter: float = 0.2
+    """irregular: largest move of a grid node along each axis, fraction of piece_size_m."""
+    size_spread: float = 0.25
+    """irregular: column widths and row heights vary by up to this fraction."""
+    tab_offset: float = 0.3
+    """varied-tabs: largest tab centre offset from the side's middle, fraction of the side."""
+    wave: float = 0.04
+    """wavy: largest bow and S-wave amplitude of a side, fraction of piece_size_m."""
 
     def __post_init__(self):
         if self.rows < 1 or self.cols < 1:
@@ -87,6 +101,14 @@ class PuzzleConfig:
             raise ConfigError(f"jitter must be within 0..0.13 (jigsaw.js range), got {self.jitter}")
         if self.samples_per_curve < 2:
             raise ConfigError(f"samples_per_curve must be >= 2, got {self.samples_per_curve}")
+        parse_style(self.style)
+        for name, hi in (("node_jitter", 0.3), ("size_spread", 0.4), ("tab_offset", 0.35), ("wave", 0.08)):
+            if not 0.0 <= getattr(self, name) <= hi:
+                raise ConfigError(f"{name} must be within 0..{hi}, got {getattr(self, name)}")
+
+    @property
+    def style_parts(self) -> frozenset[str]:
+        return parse_style(self.style)
 
 
 @dataclass(frozen=True)
@@ -185,14 +207,6 @@ class Puzzle:
 # --- jigsaw.js cut curves -----------------------------------------------------------------
 
 
-def _bezier(p0, p1, p2, p3, n: int, include_start: bool) -> np.ndarray:
-    ts = np.linspace(0.0, 1.0, n + 1)
-    if not include_start:
-        ts = ts[1:]
-    ts = ts[:, None]
-    return ((1 - ts) ** 3) * p0 + 3 * ((1 - ts) ** 2) * ts * p1 + 3 * (1 - ts) * ts**2 * p2 + ts**3 * p3
-
-
 class _CutLine:
     """The jitter state of one jigsaw.js cut line (its `first()`/`next()` functions)."""
 
@@ -250,6 +264,8 @@ def _edge_curve(
 
 def generate_puzzle(config: PuzzleConfig) -> Puzzle:
     """Generate the puzzle `config` describes; the same config gives the same puzzle."""
+    if config.style != "regular":
+        return _generate_styled(config)
     rng = np.random.default_rng(config.seed)
     rows, cols, s = config.rows, config.cols, config.piece_size_m
     t = config.tab_size / 2.0
@@ -292,7 +308,83 @@ def generate_puzzle(config: PuzzleConfig) -> Puzzle:
     return Puzzle(config=config, pieces=tuple(pieces))
 
 
-def _build_piece(config: PuzzleConfig, r: int, c: int, raw_sides: list[np.ndarray], corner) -> Piece:
+def _generate_styled(config: PuzzleConfig) -> Puzzle:
+    """A puzzle of an irregular / varied-tabs / wavy cut (`jigsawbot.geometry.cuts`)."""
+    parts = config.style_parts
+    rng = np.random.default_rng([config.seed, 1])
+    rows, cols, s, n = config.rows, config.cols, config.piece_size_m, config.samples_per_curve
+    nodes = cuts.grid_nodes(rows, cols, s, "irregular" in parts, config.node_jitter, config.size_spread, rng)
+    varied, wavy = "varied-tabs" in parts, "wavy" in parts
+    # Cuts keyed like the regular generator's: ("h", r, c) runs left to right from node
+    # (r, c), ("v", r, c) bottom to top from node (r, c).
+    tabs: dict[tuple, cuts.TabParams] = {}
+    for r in range(1, rows):
+        line = _CutLine(rng, config.jitter)
+        for c in range(cols):
+            tabs[("h", r, c)] = cuts.draw_tab(rng, float(np.linalg.norm(nodes[r, c + 1] - nodes[r, c])), s, line, config, varied, wavy)
+    for c in range(1, cols):
+        line = _CutLine(rng, config.jitter)
+        for r in range(rows):
+            tabs[("v", r, c)] = cuts.draw_tab(rng, float(np.linalg.norm(nodes[r + 1, c] - nodes[r, c])), s, line, config, varied, wavy)
+    border = {}
+    for r in (0, rows):
+        for c in range(cols):
+            border[("h", r, c)] = cuts.border_wave(rng, s, config, wavy)
+    for c in (0, cols):
+        for r in range(rows):
+            border[("v", r, c)] = cuts.border_wave(rng, s, config, wavy)
+
+    def ends(key):
+        kind, r, c = key
+        return nodes[r, c], (nodes[r, c + 1] if kind == "h" else nodes[r + 1, c])
+
+    def cut_length(key):
+        a, b = ends(key)
+        return float(np.linalg.norm(b - a))
+
+    def cut(key):
+        a, b = ends(key)
+        if key in tabs:
+            return cuts._cut_points(a, b, tabs[key], n)
+        return cuts._border_points(a, b, border[key], n), None
+
+    def cell_keys(r, c):
+        return [("h", r, c), ("v", r, c + 1), ("h", r + 1, c), ("v", r, c)]
+
+    def ring_of(r, c, curves):
+        k = cell_keys(r, c)
+        sides = [curves[k[0]][0], curves[k[1]][0], curves[k[2]][0][::-1], curves[k[3]][0][::-1]]
+        return sides, np.vstack([side[:-1] for side in sides])
+
+    curves = {key: cut(key) for key in list(tabs) + list(border)}
+    for attempt in range(12):
+        bad = [(r, c) for r in range(rows) for c in range(cols) if not cuts.piece_is_sound(ring_of(r, c, curves)[1], s)]
+        if not bad:
+            break
+        calm = 0.6 ** (attempt + 1)
+        for r, c in bad:
+            for key in cell_keys(r, c):
+                if key in tabs:
+                    # A fresh draw, tab direction included: side kinds are read off the
+                    # final cut below.
+                    tabs[key] = cuts.draw_tab(rng, cut_length(key), s, _CutLine(rng, config.jitter * calm), config, varied, wavy, calm)
+                    curves[key] = cut(key)
+    else:
+        raise GeometryError(f"no sound {config.style} cut found for seed {config.seed}; lower tab_offset, wave or node_jitter")
+
+    pieces = []
+    for r in range(rows):
+        for c in range(cols):
+            sides, ring = ring_of(r, c, curves)
+            kinds = []
+            for k, key in enumerate(cell_keys(r, c)):
+                head = curves[key][1]
+                kinds.append(SideKind.FLAT if head is None else (SideKind.TAB if cuts.tab_belongs_to(ring, head) else SideKind.BLANK))
+            pieces.append(_build_piece(config, r, c, sides, lambda rr, cc: nodes[rr, cc], kinds))
+    return Puzzle(config=config, pieces=tuple(pieces))
+
+
+def _build_piece(config: PuzzleConfig, r: int, c: int, raw_sides: list[np.ndarray], corner, kinds=None) -> Piece:
     rows, cols, s = config.rows, config.cols, config.piece_size_m
     ring = np.vstack([side[:-1] for side in raw_sides])
     raw = Polygon(ring)
@@ -327,7 +419,10 @@ def _build_piece(config: PuzzleConfig, r: int, c: int, raw_sides: list[np.ndarra
         dr, dc = _NEIGHBOUR_OFFSET[k]
         nr, nc = r + dr, c + dc
         neighbour = (nr * cols + nc, _OPPOSITE_SIDE[k]) if 0 <= nr < rows and 0 <= nc < cols else None
-        kind = _classify_side(side_pts, s, config.tab_size) if neighbour is not None else SideKind.FLAT
+        if kinds is not None:
+            kind = kinds[k]
+        else:
+            kind = _classify_side(side_pts, s, config.tab_size) if neighbour is not None else SideKind.FLAT
         sides.append(Side(index=k, kind=kind, points=side_pts, neighbour=neighbour))
     return Piece(
         id=r * cols + c,
