@@ -4,7 +4,9 @@ The cut lines follow the edge convention of Draradech's widely used `jigsaw.js`
 generator (style `regular`): every interior edge between two pieces is three cubic Béziers whose control
 points are set by a tab size `t` (default 20 %, t = 0.1 of the edge length) and a jitter
 `j` (default 4 %), with a random tab/blank direction per edge and smooth continuation of
-the jitter from one edge to the next along a cut line. Outer sides are flat.
+the jitter from one edge to the next along a cut line. Outer sides are flat. The other
+styles (an irregular grid, varied tabs, wavy sides) are in `jigsawbot.geometry.cuts`; all
+keep four sides per piece on the topological grid.
 
 Coordinates: the puzzle frame has x to the right and y up (z up, right-handed), origin
 at the bottom-left corner of the board, in metres. A piece's own frame has its origin at
