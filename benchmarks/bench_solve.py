@@ -24,6 +24,27 @@ same at amplitude 4 % and wavelength 0.7: slopes up to 20 degrees, far past real
 
     python benchmarks/bench_solve.py generated --rows 10 --cols 10 --variant base,rotation --workers 2
     python benchmarks/bench_solve.py dev --workers 2          # ../shared/data/real-pieces-100
+    python benchmarks/bench_solve.py styled --style irregular --seeds 1,2,3 --workers 2 \
+        --sheet docs/results/solve/sheet-irregular.png
+
+Styled: puzzles of any cut style (`PuzzleConfig.style`) rendered as colour scans and phone
+photos (`jigsawbot.vision.synthetic.render_puzzle`, conditions per seed from `scene_for`,
+the recipe of docs/results/solve/held-back.md), written to files and run through what
+`jigsawbot solve` runs (`pieces_in_folder`: the image reader, segmentation and CORNER;
+then `solve_layout`). Scored against the render's truth:
+
+  found            truth pieces with one detected outline (missed: none; split: several;
+                   spurious: detections that are no piece);
+  outline_ok       share of pieces whose outline's 95th-percentile distance from the true
+                   cut outline (both ways) is <= 1 % of the piece's size (sqrt of its area);
+  corners_ok       share of pieces whose four corners each lie within 2 % of the piece's
+                   size of a true corner (corners_ok_5pct: within 5 %);
+  kinds_ok         share of sides whose flat / tab / blank kind is right;
+  side_rank_first, adjacency as above; layout_right: every piece placed and every
+                   neighbour pair side by side.
+
+Held-back seeds and styles (docs/results/solve/held-back.md) are refused unless
+--held-back is given: they are measured once, at the end.
 
 Dev set truth: `solution.json` gives each piece's grid slot; its orientation marks were not
 checked by their source and prove wrong for most pieces, so each piece's quarter turn is
@@ -46,6 +67,8 @@ from pathlib import Path
 import numpy as np
 
 DIRS = ((-1, 0), (0, -1), (1, 0), (0, 1))
+HELD_BACK_STYLE = "irregular+varied-tabs"
+HELD_BACK_SEEDS = set(range(1001, 1011)) | {1100}
 VARIANTS = ("base", "rotation", "aspect", "bigtabs", "warped", "warped-strong", "noise", "gradient", "scale")
 MM_PER_PX = 0.3
 FRAME_PX = 336
@@ -260,9 +283,176 @@ def _dev_turns(grid, kinds, fit):
     return rot, ambiguous
 
 
+def scene_for(seed: int, big: bool = False, style_row: int = 0):
+    """The render conditions of a seed (docs/results/solve/held-back.md)."""
+    from jigsawbot.vision.synthetic import BACKGROUNDS, SceneConditions
+
+    size = float(np.random.default_rng([seed, 9]).uniform(180, 320))
+    if big:
+        return SceneConditions(mode="scan", background=BACKGROUNDS[style_row % 5], piece_px=size, per_image=12, jpeg_quality=70)
+    i = (seed - 1001) if 1001 <= seed <= 1010 else (seed - 1) % 10
+    mode = "scan" if i % 2 == 0 else "photo"
+    return SceneConditions(
+        mode=mode, background=BACKGROUNDS[i // 2], piece_px=size, per_image=12 if mode == "scan" else 1,
+        jpeg_quality=70, perspective_deg=3.0 if mode == "photo" else 0.0,
+    )
+
+
+def _outline_error(found_px: np.ndarray, truth_px: np.ndarray) -> float:
+    """95th percentile of the distances between two closed outlines, both ways (pixels)."""
+    import shapely
+
+    a, b = shapely.Polygon(found_px), shapely.Polygon(truth_px)
+    sa = np.asarray(a.exterior.segmentize(1.0).coords)
+    sb = np.asarray(b.exterior.segmentize(1.0).coords)
+    d = np.concatenate([shapely.distance(shapely.points(sa), b.exterior), shapely.distance(shapely.points(sb), a.exterior)])
+    return float(np.percentile(d, 95))
+
+
+def _match_truth(found, rendered, file_index):
+    """Each detected piece's truth (image index, PieceTruth) or None: the truth outline that
+    holds the detected outline's centroid."""
+    import shapely
+
+    out = []
+    for fp in found:
+        im = rendered.images[file_index[fp.file]]
+        c = shapely.Point(*fp.features.shape.centroid_px)
+        hit = [t for t in im.pieces if shapely.Polygon(t.outline_px).contains(c)]
+        out.append(hit[0] if hit else None)
+    return out
+
+
+def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row: int = 0, keep=None) -> dict:
+    import tempfile
+
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+    from jigsawbot.solve import solve_layout
+    from jigsawbot.vision.folder import image_files, pieces_in_folder
+    from jigsawbot.vision.synthetic import render_puzzle
+
+    big = rows * cols > 400
+    cond = scene_for(seed, big, style_row)
+    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, style=style))
+    t_gen = time.perf_counter()
+    rendered = render_puzzle(puzzle, cond, seed)
+    t_gen = time.perf_counter() - t_gen
+    with tempfile.TemporaryDirectory(prefix="bench-styled-") as tmp:
+        names = {}
+        for k, im in enumerate(rendered.images):
+            name = f"{k + 1:04d}{im.suffix}"
+            (Path(tmp) / name).write_bytes(im.data)
+            names[name] = k
+        t0 = time.perf_counter()
+        found, rejected = pieces_in_folder(image_files(Path(tmp)), workers)
+        t1 = time.perf_counter()
+    truth = _match_truth(found, rendered, names)
+    per_truth: dict[int, list[int]] = {}
+    for k, t in enumerate(truth):
+        if t is not None:
+            per_truth.setdefault(t.piece_id, []).append(k)
+    single = {pid: ks[0] for pid, ks in per_truth.items() if len(ks) == 1}
+    outline_err, corner_err, kinds_ok, kinds_total = [], [], 0, 0
+    first_of = {}
+    for pid, k in single.items():
+        t, f = truth[k], found[k].features
+        outline_err.append(_outline_error(f.shape.contour_px, t.outline_px) / t.size_px)
+        d = np.linalg.norm(t.corners_px[:, None, :] - f.corners_px[None, :, :], axis=2)
+        corner_err.append(float(d.min(axis=1).max()) / t.size_px)
+        first = int(np.argmin(np.linalg.norm(t.corners_px - f.sides[0].start_px, axis=1)))
+        first_of[pid] = first
+        for j, side in enumerate(f.sides):
+            kinds_total += 1
+            kinds_ok += side.kind.value == t.side_kinds[(first + j) % 4]
+    index = {pid: n for n, pid in enumerate(sorted(single))}
+    feats = [found[single[pid]].features for pid in sorted(single)]
+    pairs = []
+    for a, sa, b, sb in puzzle.neighbours():
+        if a in index and b in index:
+            pairs.append((index[a], (sa - first_of[a]) % 4, index[b], (sb - first_of[b]) % 4))
+    out = {"set": "styled", "style": style, "rows": rows, "cols": cols, "pieces": rows * cols, "seed": seed}
+    out["scene"] = {k: getattr(cond, k) for k in ("mode", "background", "printed", "piece_px", "per_image", "jpeg_quality", "perspective_deg")}
+    out["images"] = len(rendered.images)
+    out["dark_edge_share"] = float(np.mean([t.dark_edge > 0.05 for im in rendered.images for t in im.pieces]))
+    oe, ce = np.array(outline_err), np.array(corner_err)
+    n = rows * cols
+    out.update({
+        "found": len(single), "missed": n - len(per_truth), "split": sum(len(v) > 1 for v in per_truth.values()),
+        "spurious": sum(t is None for t in truth), "rejected": len(rejected),
+        "outline_ok": float((oe <= 0.01).sum() / n), "outline_p95_rel_median": float(np.median(oe)) if len(oe) else None,
+        "corners_ok": float((ce <= 0.02).sum() / n), "corners_ok_5pct": float((ce <= 0.05).sum() / n),
+        "kinds_ok": kinds_ok / max(kinds_total, 1),
+    })
+    t2 = time.perf_counter()
+    if len(feats) >= 2:
+        sol = solve_layout(feats, rows, cols, workers=workers)
+        t3 = time.perf_counter()
+        out.update(_score(pairs, sol.costs, sol.layout))
+        # Rank-first and adjacency over every true pair, missing pieces counting as misses.
+        all_pairs = len(puzzle.neighbours())
+        out["side_rank_first_all"] = out["side_rank_first"] * out["interior_sides"] / (2 * all_pairs)
+        out["adjacency_all"] = out["adjacency"] * out["neighbour_pairs"] / all_pairs
+        out["layout_right"] = bool(out["adjacency_all"] == 1.0)
+    else:
+        t3 = t2
+        out.update({"side_rank_first_all": 0.0, "adjacency_all": 0.0, "layout_right": False})
+    out["wall_s"] = {"render": t_gen, "pieces": t1 - t0, "solve": t3 - t2, "total": (t1 - t0) + (t3 - t2)}
+    if keep is not None:
+        keep.append((rendered, found, truth))
+    return out
+
+
+def contact_sheet(rendered, found, truth, path: Path, n: int = 20, tile: int = 200) -> None:
+    """Pieces of one rendered puzzle: the true cut outline and corners in green, what
+    segmentation and CORNER found in red (a tile without red: the piece was missed)."""
+    import cv2
+
+    by_piece = {}
+    for fp, t in zip(found, truth):
+        if t is not None:
+            by_piece.setdefault(t.piece_id, fp)
+    tiles = []
+    for pid in range(min(n, len(rendered.puzzle.pieces))):
+        k, t = rendered.truth(pid)
+        img = rendered.images[k].image
+        lo = np.maximum(np.floor(t.outline_px.min(axis=0)).astype(int) - 8, 0)
+        hi = np.minimum(np.ceil(t.outline_px.max(axis=0)).astype(int) + 8, [img.shape[1], img.shape[0]])
+        crop = np.ascontiguousarray(img[lo[1] : hi[1], lo[0] : hi[0]])
+        sc = tile / max(crop.shape[:2])
+        crop = cv2.resize(crop, (int(crop.shape[1] * sc), int(crop.shape[0] * sc)), interpolation=cv2.INTER_AREA)
+
+        def px(p):
+            return np.round((np.asarray(p) - lo) * sc).astype(np.int32)
+
+        cv2.polylines(crop, [px(t.outline_px)], True, (0, 255, 0), 1, cv2.LINE_AA)
+        for c in px(t.corners_px):
+            cv2.circle(crop, tuple(int(v) for v in c), 4, (0, 255, 0), 1, cv2.LINE_AA)
+        fp = by_piece.get(pid)
+        if fp is not None:
+            cv2.polylines(crop, [px(fp.features.shape.contour_px)], True, (0, 0, 255), 1, cv2.LINE_AA)
+            for c in px(fp.features.corners_px):
+                cv2.circle(crop, tuple(int(v) for v in c), 3, (0, 0, 255), -1, cv2.LINE_AA)
+        canvas = np.full((tile, tile, 3), 40, np.uint8)
+        canvas[: crop.shape[0], : crop.shape[1]] = crop
+        tiles.append(canvas)
+    cols = 5
+    while len(tiles) % cols:
+        tiles.append(np.full((tile, tile, 3), 40, np.uint8))
+    sheet = np.vstack([np.hstack(tiles[r * cols : (r + 1) * cols]) for r in range(len(tiles) // cols)])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, buf = cv2.imencode(".png", sheet)
+    tmp = path.with_suffix(".tmp.png")
+    tmp.write_bytes(buf.tobytes())
+    tmp.replace(path)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("set", choices=["generated", "dev"])
+    ap.add_argument("set", choices=["generated", "dev", "styled"])
+    ap.add_argument("--style", default="regular", help="styled: cut styles, comma-separated")
+    ap.add_argument("--seeds", default="1", help="styled: puzzle seeds, comma-separated")
+    ap.add_argument("--held-back", action="store_true", help="styled: allow the held-back seeds and style (measure them once)")
+    ap.add_argument("--sheet", default=None, help="styled: contact sheet PNG of the first puzzle ({style} in the name is replaced)")
     ap.add_argument("--rows", type=int, default=10)
     ap.add_argument("--cols", type=int, default=10)
     ap.add_argument("--variant", default="base")
@@ -273,6 +463,21 @@ def main() -> None:
     args = ap.parse_args()
     if args.set == "dev":
         results = [dev(args.workers, Path(args.data))]
+    elif args.set == "styled":
+        results = []
+        seeds = [int(x) for x in args.seeds.split(",")]
+        styles = args.style.split(",")
+        if not args.held_back and (HELD_BACK_STYLE in styles or HELD_BACK_SEEDS & set(seeds)):
+            ap.error("held-back seeds or style asked for (docs/results/solve/held-back.md): add --held-back to measure them, once")
+        for row, style in enumerate(styles):
+            for k, seed in enumerate(seeds):
+                keep = [] if (args.sheet and k == 0) else None
+                results.append(styled(style, args.rows, args.cols, seed, args.workers, row, keep))
+                r = results[-1]
+                print(f"{style} seed {seed}: found {r['found']}/{r['pieces']} outline {r['outline_ok']:.3f} corners {r['corners_ok']:.3f} "
+                      f"rank-first {r['side_rank_first_all']:.3f} adjacency {r['adjacency_all']:.3f}", file=sys.stderr)
+                if keep:
+                    contact_sheet(*keep[0], Path(args.sheet.replace("{style}", style.replace("+", "_"))))
     else:
         results = []
         for v in args.variant.split(","):
