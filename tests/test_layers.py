@@ -171,36 +171,79 @@ def test_no_import_cycles():
 # --- reachability: nothing handed to the controller leads to the cell or its truth -------
 
 
-def _reachable(roots, forbidden: tuple[type, ...]) -> list[str]:
-    """Paths from `roots` to any instance of `forbidden`, following instance
-    attributes, slots, container items, bound methods and closures."""
-    import types
+def _is_mujoco(obj) -> bool:
+    """A MuJoCo object (MjData, MjModel, ...) or the capsule its bindings wrap a buffer in."""
+    t = type(obj)
+    return t.__module__.split(".")[0] == "mujoco" or t.__name__ == "PyCapsule"
 
-    found, seen = [], set()
+
+def _forbidden():
+    """What the controller's objects must not reach: the cell, its physics, MuJoCo's own
+    objects and the scorer's truth (MuJoCo arrays are caught by `_reachable` itself)."""
+    import mujoco
+
+    from jigsawbot.sim.cell import Cell
+    from jigsawbot.sim.physics import CellPhysics
+    from jigsawbot.sim.truth import Truth
+
+    return (Cell, CellPhysics, Truth, mujoco.MjData, mujoco.MjModel)
+
+
+def _reachable(roots, forbidden: tuple[type, ...]) -> list[str]:
+    """Paths from `roots` to any instance of `forbidden`, to any MuJoCo object, or to an
+    array whose `.base` chain ends in a MuJoCo buffer, following instance attributes,
+    slots (of every class in the MRO), container items, object arrays' items, array
+    bases, bound methods, closures, defaults, `functools.partial` and weak references."""
+    import functools
+    import types
+    import weakref
+
+    import numpy as np
+
+    found, seen, keep = [], set(), []
     todo = [(r, type(r).__name__) for r in roots]
     while todo:
         obj, path = todo.pop()
-        if id(obj) in seen or isinstance(obj, (str, bytes, int, float, bool, type(None), types.ModuleType, type)):
+        if id(obj) in seen or isinstance(obj, (str, bytes, int, float, complex, bool, type(None), types.ModuleType, type)):
             continue
         seen.add(id(obj))
-        if isinstance(obj, forbidden):
+        keep.append(obj)  # so no id is reused while walking
+        if isinstance(obj, forbidden) or _is_mujoco(obj):
             found.append(path)
             continue
         children = []
+        if isinstance(obj, np.ndarray):
+            base, where = obj.base, path
+            while isinstance(base, np.ndarray):
+                base, where = base.base, where + ".base"
+            if base is not None and _is_mujoco(base):
+                found.append(f"{path} (a view into MuJoCo's buffers)")
+                continue
+            if base is not None:
+                children.append((base, where + ".base"))
+            if obj.dtype == object:
+                children += [(v, f"{path}[{i}]") for i, v in enumerate(obj.ravel().tolist())]
         if isinstance(obj, dict):
             children += [(v, f"{path}[{k!r}]") for k, v in obj.items()] + [(k, f"{path}.key") for k in obj]
         elif isinstance(obj, (list, tuple, set, frozenset)):
             children += [(v, f"{path}[{i}]") for i, v in enumerate(obj)]
+        if isinstance(obj, weakref.ref):
+            children.append((obj(), f"{path}()"))
+        if isinstance(obj, functools.partial):
+            children += [(obj.func, f"{path}.func"), (obj.args, f"{path}.args"), (obj.keywords, f"{path}.keywords")]
         if isinstance(obj, types.MethodType):
             children += [(obj.__self__, f"{path}.__self__"), (obj.__func__, f"{path}.__func__")]
         if isinstance(obj, types.FunctionType):
             children += [(c.cell_contents, f"{path}.<closure>") for c in (obj.__closure__ or ()) if c.cell_contents is not None]
             children += [(d, f"{path}.<default>") for d in (obj.__defaults__ or ())]
+            children += [(d, f"{path}.<kwdefault>") for d in (obj.__kwdefaults__ or {}).values()]
         for k, v in getattr(obj, "__dict__", {}).items():
             children.append((v, f"{path}.{k}"))
-        for slot in getattr(type(obj), "__slots__", ()):
-            if hasattr(obj, slot):
-                children.append((getattr(obj, slot), f"{path}.{slot}"))
+        for klass in type(obj).__mro__:
+            slots = klass.__dict__.get("__slots__", ())
+            for slot in (slots,) if isinstance(slots, str) else slots:
+                if slot not in ("__dict__", "__weakref__") and hasattr(obj, slot):
+                    children.append((getattr(obj, slot), f"{path}.{slot}"))
         todo += children
     return found
 
@@ -215,13 +258,68 @@ def test_the_reachability_walk_finds_a_hidden_cell(cell):
     assert _reachable([Sneaky(cell)], (Cell,)) == ["Sneaky.reader.<closure>"]
 
 
+def test_the_reachability_walk_finds_hidden_physics_and_hidden_views(cell):
+    import functools
+    import weakref
+
+    class Sneaky:
+        __slots__ = ("calls", "ref", "store")
+
+    s = Sneaky()
+    s.calls = functools.partial(print, cell.physics)
+    s.ref = weakref.ref(cell.physics.data)
+    s.store = {"axes": [cell.physics.data.qpos[0:6]], "copy": cell.physics.data.qpos[0:6].copy()}
+    assert sorted(_reachable([s], _forbidden())) == [
+        "Sneaky.calls.args[0]", "Sneaky.ref()", "Sneaky.store['axes'][0] (a view into MuJoCo's buffers)"]
+    # a view of a view is still one; a copy, or a view of a copy, is not
+    nested = cell.physics.data.xpos[1:][:, :2]
+    copied = cell.physics.data.xpos.copy()[1:]
+    assert _reachable([[nested, copied]], _forbidden()) == ["list[0] (a view into MuJoCo's buffers)"]
+
+
+def _hand_over(monkeypatch, method: str) -> list:
+    """Make `AssemblyJob.<method>` record the job and what it was handed, then stop the
+    experiment there: at that point its whole set-up is done (cell, truth, hooks, video,
+    callbacks)."""
+    from jigsawbot.assembly.job import AssemblyJob
+
+    handed = []
+
+    class Handed(Exception):
+        pass
+
+    def record(self, *args, **kwargs):
+        handed.extend([self, *args, *kwargs.values()])
+        raise Handed
+
+    monkeypatch.setattr(AssemblyJob, method, record)
+    return handed, Handed
+
+
+def test_what_the_two_piece_experiment_hands_the_job_reaches_no_cell_and_no_truth(monkeypatch):
+    from jigsawbot.experiments.run import run_assembly
+
+    handed, stop = _hand_over(monkeypatch, "run")
+    with pytest.raises(stop):
+        run_assembly(seed=1)
+    assert handed and _reachable(handed, _forbidden()) == []
+
+
+def test_what_the_puzzle_experiment_hands_the_job_reaches_no_cell_and_no_truth(monkeypatch):
+    from jigsawbot.experiments.puzzle import run_puzzle
+
+    handed, stop = _hand_over(monkeypatch, "run_puzzle")
+    with pytest.raises(stop):
+        run_puzzle(2, 2, seed=1)
+    assert len(handed) == 3 and _reachable(handed, _forbidden()) == []
+
+
 def test_what_the_controller_holds_reaches_no_cell_and_no_truth(cell):
     from jigsawbot.assembly.job import AssemblyJob
-    from jigsawbot.sim.cell import Cell
     from jigsawbot.sim.truth import Truth
 
     truth = Truth(cell)  # a scorer's truth exists meanwhile, and must stay out of reach
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing())
     roots = [cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), job]
-    assert _reachable(roots, (Cell, Truth)) == []
+    assert _reachable(roots, _forbidden()) == []
     assert truth.piece_names == cell.piece_names

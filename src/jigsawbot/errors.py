@@ -41,3 +41,28 @@ class AssemblyFailed(JigsawbotError):
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
+
+
+class HardwareError(JigsawbotError):
+    """The hardware failed to do what it was asked: the base of the driver errors
+    (`jigsawbot.hardware` re-exports the family). `reason` is a short code."""
+
+    reason = "hardware_error"
+
+
+class CommunicationLost(HardwareError):
+    """The driver lost its link to the device (or the device was closed)."""
+
+    reason = "communication_lost"
+
+
+class LimitReached(HardwareError):
+    """A command asked for more than an axis or an actuator can give."""
+
+    reason = "limit_reached"
+
+
+class HardwareTimeout(HardwareError):
+    """A blocking call did not finish within its timeout."""
+
+    reason = "hardware_timeout"

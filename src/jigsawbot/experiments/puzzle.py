@@ -113,12 +113,23 @@ def run_puzzle(
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), config,
                       progress=lambda m: _progress(m, quiet))
     names_by_view: dict[int, str] = {}
+    # The job's callback only notes what it was told, in plain numbers: the watcher (which
+    # reads truth) takes the note on the cell's side, before the next physics step, so it
+    # sees the piece where it lay when the job reported it.
+    notes: list[tuple[int, tuple[float, ...]]] = []
 
     def on_placed(view: int, staging_xy) -> None:
-        names_by_view.setdefault(view, name_at(staging_xy))
-        watcher.placed(names_by_view[view])
+        notes.append((int(view), tuple(np.asarray(staging_xy, dtype=float).tolist())))
 
+    def take_notes() -> None:
+        while notes:
+            view, xy = notes.pop(0)
+            names_by_view.setdefault(view, name_at(xy))
+            watcher.placed(names_by_view[view])
+
+    cell.physics.add_before_step(take_notes)
     done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed)
+    take_notes()
     for k, v in enumerate(done.views):
         names_by_view.setdefault(k, name_at(v.centroid_xy))
     result: dict = {

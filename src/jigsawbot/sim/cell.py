@@ -2,7 +2,8 @@
 ends. Build one with `build_cell`.
 
 Hand the controller `cell.robot`, `cell.gripper`, `cell.camera` and `cell.sensors` only:
-they hold the physics they act on and nothing of the cell. Ground truth for scoring is
+they hold a port number and their own configuration, nothing of the cell or its physics
+(`jigsawbot.sim.hardware`). Ground truth for scoring is
 `jigsawbot.sim.truth.Truth(cell)`, built by whoever scores the run, from the cell's
 public state.
 """
@@ -10,6 +11,7 @@ public state.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 import shapely
@@ -19,7 +21,7 @@ from jigsawbot.frames import Pose2
 from jigsawbot.geometry import Puzzle, PuzzleConfig, generate_puzzle
 from jigsawbot.hardware import CellDrawing
 from jigsawbot.sim.config import CellConfig
-from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, SimRobot
+from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, SimRobot, close_port, open_port
 from jigsawbot.sim.physics import CellPhysics
 from jigsawbot.sim.scene import PiecePlacement, build_spec, piece_name
 
@@ -43,10 +45,13 @@ class Cell:
         self.data = self.physics.data
         sensor_rng, camera_rng = rng.spawn(2)
         self.sensor_unit = config.sensor.draw(sensor_rng)
-        self.robot = SimRobot(self.physics, config.robot)
-        self.gripper = SimGripper(self.physics, config.gripper)
-        self.camera = SimCamera(self.physics, config.camera, camera_rng)
-        self.sensors = SimForceSensors(self.physics, self.sensor_unit, config.sensor.noise_std_n)
+        self.port = open_port(self.physics)
+        """The number of the front ends' port; closed with the cell (or when it is collected)."""
+        weakref.finalize(self, close_port, self.port)
+        self.robot = SimRobot(self.port, config.robot, self.physics.timestep_s)
+        self.gripper = SimGripper(self.port, config.gripper)
+        self.camera = SimCamera(self.port, config.camera, camera_rng)
+        self.sensors = SimForceSensors(self.port, self.sensor_unit, config.sensor.noise_std_n)
         self.step(int(round(0.2 / self.model.opt.timestep)))  # let the magnets seat the pieces
         self.physics.reset_slip()
         self.start_poses = {n: self.piece2world(n) for n in self.piece_names}
@@ -103,6 +108,7 @@ class Cell:
         return self.physics.render_overview()
 
     def close(self) -> None:
+        close_port(self.port)
         self.physics.close()
 
     def __enter__(self):

@@ -1,16 +1,25 @@
 """The `jigsawbot.hardware` protocols on the simulated cell: `SimRobot`, `SimGripper`,
-`SimCamera`, `SimForceSensors`.
+`SimCamera`, `SimForceSensors`, and the cell's side of them, `CellPort`.
 
-Each holds the `CellPhysics` it acts on and its own part of the configuration, nothing
-else: no `Cell`, no ground truth (tests/test_layers.py walks their attributes). A
-controller uses only their Protocol methods.
+The split is the one a real driver has between its client library and the controller
+box. The front ends (what a controller is handed) hold their own configuration and a
+port number, nothing else: no `CellPhysics`, no `MjData` or `MjModel`, no view into
+MuJoCo's buffers, no ground truth (tests/test_layers.py walks them, arrays' `.base`
+chains included). Each call looks the number up in this module's table of open ports
+(`open_port`) and asks the `CellPort` found there, which holds the physics and answers
+with copies only: floats, lists, fresh arrays. So what a controller holds reaches the
+cell only through a module it may not import (the import rule), as a socket's number
+reaches a robot's controller box only through the operating system. A closed or
+collected cell's port is gone, and its front ends then raise `CommunicationLost`.
 """
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
-from jigsawbot.errors import ConfigError
+from jigsawbot.errors import CommunicationLost, ConfigError
 from jigsawbot.hardware import ArmPose, FingerForces
 from jigsawbot.sim.config import CameraConfig, GripperConfig, RobotConfig
 from jigsawbot.sim.physics import CellPhysics, as_index, buffer_view
@@ -20,51 +29,42 @@ from jigsawbot.sim.sensors import SensorUnit
 _GRAY = np.array([0.299, 0.587, 0.114], dtype=np.float32)
 
 
-class SimRobot:
-    """`jigsawbot.hardware.Robot` on the simulated arm. `command` sets the target; each
-    physics step the servo set-point moves toward it within the axis speed and
-    acceleration limits. `commanded()` is the servo set-point the position error (eq. 12)
-    is measured against."""
+class CellPort:
+    """The cell's side of the hardware front ends: the operations they need on the
+    physics, each answering with copies. It lives in the table of open ports, never in
+    a front end; frame hooks and the slip recorder stay on the physics, on this side."""
 
-    def __init__(self, physics: CellPhysics, config: RobotConfig):
+    def __init__(self, physics: CellPhysics):
         self._physics = physics
-        self._config = config
         self._axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
         self._axes_view = buffer_view(physics.data.qpos, self._axes)
-        self._wait_s, self._wait_steps = 0.0, 0
 
+    # --- arm --------------------------------------------------------------------------
     def time_s(self) -> float:
-        return self._physics.time_s
+        return float(self._physics.data.time)
 
-    def wait(self, duration_s: float) -> None:
-        if duration_s != self._wait_s:  # the controller waits one control period, tick after tick
-            if not duration_s >= 0:
-                raise ValueError(f"wait duration must be >= 0, got {duration_s}")
-            self._wait_s, self._wait_steps = duration_s, int(round(duration_s / self._physics.timestep_s))
-        self._physics.step(self._wait_steps)
+    def timestep_s(self) -> float:
+        return self._physics.timestep_s
 
-    def command(self, target: ArmPose) -> None:
-        self._physics.set_target((target.x, target.y, target.z, target.yaw, target.pitch, target.roll))
+    def step(self, n: int) -> None:
+        self._physics.step(n)
 
-    def commanded(self) -> ArmPose:
-        return ArmPose.from_array(self._physics.setpoint)
+    def set_target(self, pose) -> None:
+        self._physics.set_target(pose)
 
-    def target(self) -> ArmPose:
-        """The last commanded target after clamping to the axis limits."""
-        return ArmPose.from_array(self._physics.target)
+    def setpoint(self) -> np.ndarray:
+        return self._physics.setpoint  # a copy
 
-    def measured(self) -> ArmPose:
+    def target(self) -> np.ndarray:
+        return self._physics.target  # a copy
+
+    def encoders(self) -> list[float]:
         view = self._axes_view
-        return ArmPose(*(view if view is not None else self._physics.data.qpos[self._axes]).tolist())
+        return (view if view is not None else self._physics.data.qpos[self._axes]).tolist()
 
-    def limits(self) -> tuple[ArmPose, ArmPose]:
-        return self._config.lower, self._config.upper
-
-    def move_to(self, target: ArmPose, timeout_s: float = 10.0, tol_m: float = 1e-4) -> bool:
-        """Convenience for checks and scripts: command `target` and wait until the set-point
-        arrives and the axes are within `tol_m` (or `tol_m` rad) of it. Returns success."""
-        self.command(target)
+    def move_to(self, target: ArmPose, timeout_s: float, tol_m: float) -> bool:
         p = self._physics
+        p.set_target((target.x, target.y, target.z, target.yaw, target.pitch, target.roll))
         n = int(round(0.01 / p.timestep_s))
         for _ in range(int(timeout_s / 0.01)):
             p.step(n)
@@ -72,18 +72,14 @@ class SimRobot:
                 return True
         return False
 
-
-class SimGripper:
-    """`jigsawbot.hardware.Gripper`: two coupled fingers closed by force-limited motors."""
-
-    def __init__(self, physics: CellPhysics, config: GripperConfig):
-        self._physics = physics
-        self._config = config
-
-    def _settle(self) -> None:
+    # --- gripper ----------------------------------------------------------------------
+    def set_finger_force(self, force_n: float, settle_timeout_s: float) -> None:
+        """Drive both finger motors with `force_n` (negative opens) and step until the
+        fingers have been still for 20 steps, or `settle_timeout_s` has passed."""
         p = self._physics
+        p.data.ctrl[p.finger_act] = force_n
         still = 0
-        for _ in range(int(self._config.settle_timeout_s / p.timestep_s)):
+        for _ in range(int(settle_timeout_s / p.timestep_s)):
             p.step(1)
             if np.all(np.abs(p.data.qvel[p.finger_dof]) < 1e-3):
                 still += 1
@@ -92,20 +88,105 @@ class SimGripper:
             else:
                 still = 0
 
+    def finger_travel_m(self) -> float:
+        """Both fingers' closing travel from fully open, summed."""
+        p = self._physics
+        return float(p.data.qpos[p.finger_qpos].sum())
+
+    # --- camera and sensors -------------------------------------------------------------
+    def render_arm_camera(self, cols: int, rows: int) -> np.ndarray:
+        return self._physics.render(ARM_CAMERA, cols, rows)  # a fresh array
+
+    def finger_forces_list(self) -> list[float]:
+        return self._physics.finger_forces_list()
+
+
+_PORTS: dict[int, CellPort] = {}
+"""The open ports of this process, by number."""
+_NUMBERS = itertools.count(1)
+
+
+def open_port(physics: CellPhysics) -> int:
+    """Open a port on `physics`; returns its number, for the front ends."""
+    number = next(_NUMBERS)
+    _PORTS[number] = CellPort(physics)
+    return number
+
+
+def close_port(number: int) -> None:
+    """Close a port (its front ends then raise `CommunicationLost`); closing twice is harmless."""
+    _PORTS.pop(number, None)
+
+
+def _port(number: int) -> CellPort:
+    try:
+        return _PORTS[number]
+    except KeyError:
+        raise CommunicationLost(f"the simulated cell behind port {number} is closed") from None
+
+
+class SimRobot:
+    """`jigsawbot.hardware.Robot` on the simulated arm. `command` sets the target; each
+    physics step the servo set-point moves toward it within the axis speed and
+    acceleration limits. `commanded()` is the servo set-point the position error (eq. 12)
+    is measured against."""
+
+    def __init__(self, port: int, config: RobotConfig, timestep_s: float):
+        self._port = port
+        self._config = config
+        self._timestep_s = float(timestep_s)
+        self._wait_s, self._wait_steps = 0.0, 0
+
+    def time_s(self) -> float:
+        return _port(self._port).time_s()
+
+    def wait(self, duration_s: float) -> None:
+        if duration_s != self._wait_s:  # the controller waits one control period, tick after tick
+            if not duration_s >= 0:
+                raise ValueError(f"wait duration must be >= 0, got {duration_s}")
+            self._wait_s, self._wait_steps = duration_s, int(round(duration_s / self._timestep_s))
+        _port(self._port).step(self._wait_steps)
+
+    def command(self, target: ArmPose) -> None:
+        _port(self._port).set_target((target.x, target.y, target.z, target.yaw, target.pitch, target.roll))
+
+    def commanded(self) -> ArmPose:
+        return ArmPose.from_array(_port(self._port).setpoint())
+
+    def target(self) -> ArmPose:
+        """The last commanded target after clamping to the axis limits."""
+        return ArmPose.from_array(_port(self._port).target())
+
+    def measured(self) -> ArmPose:
+        return ArmPose(*_port(self._port).encoders())
+
+    def limits(self) -> tuple[ArmPose, ArmPose]:
+        return self._config.lower, self._config.upper
+
+    def move_to(self, target: ArmPose, timeout_s: float = 10.0, tol_m: float = 1e-4) -> bool:
+        """Convenience for checks and scripts: command `target` and wait until the set-point
+        arrives and the axes are within `tol_m` (or `tol_m` rad) of it. Returns success."""
+        return _port(self._port).move_to(target, timeout_s, tol_m)
+
+
+class SimGripper:
+    """`jigsawbot.hardware.Gripper`: two coupled fingers closed by force-limited motors."""
+
+    def __init__(self, port: int, config: GripperConfig):
+        self._port = port
+        self._config = config
+
     def open(self) -> None:
-        self._physics.data.ctrl[self._physics.finger_act] = -self._config.open_force_n
-        self._settle()
+        _port(self._port).set_finger_force(-self._config.open_force_n, self._config.settle_timeout_s)
 
     def close(self, force_n: float) -> None:
         fmax = self._config.max_force_n
         if not 0 < force_n <= fmax:
             raise ConfigError(f"grasp force {force_n} N is outside the gripper's range (0, {fmax}] N")
-        self._physics.data.ctrl[self._physics.finger_act] = force_n
-        self._settle()
+        _port(self._port).set_finger_force(force_n, self._config.settle_timeout_s)
 
     def opening_m(self) -> float:
-        p = self._physics
-        return float(self._config.max_opening_m - p.data.qpos[p.finger_qpos].sum())
+        return float(self._config.max_opening_m - _port(self._port).finger_travel_m())
 
     def max_opening_m(self) -> float:
         return float(self._config.max_opening_m)
@@ -114,14 +195,14 @@ class SimGripper:
 class SimCamera:
     """`jigsawbot.hardware.Camera`: the arm camera, rendered by MuJoCo, grey, with noise."""
 
-    def __init__(self, physics: CellPhysics, config: CameraConfig, rng: np.random.Generator):
-        self._physics = physics
+    def __init__(self, port: int, config: CameraConfig, rng: np.random.Generator):
+        self._port = port
         self._config = config
         self._rng = rng
 
     def capture(self) -> np.ndarray:
         cc = self._config
-        gray = self._physics.render(ARM_CAMERA, cc.cols, cc.rows).astype(np.float32) @ _GRAY
+        gray = _port(self._port).render_arm_camera(cc.cols, cc.rows).astype(np.float32) @ _GRAY
         if cc.noise_std_gray > 0:
             gray += self._rng.normal(0.0, cc.noise_std_gray, size=gray.shape).astype(np.float32)
         return np.clip(np.rint(gray), 0, 255).astype(np.uint8)
@@ -133,14 +214,14 @@ class SimCamera:
 class SimForceSensors:
     """`jigsawbot.hardware.ForceSensors`: the finger sensors through `SensorModel`."""
 
-    def __init__(self, physics: CellPhysics, unit: SensorUnit, noise_std_n: float):
-        self._physics = physics
+    def __init__(self, port: int, unit: SensorUnit, noise_std_n: float):
+        self._port = port
         self._unit = unit
         self._noise_std_n = float(noise_std_n)
 
     def read(self) -> FingerForces:
-        p = self._physics
-        return FingerForces(p.data.time, self._unit.reading_list(p.finger_forces_list()))
+        p = _port(self._port)
+        return FingerForces(p.time_s(), self._unit.reading_list(p.finger_forces_list()))
 
     def noise_std_n(self) -> float:
         return self._noise_std_n

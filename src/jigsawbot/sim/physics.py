@@ -161,6 +161,7 @@ class CellPhysics:
         self.steps = 0
         self._update_sleepers()
         self._hooks: list[list] = []  # [callback, period_s, next_time_s]
+        self._before_step: list = []
         self._frames: _Frames | None = None
         self._anchor: list[tuple[float, float] | None] = [None] * len(self.piece_names)
         self.slip_events: list[SlipEvent] = []
@@ -184,6 +185,9 @@ class CellPhysics:
         each chunk set the ramp velocity and the magnets, then `mj_step(model, data, chunk)`.
         The force sensors hold the values of the call's last step."""
         m, d = self.model, self.data
+        if self._before_step:
+            for callback in self._before_step:
+                callback()
         tick = self._tick_steps
         while n > 0:
             k = min(n, tick - self.steps % tick)
@@ -228,6 +232,12 @@ class CellPhysics:
         if not every_s > 0:
             raise ConfigError(f"frame hook period every_s={every_s} must be positive")
         self._hooks.append([callback, float(every_s), self.time_s])
+
+    def add_before_step(self, callback) -> None:
+        """Call `callback()` at the start of every `step` call, before any physics: a
+        scorer told of something between two steps (a piece reported placed) reads the
+        state as it was then, without the teller holding the scorer."""
+        self._before_step.append(callback)
 
     def _ramp(self, duration_s: float) -> None:
         """Set the ramp velocity for the next `duration_s`: towards the target within the
