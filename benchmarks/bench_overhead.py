@@ -24,8 +24,8 @@ every step). Two replays are timed (`InterleavedRaw`):
   tens of per cent within a minute), but each replay starts on cold caches, which makes
   it slower than the back-to-back figure. Reported beside it, as the other bound.
 
-The interleaved replays' own cost is taken out of the run's wall time. The targets of
-issue 12 are read against the back-to-back figure:
+The interleaved replays' own cost is taken out of the run's wall time. The targets
+are read against the back-to-back figure:
 
 - physics + controller <= 1.3 x raw,
 - the whole run <= 2 x raw.

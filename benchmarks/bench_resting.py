@@ -5,7 +5,7 @@ carried by the gripper over the others, with MuJoCo's sleeping on and off. Print
     python benchmarks/bench_resting.py [--grids 1x2 3x3 4x4 5x5] [--steps 1000] [--rounds 9] [--out FILE]
 
 Each cell is `jigsawbot.sim.config.config_for_grid(rows, cols)` with every piece handled
-and placed at random (seed 0). Issue 12's target: with 25 resting pieces, at least 2/3 of
+and placed at random (seed 0). The target: with 25 resting pieces, at least 2/3 of
 the two-piece cell's steps/s (the ratio is printed as `ratio_to_two_pieces`). All cells
 are built first and measured in round-robin blocks, each figure the median of its
 blocks, so that other processes' load falls on every cell alike.
@@ -35,7 +35,7 @@ def build(rows: int, cols: int, sleep: bool):
     puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=0))
     config = dataclasses.replace(config_for_grid(rows, cols), sleep=sleep)
     n = rows * cols
-    return build_cell(puzzle=puzzle, config=config, seed=0, pair=list(range(n)), handles=[True] * n)
+    return build_cell(puzzle=puzzle, config=config, seed=0, pieces=list(range(n)), handles=[True] * n)
 
 
 def rate(cell, steps: int, command=None) -> float:
@@ -81,7 +81,7 @@ def carry_one(cell):
     cell.gripper.close(6.0)
     lift = grasp_z + 0.03
     cell.robot.move_to(ArmPose(p.x, p.y, lift))
-    (x0, y0), (x1, y1) = cfg.placement_min_m, cfg.placement_max_m
+    (x0, y0), (x1, y1) = cfg.staging_min_m, cfg.staging_max_m
     cx, cy, r = (x0 + x1) / 2, (y0 + y1) / 2, min(x1 - x0, y1 - y0) / 3
 
     def command(t: float) -> None:

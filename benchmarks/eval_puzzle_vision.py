@@ -36,7 +36,7 @@ def one(rows: int, cols: int, seed: int) -> dict:
     t0 = time.perf_counter()
     puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed))
     n = rows * cols
-    cell = build_cell(puzzle=puzzle, config=config_for_grid(rows, cols), seed=seed, pair=list(range(n)), handles=[True] * n)
+    cell = build_cell(puzzle=puzzle, config=config_for_grid(rows, cols), seed=seed, pieces=list(range(n)), handles=[True] * n)
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing())
     seen = JobResult()
     job.motion.tare()

@@ -4,7 +4,7 @@ Each pair is two neighbours of a random 2..4 x 2..4 generated puzzle at random p
 each imaged with the camera centred over it from its own arm position (table mode,
 eq. 2-3), as the cell will do. Scored against the generator's truth: whether the true
 side pair was chosen, the rotation error and the handle (centre of gravity) target
-error. Issue 3's targets: true pair >= 99.5 %, rotation error median <= 0.3 deg and
+error. The targets: true pair >= 99.5 %, rotation error median <= 0.3 deg and
 95th percentile <= 1 deg, target error 95th percentile <= 0.5 mm.
 
 Profiles:
@@ -170,7 +170,7 @@ def evaluate_cell(n: int, seed: int) -> dict:
         a_id, side_a, b_id, side_b = choices[int(rng.integers(len(choices)))]
         if rng.random() < 0.5:
             a_id, side_a, b_id, side_b = b_id, side_b, a_id, side_a
-        with build_cell(puzzle, seed=int(rng.integers(1 << 31)), pair=(a_id, b_id)) as cell:
+        with build_cell(puzzle, seed=int(rng.integers(1 << 31)), pieces=(a_id, b_id)) as cell:
             if cam is None:
                 cam, calibration = calibrate_in_cell(cell)
             image_a = camera_over(cell, "piece1")

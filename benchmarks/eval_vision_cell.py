@@ -5,7 +5,7 @@ Ground truth only scores it. Prints one JSON object:
 
     python benchmarks/eval_vision_cell.py --n 200 --workers 2 [--out FILE]
 
-Issue 3's targets: true pair >= 99.5 %, rotation error median <= 0.3 deg and 95th
+The targets: true pair >= 99.5 %, rotation error median <= 0.3 deg and 95th
 percentile <= 1 deg, handle target error 95th percentile <= 0.5 mm; calibration within
 1 % (projection, XSCALE) and 0.5 mm (offsets).
 """

@@ -1,4 +1,4 @@
-"""Whole-puzzle assemblies over many seeds (issue 10's targets), one process per run,
+"""Whole-puzzle assemblies over many seeds, one process per run,
 resumable: every finished run is appended to `<out>.jsonl` at once, and a rerun skips
 the seeds already there. Prints (and with --out writes) the summary as JSON.
 
@@ -49,7 +49,7 @@ def _seeds(text: str) -> list[int]:
 
 def _one(args) -> dict:
     rows, cols, seed, rot, trans = args
-    from jigsawbot.experiments.puzzle import run_puzzle
+    from jigsawbot.experiments.puzzle_run import run_puzzle
 
     r = run_puzzle(rows, cols, seed, rot, trans)
     row = {k: r.get(k) for k in KEEP}
@@ -60,7 +60,7 @@ def _one(args) -> dict:
 def summarise(runs: list[dict]) -> dict:
     walls = [r["wall_time_s"] for r in runs]
     pieces = [p for r in runs for p in r["per_piece"]]
-    from jigsawbot.experiments.puzzle import insertions_by_neighbour_count
+    from jigsawbot.experiments.puzzle_run import insertions_by_neighbour_count
 
     by = insertions_by_neighbour_count(pieces)
     return {

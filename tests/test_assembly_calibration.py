@@ -1,6 +1,6 @@
 """The camera mount's drawing only has to bring the calibration target into view: with
 the drawing off by 5 mm in each offset and 2 % in scale, the controller's calibration
-still recovers the true camera within issue 3's limits (1 % in PROJECTION and XSCALE,
+still recovers the true camera within the limits (1 % in PROJECTION and XSCALE,
 0.5 mm in the offsets)."""
 
 import dataclasses

@@ -24,8 +24,8 @@ def arm(cell):
 
 
 def _free_spot(cell) -> tuple[float, float]:
-    """A table point the pieces do not cover (the cell keeps them inside the placement area)."""
-    (x0, y0), _ = cell.config.placement_min_m, cell.config.placement_max_m
+    """A table point the pieces do not cover (the cell keeps them inside the staging area)."""
+    (x0, y0), _ = cell.config.staging_min_m, cell.config.staging_max_m
     return x0 - 0.05, y0 - 0.05
 
 

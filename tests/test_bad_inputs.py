@@ -1,4 +1,4 @@
-"""Issue 11 through the real `jigsawbot` command: every bad input exits non-zero with no
+"""Bad input through the real `jigsawbot` command: every bad input exits non-zero with no
 traceback, the last line on stderr says what was wrong, and validation fails before any
 simulation is built (a poisoned `mujoco` on the path would show otherwise). The kill and
 Ctrl-C cases, which run real sweeps and assemblies, are in the slow set."""
@@ -171,7 +171,7 @@ def images(tmp_path_factory) -> Path:
     ok, jpg = cv2.imencode(".jpg", a)
     (d / "truncated.jpg").write_bytes(jpg.tobytes()[: len(jpg) // 2])
     (d / "folder").mkdir()
-    cv2.imwrite(str(d / "noise.png"), rng.integers(0, 256, shape, dtype=np.uint8))  # issue 11: noise is no piece
+    cv2.imwrite(str(d / "noise.png"), rng.integers(0, 256, shape, dtype=np.uint8))  # noise is no piece
     return d
 
 

@@ -192,7 +192,7 @@ def test_assembly_trial_calls_the_runner(monkeypatch, tmp_path):
     assert out == {"success": True, "seed_seen": 7, "clearance_seen": 0.762, "out_dir_seen": str(tmp_path)}
     assert trial_module.run_assembly_trial(TrialSpec(1.5, 0.5, None, 2, 7))["clearance_seen"] == 0.762  # runner's default
     monkeypatch.setattr(trial_module, "RUNNER_MODULE", "jigsawbot.experiments._no_such_runner")
-    with pytest.raises(TrialUnavailable, match="does not exist yet"):
+    with pytest.raises(TrialUnavailable, match="cannot be imported"):
         trial_module.run_assembly_trial(spec)
 
 

@@ -306,7 +306,7 @@ def test_what_the_two_piece_experiment_hands_the_job_reaches_no_cell_and_no_trut
 
 
 def test_what_the_puzzle_experiment_hands_the_job_reaches_no_cell_and_no_truth(monkeypatch):
-    from jigsawbot.experiments.puzzle import run_puzzle
+    from jigsawbot.experiments.puzzle_run import run_puzzle
 
     handed, stop = _hand_over(monkeypatch, "run_puzzle")
     with pytest.raises(stop):

@@ -1,4 +1,4 @@
-"""The whole puzzle in the cell (issue 10): the re-observation's outline fit, the block's
+"""The whole puzzle in the cell: the re-observation's outline fit, the block's
 outline tracing, the --grid checks, and whole assemblies end to end (a 3 x 3 in the fast
 set, a 2 x 2 and a 4 x 4 in the slow one), scored from truth afterwards."""
 
@@ -74,7 +74,7 @@ def _jigsawbot(*args, cwd):
 
 
 def test_grid_option_is_checked_before_any_work(tmp_path):
-    from jigsawbot.experiments.puzzle import parse_grid
+    from jigsawbot.experiments.puzzle_run import parse_grid
 
     assert parse_grid("3x4") == (3, 4)
     for bad in ("3", "3x", "axb", "1x1", "0x3", "20x20"):
@@ -119,6 +119,6 @@ def test_a_three_by_three_puzzle_is_assembled_end_to_end(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("rows, cols, seed", [(2, 2, 3), (4, 4, 0)])
 def test_other_puzzles_are_assembled_end_to_end(rows, cols, seed):
-    from jigsawbot.experiments.puzzle import run_puzzle
+    from jigsawbot.experiments.puzzle_run import run_puzzle
 
     _check_puzzle(run_puzzle(rows, cols, seed=seed), rows, cols)

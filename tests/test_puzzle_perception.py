@@ -1,4 +1,4 @@
-"""The first steps of a whole puzzle's job in the cell (issue 10's groundwork): every piece
+"""The first steps of a whole puzzle's job in the cell: every piece
 of a 2 x 2 puzzle scattered on a `config_for_grid` cell is found by the scan, seen by
 SHAPE/CORNER in one isotropic scale, and the shared solver lays them out right from their
 shapes alone. Truth only identifies the pieces for scoring."""
@@ -14,7 +14,7 @@ from jigsawbot.solve import solve_layout
 
 def test_a_scattered_two_by_two_puzzle_is_found_and_solved():
     puzzle = generate_puzzle(PuzzleConfig(rows=2, cols=2, seed=3))
-    cell = build_cell(puzzle=puzzle, config=config_for_grid(2, 2), seed=3, pair=[0, 1, 2, 3], handles=[True] * 4)
+    cell = build_cell(puzzle=puzzle, config=config_for_grid(2, 2), seed=3, pieces=[0, 1, 2, 3], handles=[True] * 4)
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing())
     seen = JobResult()
     job.motion.tare()

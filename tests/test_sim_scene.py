@@ -81,7 +81,7 @@ def test_command_is_clamped_to_limits_and_speed(cell):
         lambda: RobotConfig(home=hardware.ArmPose(x=5.0, y=0.2, z=0.15)),
         lambda: CameraConfig(xscale=5.0),
         lambda: SensorModel(coupling_min=0.2, coupling_max=0.1),
-        lambda: CellConfig(placement_min_m=(0.0, 0.1), placement_max_m=(0.3, 0.3)),
+        lambda: CellConfig(staging_min_m=(0.0, 0.1), staging_max_m=(0.3, 0.3)),
         lambda: CellConfig(timestep_s=0.02),
     ],
 )
@@ -93,8 +93,8 @@ def test_bad_config_raises(make):
 def test_bad_config_names_the_value():
     with pytest.raises(ConfigError, match="friction"):
         TableConfig(friction=-0.1)
-    with pytest.raises(ConfigError, match="placement area"):
-        replace(CellConfig(), placement_max_m=(0.9, 0.3))
+    with pytest.raises(ConfigError, match="staging area"):
+        replace(CellConfig(), staging_max_m=(0.9, 0.3))
 
 
 def test_piece_outside_envelope_raises():

@@ -80,9 +80,9 @@ class JobResult:
     solution: object | None = None
     """The whole puzzle's solved layout (`jigsawbot.solve.Solution`)."""
     puzzle_plan: list = field(default_factory=list)
-    """The whole puzzle's slots in placement order (`puzzle.SlotPlan`)."""
+    """The whole puzzle's slots in placement order (`puzzle_job.SlotPlan`)."""
     pieces: list = field(default_factory=list)
-    """What the whole-puzzle job did with each piece (`puzzle.PieceRecord`)."""
+    """What the whole-puzzle job did with each piece (`puzzle_job.PieceRecord`)."""
     failure_reason: str | None = None
     message: str = ""
     images: dict[str, np.ndarray] = field(default_factory=dict)
@@ -133,10 +133,10 @@ class AssemblyJob:
         return result
 
     def run_puzzle(self, config, on_placed=None) -> JobResult:
-        """The whole puzzle (`jigsawbot.assembly.puzzle.PuzzleAssembly`): see every
+        """The whole puzzle (`jigsawbot.assembly.puzzle_job.PuzzleAssembly`): see every
         piece, solve the layout, nest the pieces one by one. `config`: a
         `PuzzleJobConfig` (the grid)."""
-        from jigsawbot.assembly.puzzle import PuzzleAssembly
+        from jigsawbot.assembly.puzzle_job import PuzzleAssembly
 
         result = JobResult()
         self.motion.tare()

@@ -12,7 +12,7 @@ import typer
 from jigsawbot.cli.app import app  # sets MUJOCO_GL before any simulator import
 from jigsawbot.errors import JigsawbotError
 
-from jigsawbot.cli import puzzle as _puzzle  # noqa: F401  (registers its commands)
+from jigsawbot.cli import generate_puzzle as _generate_puzzle  # noqa: F401  (registers its commands)
 from jigsawbot.cli import cell as _cell  # noqa: F401  (registers its commands)
 from jigsawbot.cli import vision as _vision  # noqa: F401  (registers its commands)
 from jigsawbot.cli import experiments as _experiments  # noqa: F401  (registers its commands)

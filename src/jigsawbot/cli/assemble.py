@@ -10,6 +10,7 @@ import typer
 
 from jigsawbot.cli.app import app
 from jigsawbot.cli._checks import finite, interrupt_note
+from jigsawbot.paper import FIT_TOLERANCE_M
 
 
 @app.command()
@@ -18,7 +19,7 @@ def assemble(
     seed: int = typer.Option(0, min=0, help="Seed of the puzzle, the placement and the sensors, >= 0 (same seed, same run)."),
     rot_error: float = typer.Option(0.0, "--rot-error", callback=finite(), help="Rotation error added to the vision solution, degrees (eq. 25)."),
     trans_error: float = typer.Option(0.0, "--trans-error", callback=finite(0.0), help="Translation error added to the handle target, mm (>= 0; its direction is drawn from the seed)."),
-    clearance_mm: float = typer.Option(0.762, callback=finite(), help="Fit clearance between the pieces, mm (paper: 0.03 in)."),
+    clearance_mm: float = typer.Option(FIT_TOLERANCE_M * 1e3, callback=finite(), help="Fit clearance between the pieces, mm (paper: 0.03 in)."),
     out: Path = typer.Option(Path("out/assembly"), help="Folder for result.json, forces.csv, images, plots (checked before the run)."),
     video: bool = typer.Option(False, "--video", help="Also write assembly.mp4 from the overview camera."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
@@ -35,7 +36,7 @@ def assemble(
     PuzzleConfig(clearance_m=clearance_mm * 1e-3)  # the puzzle's own checks (ConfigError), before any work
     rows_cols = None
     if grid is not None:
-        from jigsawbot.experiments.puzzle import parse_grid
+        from jigsawbot.experiments.puzzle_run import parse_grid
 
         rows_cols = parse_grid(grid)
     ensure_output_dir(out)  # before the simulator and controller are even imported
@@ -62,7 +63,7 @@ def assemble(
 
 
 def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out: Path, video: bool, as_json: bool) -> None:
-    from jigsawbot.experiments.puzzle import run_puzzle
+    from jigsawbot.experiments.puzzle_run import run_puzzle
 
     rows, cols = rows_cols
     with interrupt_note(f"the assembly did not finish; {out}/result.json is not from this run "

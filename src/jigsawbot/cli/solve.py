@@ -70,7 +70,7 @@ def _png(image: np.ndarray) -> bytes:
 
 
 def solution_json(found: list[FoundPiece], sol: Solution, rejected: list[dict], timings: dict) -> dict:
-    """The `--json` object (see the issue's schema)."""
+    """The `--json` object: the pieces found and rejected, the layout, its confidence and the timings."""
     ids = [p.id for p in found]
     score = sol.costs.score
     pieces = []

@@ -55,7 +55,7 @@ def build_two_piece_cell(seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, 
 
     puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, clearance_m=mm(clearance_mm)))
     pair = draw_pair(puzzle, np.random.default_rng([seed, 11]))
-    return build_cell(puzzle=puzzle, seed=seed, pair=pair, config=CellConfig(obstacles=tuple(obstacles)))
+    return build_cell(puzzle=puzzle, seed=seed, pieces=pair, config=CellConfig(obstacles=tuple(obstacles)))
 
 
 def start_video(cell, out: Path | None, every_s: float):

@@ -1,5 +1,5 @@
 """The trial function of `jigsawbot sweep`: one real assembly per `TrialSpec`, run by
-`jigsawbot.experiments.run.run_assembly` (the single-assembly runner of issue 4),
+`jigsawbot.experiments.run.run_assembly` (the single-assembly runner),
 imported when the first trial runs so the sweep engine works without it."""
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ def _runner():
         if exc.name != RUNNER_MODULE:
             raise  # the runner exists but one of its own imports is missing: show that
         raise TrialUnavailable(
-            f"the single-assembly runner {RUNNER_MODULE}.{RUNNER_FUNCTION} does not exist yet "
-            "(issue 4); until it does, sweep a test trial function with --trial MODULE:FUNCTION"
+            f"the single-assembly runner {RUNNER_MODULE}.{RUNNER_FUNCTION} cannot be imported; "
+            "sweep a test trial function with --trial MODULE:FUNCTION instead"
         ) from None
     fn = getattr(module, RUNNER_FUNCTION, None)
     if not callable(fn):

@@ -2,7 +2,7 @@
 convex partition for collision, SVG/JSON output."""
 
 from jigsawbot.geometry.partition import convex_partition, prism, solid_prism
-from jigsawbot.geometry.puzzle import Piece, Puzzle, PuzzleConfig, Side, SideKind, generate_puzzle
+from jigsawbot.geometry.jigsaw import Piece, Puzzle, PuzzleConfig, Side, SideKind, generate_puzzle
 
 __all__ = [
     "Piece",

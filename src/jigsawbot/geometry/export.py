@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from jigsawbot.geometry.partition import convex_partition
-from jigsawbot.geometry.puzzle import Puzzle
+from jigsawbot.geometry.jigsaw import Puzzle
 
 _KIND_COLOUR = {"flat": "#555555", "tab": "#c0392b", "blank": "#2471a3"}
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Sequence
 
 import numpy as np
 import shapely
@@ -93,7 +94,7 @@ class Cell:
 
     def calibration_target_xy(self) -> tuple[float, float]:
         """The surveyed table position (m) of the calibration target: a dark disc whose top
-        is at the pieces' top-face height, outside the placement area (the cell's drawing,
+        is at the pieces' top-face height, outside the staging area (the cell's drawing,
         known to a real controller as well)."""
         return tuple(self.config.calibration_target_xy_m)
 
@@ -125,9 +126,9 @@ def place_pieces(
     puzzle: Puzzle, ids: list[int], config: CellConfig, rng: np.random.Generator, handles: list[bool] | None = None
 ) -> list[PiecePlacement]:
     """Random non-overlapping poses (random yaw too) for pieces `ids`, in that order: each
-    centre of gravity inside the placement area, each outline on the table and at least
+    centre of gravity inside the staging area, each outline on the table and at least
     `min_gap_m` from the pieces placed before it."""
-    (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
+    (x0, y0), (x1, y1) = config.staging_min_m, config.staging_max_m
     table = shapely.box(0.0, 0.0, config.table.size_x_m, config.table.size_y_m)
     handles = list(handles) if handles is not None else [False] * len(ids)
     gap = config.piece.min_gap_m
@@ -147,8 +148,8 @@ def place_pieces(
         if len(placements) == len(ids):
             return placements
     raise ConfigError(
-        f"could not place {len(ids)} pieces {gap} m apart in the placement area "
-        f"{config.placement_min_m}..{config.placement_max_m}; enlarge it or lower PieceConfig.min_gap_m"
+        f"could not place {len(ids)} pieces {gap} m apart in the staging area "
+        f"{config.staging_min_m}..{config.staging_max_m}; enlarge it or lower PieceConfig.min_gap_m"
     )
 
 
@@ -156,25 +157,25 @@ def build_cell(
     puzzle: Puzzle | None = None,
     config: CellConfig | None = None,
     seed: int = 0,
-    pair: tuple[int, int] | None = None,
+    pieces: Sequence[int] | None = None,
     placements: list[tuple[float, float, float]] | None = None,
     handles: tuple[bool, ...] | None = None,
 ) -> Cell:
-    """A cell holding the pieces `pair` of `puzzle` (any number of piece ids, despite the
-    name; by default the first neighbouring pair), placed in that order as "piece1",
-    "piece2", ... `handles` says which carry a handle; by default the last one, so a
-    pair is (stationary, moving). `puzzle` defaults to
+    """A cell holding the pieces `pieces` of `puzzle` (any number of piece ids; by default
+    the first neighbouring pair), placed in that order as "piece1", "piece2", ...
+    `handles` says which carry a handle; by default the last one, so a pair is
+    (stationary, moving). `puzzle` defaults to
     `generate_puzzle(PuzzleConfig(seed=seed))` (1 x 2). Poses are random from `seed`
     unless `placements` gives (x, y, yaw) per piece (m, rad). Same arguments, same cell,
     same run."""
     config = config or CellConfig()
     puzzle = puzzle or generate_puzzle(PuzzleConfig(seed=seed))
-    if pair is None:
+    if pieces is None:
         a, _, b, _ = puzzle.neighbours()[0]
-        pair = (a, b)
-    ids = [int(i) for i in pair]
+        pieces = (a, b)
+    ids = [int(i) for i in pieces]
     if len(set(ids)) != len(ids) or not all(0 <= i < len(puzzle.pieces) for i in ids) or not ids:
-        raise ConfigError(f"pieces {tuple(pair)} must be different pieces of the {len(puzzle.pieces)}-piece puzzle")
+        raise ConfigError(f"pieces {tuple(pieces)} must be different pieces of the {len(puzzle.pieces)}-piece puzzle")
     handles = list(handles) if handles is not None else [k == len(ids) - 1 for k in range(len(ids))]
     if len(handles) != len(ids):
         raise ConfigError(f"handles={tuple(handles)} must give one flag per piece ({len(ids)})")
@@ -186,12 +187,12 @@ def build_cell(
         if len(placements) != len(ids):
             raise ConfigError(f"{len(placements)} placements given for {len(ids)} pieces")
         placed = [PiecePlacement(puzzle.pieces[i], Pose2(*map(float, p)), h) for i, p, h in zip(ids, placements, handles)]
-        (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
+        (x0, y0), (x1, y1) = config.staging_min_m, config.staging_max_m
         for k, p in enumerate(placed):
             q = p.piece2world
             if not (x0 <= q.x <= x1 and y0 <= q.y <= y1):
                 raise ConfigError(
-                    f"{piece_name(k)} at ({q.x:.3f}, {q.y:.3f}) m is outside the work envelope's placement area "
-                    f"{config.placement_min_m}..{config.placement_max_m}"
+                    f"{piece_name(k)} at ({q.x:.3f}, {q.y:.3f}) m is outside the work envelope's staging area "
+                    f"{config.staging_min_m}..{config.staging_max_m}"
                 )
     return Cell(config, puzzle, placed, cell_rng)

@@ -159,8 +159,8 @@ def sensor_noise(cell: Cell, readings: int = 400) -> CheckResult:
 
 
 def _free_spot(cell: Cell, clearance_m: float = 0.04) -> tuple[float, float]:
-    """A point of the placement area at least `clearance_m` from both pieces."""
-    (x0, y0), (x1, y1) = cell.config.placement_min_m, cell.config.placement_max_m
+    """A point of the staging area at least `clearance_m` from both pieces."""
+    (x0, y0), (x1, y1) = cell.config.staging_min_m, cell.config.staging_max_m
     truth = Truth(cell)
     pieces = shapely.union_all([truth.outline_world(n) for n in cell.piece_names])
     best = None

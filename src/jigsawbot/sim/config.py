@@ -205,7 +205,7 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class CellConfig:
-    """The whole cell. `placement_min_m`/`placement_max_m` bound where the pieces' centres
+    """The whole cell. `staging_min_m`/`staging_max_m` bound where the pieces' centres
     of gravity are put (world x, y): inside both the arm's reach and the camera's reach."""
 
     table: TableConfig = field(default_factory=TableConfig)
@@ -221,8 +221,8 @@ class CellConfig:
     200 Hz tick); MuJoCo steps in between with `mj_step(model, data, n)`."""
     sleep: bool = True
     """MuJoCo body sleeping (`mjENBL_SLEEP`): pieces at rest and untouched cost nearly nothing."""
-    placement_min_m: tuple[float, float] = (0.13, 0.10)  # choice: a 0.22 m x 0.20 m area
-    placement_max_m: tuple[float, float] = (0.35, 0.30)
+    staging_min_m: tuple[float, float] = (0.13, 0.10)  # choice: a 0.22 m x 0.20 m area
+    staging_max_m: tuple[float, float] = (0.35, 0.30)
     calibration_target_xy_m: tuple[float, float] = (0.48, 0.38)
     """Centre of the calibration disc (world x, y), out of sight of any view of the placement
     area but within the camera's reach; choice."""
@@ -240,9 +240,9 @@ class CellConfig:
             raise ConfigError(f"CellConfig.control_period_s={self.control_period_s} is shorter than timestep_s={self.timestep_s}")
         if self.timestep_s > 5e-3:
             raise ConfigError(f"CellConfig.timestep_s={self.timestep_s} is too large for stable contacts (<= 0.005 s)")
-        (x0, y0), (x1, y1) = self.placement_min_m, self.placement_max_m
+        (x0, y0), (x1, y1) = self.staging_min_m, self.staging_max_m
         if not (x0 < x1 and y0 < y1):
-            raise ConfigError(f"CellConfig: placement_min_m={self.placement_min_m} must be below placement_max_m={self.placement_max_m}")
+            raise ConfigError(f"CellConfig: staging_min_m={self.staging_min_m} must be below staging_max_m={self.staging_max_m}")
         lo, hi = self.robot.lower, self.robot.upper
         cam = self.camera
         # Reachable by the wrist (to grasp) and by the camera's optical axis (to look).
@@ -251,12 +251,12 @@ class CellConfig:
         for name, (a, b), (r0, r1) in (("x", (x0, x1), reach_x), ("y", (y0, y1), reach_y)):
             if a < r0 or b > r1:
                 raise ConfigError(
-                    f"CellConfig: the placement area {name} in [{a}, {b}] m is outside the work envelope "
+                    f"CellConfig: the staging area {name} in [{a}, {b}] m is outside the work envelope "
                     f"reachable by both the wrist and the camera, [{r0:.3f}, {r1:.3f}] m"
                 )
         if x1 > self.table.size_x_m or y1 > self.table.size_y_m or x0 < 0 or y0 < 0:
             raise ConfigError(
-                f"CellConfig: the placement area {self.placement_min_m}..{self.placement_max_m} is off the "
+                f"CellConfig: the staging area {self.staging_min_m}..{self.staging_max_m} is off the "
                 f"{self.table.size_x_m} x {self.table.size_y_m} m table"
             )
         tx, ty = self.calibration_target_xy_m
@@ -306,8 +306,8 @@ class CellConfig:
         return CellDrawing(
             tool=tool,
             calibration_target_xy_m=tuple(self.calibration_target_xy_m),
-            staging_min_m=tuple(self.placement_min_m),
-            staging_max_m=tuple(self.placement_max_m),
+            staging_min_m=tuple(self.staging_min_m),
+            staging_max_m=tuple(self.staging_max_m),
             camera=camera,
             clearance_m=clearance_m,
             assembly_min_m=None if self.assembly_min_m is None else tuple(self.assembly_min_m),
@@ -316,7 +316,7 @@ class CellConfig:
 
     def work_area(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """The staging area and the assembly area together (min, max corners)."""
-        (x0, y0), (x1, y1) = self.placement_min_m, self.placement_max_m
+        (x0, y0), (x1, y1) = self.staging_min_m, self.staging_max_m
         if self.assembly_min_m is not None:
             (a0, b0), (a1, b1) = self.assembly_min_m, self.assembly_max_m
             x0, y0, x1, y1 = min(x0, a0), min(y0, b0), max(x1, a1), max(y1, b1)
@@ -346,8 +346,8 @@ def config_for_grid(rows: int, cols: int, piece_size_m: float = mm(40.0), base: 
     staging_min = (x0 + ax + mm(30.0), y0)
     staging_max = (staging_min[0] + sx, y0 + sy)
     # Piece centres keep half a footprint from the staging area's edge.
-    placement_min = (staging_min[0] + foot / 2, staging_min[1] + foot / 2)
-    placement_max = (staging_max[0] - foot / 2, staging_max[1] - foot / 2)
+    centres_min = (staging_min[0] + foot / 2, staging_min[1] + foot / 2)
+    centres_max = (staging_max[0] - foot / 2, staging_max[1] - foot / 2)
     top_y = max(assembly_max[1], staging_max[1])
     target = (staging_max[0] + mm(60.0), top_y + mm(60.0))
     table = replace(base.table, size_x_m=target[0] + mm(60.0), size_y_m=target[1] + mm(60.0))
@@ -357,8 +357,8 @@ def config_for_grid(rows: int, cols: int, piece_size_m: float = mm(40.0), base: 
         base,
         table=table,
         robot=robot,
-        placement_min_m=placement_min,
-        placement_max_m=placement_max,
+        staging_min_m=centres_min,
+        staging_max_m=centres_max,
         assembly_min_m=assembly_min,
         assembly_max_m=assembly_max,
         calibration_target_xy_m=target,

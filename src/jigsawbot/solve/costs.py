@@ -1,6 +1,6 @@
 """All-pairs side costs: every side of every piece against every side of every other piece.
 
-Two stages, as the issue asks:
+Two stages:
 
 1. A cheap, fully vectorised pre-filter for all S x S side pairs (S = 4 N): each side is
    resampled at `PROFILE_SAMPLES` points by arc length, the other side is reversed (mated

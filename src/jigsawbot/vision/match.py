@@ -35,13 +35,12 @@ from scipy.spatial import cKDTree
 
 from jigsawbot.errors import VisionError
 from jigsawbot.frames import Pose2
-from jigsawbot.paper import CameraModel, image_to_robot, robot_to_image, rotated_cog_target
-from jigsawbot.units import INCH_M
+from jigsawbot.paper import FIT_TOLERANCE_M, CameraModel, image_to_robot, robot_to_image, rotated_cog_target
 from jigsawbot.vision.corner import PieceFeatures, find_corners
 from jigsawbot.vision.shape import PieceShape, extract_shape
 
-PAPER_CLEARANCE_M = 0.03 * INCH_M
-"""The paper's average fit tolerance between mated pieces, 0.03 in."""
+PAPER_CLEARANCE_M = FIT_TOLERANCE_M
+"""MATCH's default clearance: the paper's fit tolerance (`jigsawbot.paper.FIT_TOLERANCE_M`)."""
 
 _FIT_SAMPLES = 120  # points on the moving side
 _TARGET_SAMPLES = 1200  # points on the stationary side (nearest-point spacing ~ L/1200)

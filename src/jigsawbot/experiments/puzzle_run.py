@@ -25,7 +25,7 @@ from jigsawbot.geometry import PuzzleConfig, generate_puzzle
 from jigsawbot.units import mm
 
 SUCCESS_NEIGHBOUR_PUSH_MM = 1.0
-"""The issue's limit: no placed piece is ever pushed more than this."""
+"""A run succeeds only if no placed piece is ever pushed more than this."""
 
 _PROBE = np.array([[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]])
 """Points of a piece's frame used to fit and compare poses (its centre and 10 mm along x, y)."""
@@ -52,7 +52,7 @@ def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEF
     puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm)))
     n = rows * cols
     config = config_for_grid(rows, cols, piece_size_m=puzzle.config.piece_size_m)
-    return build_cell(puzzle=puzzle, config=config, seed=seed, pair=list(range(n)), handles=[True] * n)
+    return build_cell(puzzle=puzzle, config=config, seed=seed, pieces=list(range(n)), handles=[True] * n)
 
 
 class _Watcher:
@@ -92,7 +92,7 @@ def run_puzzle(
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict."""
     from jigsawbot.assembly.job import AssemblyJob
-    from jigsawbot.assembly.puzzle import PuzzleJobConfig
+    from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()

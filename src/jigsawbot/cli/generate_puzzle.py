@@ -11,6 +11,7 @@ import typer
 from jigsawbot.cli.app import app
 from jigsawbot.cli._checks import MAX_PIECES, finite, interrupt_note
 from jigsawbot.errors import ConfigError
+from jigsawbot.paper import FIT_TOLERANCE_M
 
 
 @app.command()
@@ -20,7 +21,7 @@ def puzzle(
     seed: int = typer.Option(0, min=0, help="Random seed, >= 0 (same seed, same puzzle)."),
     out: Path = typer.Option(Path("out/puzzle"), help="Folder for puzzle.svg and puzzle.json (checked before the puzzle is made)."),
     piece_size_mm: float = typer.Option(40.0, callback=finite(0.0, strict=True), help="Grid cell side, mm (paper: 2-3 sq in pieces)."),
-    clearance_mm: float = typer.Option(0.762, callback=finite(0.0), help="Gap between neighbours, mm (paper: 0.03 in)."),
+    clearance_mm: float = typer.Option(FIT_TOLERANCE_M * 1e3, callback=finite(0.0), help="Gap between neighbours, mm (paper: 0.03 in)."),
     tab_size: float = typer.Option(0.20, callback=finite(0.0), help="Tab size as a fraction of the edge (jigsaw.js)."),
     jitter: float = typer.Option(0.04, callback=finite(0.0), help="Jitter as a fraction of the edge (jigsaw.js)."),
     force: bool = typer.Option(False, "--force", help=f"Allow more than {MAX_PIECES} pieces."),
