@@ -164,16 +164,20 @@ def test_gripper_force_channels_match_the_array_forms():
 
 def test_finger_forces_from_six_floats_or_an_array_are_the_same_reading():
     """`FingerForces` made from the six channels (as the simulated sensors give them
-    every tick) and from the (2, 3) array read the same both ways, and stay read-only."""
+    every tick) and from the (2, 3) array read the same both ways, are equal, plain
+    frozen dataclasses, and raw unless they say otherwise."""
+    import dataclasses
+
     from jigsawbot.hardware import FingerForces
 
     values = np.random.default_rng(6).normal(size=(2, 3))
     a, b = FingerForces(0.5, values), FingerForces(0.5, values.ravel().tolist())
     np.testing.assert_array_equal(b.values, values)
     assert a.channels() == b.channels() == values.ravel().tolist()
-    assert b.values is b.values  # made once
+    assert a == b and dataclasses.is_dataclass(a) and not a.calibrated
+    assert all(type(v) is float for v in a.forces)
     np.testing.assert_array_equal(b.channel("side"), values[:, 1])
-    with pytest.raises(AttributeError, match="read-only"):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         b.time_s = 1.0
     with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
         FingerForces(0.0, np.zeros(6))

@@ -14,7 +14,7 @@ from jigsawbot.assembly.config import AssemblyConfig
 from jigsawbot.assembly.context import Context
 from jigsawbot.assembly.forces import ForceMonitor, SensorCalibration
 from jigsawbot.assembly.motion import Motion
-from jigsawbot.errors import SafetyStop
+from jigsawbot.errors import ProtectiveStopped, SafetyStop
 from jigsawbot.hardware import ArmPose, FingerForces, ToolGeometry
 from jigsawbot.units import mm
 
@@ -39,8 +39,25 @@ class LedgeRobot:
         self.t += duration_s
 
     def command(self, target: ArmPose) -> None:
+        if self.latched is not None:
+            raise ProtectiveStopped(f"latched: {self.latched}")
         self._cmd = target
         self.log.append(target)
+
+    latched: str | None = None
+    stops: list = []
+
+    def stop(self) -> None:
+        self._cmd = self.measured()
+
+    def protective_stop(self, reason: str) -> None:
+        self._cmd = self.measured()
+        self.latched = reason
+        self.stops = [*self.stops, reason]
+        self.stopped_at_s = self.t
+
+    def clear_protective_stop(self) -> None:
+        self.latched = None
 
     def commanded(self) -> ArmPose:
         return self._cmd
@@ -141,6 +158,35 @@ def test_protective_stop_halts_backs_off_and_raises():
     stopped = max(p.x for p in robot.log)
     assert stopped < start.x + 0.005 * 0.3
     assert robot.commanded().x < stopped
+    # Through the robot's own protective stop, latched and then cleared on purpose.
+    assert robot.stops == [exc.value.reason] and robot.latched is None
+
+
+class SlippingGripper:
+    """Holds a 10 mm handle until `slip_at_s`, then the handle slides out and the fingers
+    close on nothing."""
+
+    def __init__(self, robot: LedgeRobot, slip_at_s: float):
+        self.robot, self.slip_at_s = robot, slip_at_s
+
+    def opening_m(self) -> float:
+        return 0.010 if self.robot.t < self.slip_at_s else 0.0005
+
+
+def test_a_lost_grasp_is_a_protective_stop():
+    from jigsawbot.assembly.motion import GraspWatch
+
+    robot = LedgeRobot(floor_z=0.0)
+    motion = _motion(robot, ScriptedSensors(robot, seed=6))
+    start = motion.target
+    gripper = SlippingGripper(robot, slip_at_s=robot.t + 0.3)
+    motion.grasp = GraspWatch(gripper, 0.006, 0.014)
+    motion.move(ArmPose(start.x, start.y + 0.002, start.z))  # held all along: no stop
+    with pytest.raises(SafetyStop, match="opened to 0.5 mm") as exc:
+        motion.move(ArmPose(start.x + 0.02, start.y, start.z), speed_m_s=0.01)
+    assert exc.value.reason == "grasp_lost"
+    assert 0 <= robot.stopped_at_s - gripper.slip_at_s <= 0.0125  # seen within three ticks
+    assert robot.stops == ["grasp_lost"] and robot.latched is None and motion.grasp is None
 
 
 class DeadSensors(ScriptedSensors):

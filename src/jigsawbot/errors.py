@@ -66,3 +66,10 @@ class HardwareTimeout(HardwareError):
     """A blocking call did not finish within its timeout."""
 
     reason = "hardware_timeout"
+
+
+class ProtectiveStopped(HardwareError):
+    """A command met a latched protective stop: clear it (`Robot.clear_protective_stop`)
+    on purpose before moving again."""
+
+    reason = "protective_stop"

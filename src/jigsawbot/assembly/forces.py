@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jigsawbot.hardware import ArmPose, FingerForces, ForceSensors
+from jigsawbot.hardware import ArmPose, FingerForces, ForceSensors, gripper_rotation
 
 
 @dataclass(frozen=True)
@@ -107,30 +107,21 @@ class GripperForce:
 
 
 def gripper_to_world(pose: ArmPose) -> np.ndarray:
-    """Rotation matrix gripper frame -> world for the wrist angles (yaw about z, then
-    pitch about the gripper's x, then roll about its y; `jigsawbot.hardware`):
-    Rz(yaw) Rx(pitch) Ry(roll), multiplied out."""
+    """Rotation matrix gripper frame -> world for the wrist angles, in the protocol's
+    Euler convention (`jigsawbot.hardware.gripper_rotation`)."""
     return np.array(_rotation(pose.yaw, pose.pitch, pose.roll)).reshape(3, 3)
 
 
-@functools.lru_cache(maxsize=4)
-def _rotation(yaw: float, pitch: float, roll: float) -> tuple[float, ...]:
-    """`gripper_to_world`'s nine entries, row by row, as floats. Cached: within a control
-    tick the protective stop, the guard and the compliance all turn the same force by
-    the same wrist angles, and a held wrist keeps them from tick to tick."""
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cr, sr = math.cos(roll), math.sin(roll)
-    return (
-        cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr,
-        sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr,
-        -cp * sr, sp, cp * cr,
-    )
+_rotation = functools.lru_cache(maxsize=4)(gripper_rotation)
+"""`gripper_to_world`'s nine entries (the protocol's own convention), cached: within a
+control tick the protective stop, the guard and the compliance all turn the same force
+by the same wrist angles, and a held wrist keeps them from tick to tick."""
 
 
 class ForceMonitor:
     """Reads the finger sensors, removes the offset found by `tare`, undoes the known
-    gains and keeps a moving average.
+    gains of raw readings (a reading that says it is calibrated is newtons already) and
+    keeps a moving average.
 
     The per-reading arithmetic is scalar code on the six channels (both fingers' tip,
     side, pitch): it runs every control tick, where numpy's per-call overhead on (2, 3)
@@ -139,7 +130,8 @@ class ForceMonitor:
     def __init__(self, sensors: ForceSensors, calibration: SensorCalibration = SensorCalibration()):
         self.sensors = sensors
         self.calibration = calibration
-        self._gains6 = calibration.gains().tolist() * 2
+        self._raw_gains6 = self._gains6 = calibration.gains().tolist() * 2
+        self._calibrated = False  # whether the stream's readings are calibrated (newtons)
         self.offset = np.zeros((2, 3))
         self._last_key: list[float] | None = None
         # The moving average's window, one list per channel (slot = reading count modulo
@@ -152,8 +144,18 @@ class ForceMonitor:
         self.fault: str | None = None
         """Why the sensor stream cannot be trusted (non-finite or frozen readings), or None."""
         self._repeats = 0
-        worst_gain = float(calibration.gains().min())
-        self._noise_n = sensors.noise_std_n() / worst_gain / math.sqrt(calibration.window)
+        self._set_noise()
+
+    def _set_noise(self) -> None:
+        worst_gain = 1.0 if self._calibrated else float(self.calibration.gains().min())
+        self._noise_n = self.sensors.noise_std_n() / worst_gain / math.sqrt(self.calibration.window)
+
+    def _stream_calibrated(self, calibrated: bool) -> None:
+        """The stream says its readings are (or are no longer) calibrated: the gains and
+        the noise estimate follow it."""
+        self._calibrated = calibrated
+        self._gains6 = [1.0] * 6 if calibrated else self._raw_gains6
+        self._set_noise()
 
     @property
     def offset(self) -> np.ndarray:
@@ -188,6 +190,8 @@ class ForceMonitor:
         if not readings:
             raise ValueError("tare needs at least one reading")
         values = np.array([r.values for r in readings])
+        if readings[-1].calibrated is not self._calibrated:
+            self._stream_calibrated(bool(readings[-1].calibrated))
         if not np.all(np.isfinite(values)):
             self.fault = "a finger sensor read NaN or infinity"
             return  # keep the last good offset; the protective stop acts on the fault
@@ -198,6 +202,8 @@ class ForceMonitor:
         """Take one reading and return the filtered, compensated forces."""
         raw = self.sensors.read()
         self.last_raw = raw
+        if raw.calibrated is not self._calibrated:
+            self._stream_calibrated(bool(raw.calibrated))
         v = raw.channels()
         if not math.isfinite(sum(v)):  # NaN and infinities survive a sum
             self.fault = "a finger sensor read NaN or infinity"

@@ -8,11 +8,16 @@ import math
 
 from jigsawbot import paper
 from jigsawbot.assembly.context import Context, Grasp
-from jigsawbot.assembly.motion import pose_offset
+from jigsawbot.assembly.motion import GraspWatch, pose_offset
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
 from jigsawbot.units import mm
+
+LOST_GRASP_MARGIN_M = mm(4.0)
+"""How far the fingers may close past, or open beyond, the handle's diameter before the
+grasp counts as lost (the pick accepts -1 / +1.5 mm: this leaves room for the pads giving
+under load, well short of the fingers closing on nothing or opening off it)."""
 
 
 def grasp_yaws(ctx: Context, plan: MatePlan) -> Grasp:
@@ -70,6 +75,8 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
         ctx.motion.move(above)
         raise AssemblyFailed("grasp_missed", f"the fingers closed to {opening * 1e3:.1f} mm, not on the handle")
     ctx.motion.tare()
+    d = 2 * tool.handle_radius_m
+    ctx.motion.grasp = GraspWatch(ctx.gripper, d - LOST_GRASP_MARGIN_M, d + LOST_GRASP_MARGIN_M)
     ctx.motion.move(ctx.pose_at(plan.handle_xy, safe_z, yaw), speed_m_s=cfg.motion.free_speed_m_s * 0.25)
     ctx.motion.tare()
     ctx.end(rec, grasp_force_n=force, eq1_max_grasp_force_n=f_max, opening_mm=opening * 1e3)
@@ -78,6 +85,7 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
 
 def release(ctx: Context) -> None:
     rec = ctx.begin("release")
+    ctx.motion.grasp = None
     ctx.gripper.open()
     ctx.motion.hold(0.2)
     here = ctx.motion.target

@@ -21,7 +21,7 @@ from jigsawbot.assembly.grasp import pick, release
 from jigsawbot.assembly.log import AssemblyLog
 from jigsawbot.assembly.motion import Motion, pose_offset
 from jigsawbot.assembly.plan import MatePlan
-from jigsawbot.errors import AssemblyFailed, SafetyStop
+from jigsawbot.errors import AssemblyFailed, JigsawbotError, SafetyStop
 from jigsawbot.hardware import ArmPose, CellDrawing, Gripper, Robot
 from jigsawbot.units import mm
 
@@ -104,8 +104,8 @@ class SeamInsertion:
         try:
             motion.protect = False
             motion.move(pose_offset(motion.target, dz=mm(10.0)), speed_m_s=self.ctx.config.motion.contact_speed_m_s * 4)
-        except Exception:  # retreat is best effort after a failure; the failure is already logged
-            pass
+        except JigsawbotError as exc:  # best effort after a failure, which is logged already: add why it failed too
+            self.ctx.log.message += f" (the retreat after it failed too: {exc})"
         finally:
             motion.protect = True
 

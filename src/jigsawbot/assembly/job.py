@@ -29,7 +29,7 @@ from jigsawbot.assembly.perception import (
     plan_from_views,
 )
 from jigsawbot.assembly.plan import MatePlan
-from jigsawbot.errors import ConfigError, JigsawbotError, VisionError
+from jigsawbot.errors import CommunicationLost, ConfigError, HardwareError, JigsawbotError, VisionError
 from jigsawbot.hardware import Camera, CellDrawing, ForceSensors, Gripper, Robot
 from jigsawbot.vision.calibration import CalibrationResult
 from jigsawbot.vision.match import TableMatch
@@ -127,10 +127,23 @@ class AssemblyJob:
             self.perceive(result)
             if assemble:
                 self._place(result)
+        except HardwareError as exc:
+            result.failure_reason, result.message = exc.reason, str(exc)
+            self._stop_after(exc, result)
         except JigsawbotError as exc:
             result.failure_reason = getattr(exc, "reason", type(exc).__name__)
             result.message = str(exc)
         return result
+
+    def _stop_after(self, exc: HardwareError, result: JobResult) -> None:
+        """After a hardware error: halt the arm if the link still answers (a driver raises
+        only the `HardwareError` family; anything else is a bug and is not caught)."""
+        if isinstance(exc, CommunicationLost):
+            return
+        try:
+            self.robot.stop()
+        except HardwareError as again:
+            result.message += f" (stopping the arm failed too: {again})"
 
     def run_puzzle(self, config, on_placed=None) -> JobResult:
         """The whole puzzle (`jigsawbot.assembly.puzzle_job.PuzzleAssembly`): see every
@@ -140,7 +153,11 @@ class AssemblyJob:
 
         result = JobResult()
         self.motion.tare()
-        PuzzleAssembly(self, config, on_placed).run(result)
+        try:
+            PuzzleAssembly(self, config, on_placed).run(result)
+        except HardwareError as exc:
+            result.failure_reason, result.message = exc.reason, str(exc)
+            self._stop_after(exc, result)
         return result
 
     # -- seeing --------------------------------------------------------------------------

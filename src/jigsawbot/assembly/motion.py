@@ -5,7 +5,9 @@ The controller streams set-points to the position servos at a fixed control rate
 reads the finger forces every tick, as the paper's SERIES 1 controller did. A guarded
 move (Will and Grossman, Section 4.1.3) ends when its condition holds; every move is
 watched by the protective stop, which halts, backs off and raises `SafetyStop` when a
-force passes a safety limit.
+force passes a safety limit or the grasp is lost. The stop is the robot's own latched
+protective stop (`Robot.protective_stop`): the motion layer latches it, then clears it on
+purpose to back off.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 from jigsawbot import paper
 from jigsawbot.assembly.forces import ForceMonitor, GripperForce, gripper_to_world
 from jigsawbot.errors import SafetyStop
-from jigsawbot.hardware import ArmPose, Robot
+from jigsawbot.hardware import ArmPose, Gripper, Robot
 from jigsawbot.units import deg, inch
 
 
@@ -68,6 +70,18 @@ class Compliance:
             return np.zeros(3)
         d = self.gain_m_per_n_s * (mag - self.deadband_n) * dt
         return fh / mag * min(d, self.max_step_m)
+
+
+@dataclass(frozen=True)
+class GraspWatch:
+    """After the pick: the fingers hold the handle while their opening stays within
+    [`min_opening_m`, `max_opening_m`]. Closed below it, the handle slipped out; open
+    above it, the fingers let go. (A mate that moved on the table is not the fingers' to
+    see: the job re-observes it.)"""
+
+    gripper: Gripper
+    min_opening_m: float
+    max_opening_m: float
 
 
 Condition = Callable[[GripperForce, ArmPose, ArmPose], bool]
@@ -136,6 +150,8 @@ class Motion:
         self.peak_force_n = 0.0
         self.peak_horizontal_force_n = 0.0
         self.protect = True
+        self.grasp: GraspWatch | None = None
+        """Set while a piece is held (`GraspWatch`): every move watches the grasp."""
         self._last_force: GripperForce | None = None
         self._target: ArmPose | None = None
         self._measured: ArmPose | None = None  # the encoders as read at the last tick
@@ -329,13 +345,25 @@ class Motion:
                 "horizontal_force_limit",
                 f"horizontal force {horizontal:.2f} N over the {cfg.max_horizontal_force_n:.1f} N magnet envelope",
             )
+        elif self.grasp is not None and not self._holding():
+            reason, what = "grasp_lost", f"the fingers opened to {self._opening_m * 1e3:.1f} mm, off the handle"
+            self.grasp = None  # nothing held any more: nothing left to watch
         else:
             return
-        self._back_off(move_start)
+        self._back_off(move_start, reason)
         raise SafetyStop(reason, f"protective stop in phase '{self.phase}': {what}; backed off {cfg.backoff_m * 1e3:.1f} mm")
 
-    def _back_off(self, towards: ArmPose) -> None:
+    def _holding(self) -> bool:
+        g = self.grasp
+        self._opening_m = opening = g.gripper.opening_m()
+        return g.min_opening_m <= opening <= g.max_opening_m
+
+    def _back_off(self, towards: ArmPose, reason: str) -> None:
+        """The robot's protective stop (halt where the arm is, latched), cleared on purpose
+        for the retreat towards `towards` by `backoff_m`."""
         here = self.robot.measured()
+        self.robot.protective_stop(reason)
+        self.robot.clear_protective_stop()
         back = towards.as_array()[:3] - here.as_array()[:3]
         dist = float(np.linalg.norm(back))
         step = back / dist * min(dist, self.config.backoff_m) if dist > 1e-9 else np.array([0.0, 0.0, self.config.backoff_m])

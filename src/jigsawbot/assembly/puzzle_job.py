@@ -41,7 +41,7 @@ from jigsawbot.assembly.grasp import release
 from jigsawbot.assembly.insertion import AssemblyLog, FreePlacement, SeamInsertion
 from jigsawbot.assembly.perception import Perception, ScanConfig
 from jigsawbot.assembly.plan import MatePlan
-from jigsawbot.errors import ConfigError, JigsawbotError, VisionError
+from jigsawbot.errors import ConfigError, HardwareError, JigsawbotError, VisionError
 from jigsawbot.frames import Pose2, rot2
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.match import PlaneFrame, cut_line, fit_reversed_sides
@@ -426,6 +426,8 @@ class PuzzleAssembly:
                     self._on_placed(sp.piece, self.staged[sp.piece].centroid_m)
                     break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
+            except HardwareError:
+                raise  # not this piece's failure: the job stops (`AssemblyJob.run_puzzle`)
             except JigsawbotError as exc:
                 rec.failure_reason = getattr(exc, "reason", type(exc).__name__)
                 rec.message = str(exc)
@@ -433,6 +435,8 @@ class PuzzleAssembly:
                 # Lift, carry the piece back to its staging place, look at it again.
                 say(f"failed ({rec.failure_reason}): putting it back" if ins is not None and ins.seam is not None else f"failed ({rec.failure_reason})")
                 self._put_back(sp, ins)
+            except HardwareError:
+                raise
             except JigsawbotError as exc:
                 rec.failure_reason = getattr(exc, "reason", type(exc).__name__)
                 rec.message = f"{rec.message}; then putting it back failed: {exc}"

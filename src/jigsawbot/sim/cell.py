@@ -22,7 +22,7 @@ from jigsawbot.frames import Pose2
 from jigsawbot.geometry import Puzzle, PuzzleConfig, generate_puzzle
 from jigsawbot.hardware import CellDrawing
 from jigsawbot.sim.config import CellConfig
-from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, SimRobot, close_port, open_port
+from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, Link, SimRobot, close_port, open_port
 from jigsawbot.sim.physics import CellPhysics
 from jigsawbot.sim.scene import PiecePlacement, build_spec, piece_name
 
@@ -49,10 +49,11 @@ class Cell:
         self.port = open_port(self.physics)
         """The number of the front ends' port; closed with the cell (or when it is collected)."""
         weakref.finalize(self, close_port, self.port)
-        self.robot = SimRobot(self.port, config.robot, self.physics.timestep_s)
-        self.gripper = SimGripper(self.port, config.gripper)
-        self.camera = SimCamera(self.port, config.camera, camera_rng)
-        self.sensors = SimForceSensors(self.port, self.sensor_unit, config.sensor.noise_std_n)
+        link = Link(self.port)  # the front ends' shared link, connected
+        self.robot = SimRobot(link, config.robot, self.physics.timestep_s)
+        self.gripper = SimGripper(link, config.gripper)
+        self.camera = SimCamera(link, config.camera, camera_rng)
+        self.sensors = SimForceSensors(link, self.sensor_unit, config.sensor.noise_std_n)
         self.step(int(round(0.2 / self.model.opt.timestep)))  # let the magnets seat the pieces
         self.physics.reset_slip()
         self.start_poses = {n: self.piece2world(n) for n in self.piece_names}

@@ -94,6 +94,7 @@ class RobotConfig:
     `GripperConfig.length_m` below it, so z = 50 mm lets the tips press 10 mm into the table."""
     upper: ArmPose = ArmPose(x=0.50, y=0.40, z=0.25, yaw=math.pi, pitch=deg(20.0), roll=deg(20.0))
     home: ArmPose = ArmPose(x=0.25, y=0.20, z=0.15)  # the `home` keyframe
+    home_timeout_s: float = 20.0  # `SimRobot.home` gives up after this, choice (from any pose at the axis speeds)
     stiffness_n_per_m: float = 2000.0
     """Linear servo stiffness (1/k of eq. 12). Choice: a 1 mm blocked error gives 2 N, so the
     paper's 3 N envelope is 1.5 mm of error, well above the sensor's resolution."""
