@@ -211,3 +211,29 @@ def test_moving_average_sums_the_window_in_slot_order():
         last = seen[-min(len(seen), window):]
         np.testing.assert_allclose(f.channels, np.mean(last, axis=0), rtol=0, atol=1e-12)
     assert seen[0] == [v / g for v, g in zip(np.random.default_rng(7).normal(size=(40, 6))[0].tolist(), gains)]
+
+
+def test_the_force_monitor_removes_the_gains_of_raw_readings_only():
+    """Calibration belongs to one side: raw readings are divided by the datasheet gains,
+    readings that say they are calibrated (newtons) are not, and the noise estimate follows."""
+    from jigsawbot.assembly.forces import ForceMonitor
+    from jigsawbot.hardware import FingerForces
+
+    class Feed:
+        calibrated = False
+
+        def read(self):
+            return FingerForces(0.0, [2.0, 3.0, 3.0, 2.0, 3.0, 3.0], calibrated=self.calibrated)
+
+        def noise_std_n(self):
+            return 0.3
+
+    feed = Feed()
+    monitor = ForceMonitor(feed)
+    monitor.sample()
+    assert monitor.last_compensated_list == [1.0] * 6
+    raw_noise = monitor.noise_n
+    feed.calibrated = True
+    monitor.sample()
+    assert monitor.last_compensated_list == [2.0, 3.0, 3.0, 2.0, 3.0, 3.0]
+    assert monitor.noise_n == pytest.approx(2.0 * raw_noise)  # the worst raw gain was 2

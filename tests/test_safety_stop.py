@@ -77,3 +77,20 @@ def test_an_obstacle_in_the_carry_path_stops_the_arm(tmp_path):
     for name in ("forces.csv", "overview.png", "force_history.png"):
         assert (tmp_path / name).exists(), name
     assert result["piece1_displacement_mm"] < 0.2  # the stationary piece was never touched
+
+
+@pytest.mark.slow
+def test_a_lost_grasp_stops_the_arm(tmp_path):
+    """The fingers let go while the piece is carried (the cell drives them open at 36.0 s,
+    during the approach, before the tilt): the watch on the grasp sees the opening leave the
+    handle's diameter and the arm stops, as a protective stop, within a few ticks."""
+    from jigsawbot.experiments.faults import GraspFault
+
+    result = run_assembly(seed=1, out_dir=tmp_path, grasp_fault=GraspFault(36.0))
+    assert not result["success"]
+    assert result["failure_reason"] == "grasp_lost", (result["failure_reason"], result.get("message"))
+    assert "protective stop" in result["message"] and "off the handle" in result["message"]
+    rows = (tmp_path / "forces.csv").read_text().splitlines()[1:]
+    times = [float(r.split(",")[0]) for r in rows]
+    assert 36.0 < times[-1] < 37.5  # stopped, backed off and retreated before the nominal lowering
+    assert json.loads((tmp_path / "result.json").read_text())["failure_reason"] == "grasp_lost"

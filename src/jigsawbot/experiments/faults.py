@@ -1,6 +1,7 @@
 """Fault injection for testing the protective stop: a force-sensor stream that goes bad
-at a chosen simulated time. It wraps the cell's `ForceSensors` and is handed to the job in
-their place, so the controller meets the fault exactly as it would meet a broken cable.
+at a chosen simulated time (it wraps the cell's `ForceSensors` and is handed to the job in
+their place, so the controller meets the fault exactly as it would meet a broken cable),
+and a grasp that lets go (on the cell's side: the fingers really open and the piece drops).
 """
 
 from __future__ import annotations
@@ -55,3 +56,27 @@ class FaultySensors:
 
     def noise_std_n(self) -> float:
         return self._sensors.noise_std_n()
+
+
+@dataclass(frozen=True)
+class GraspFault:
+    """At `start_s` the gripper's fingers are driven open on the cell's side, whatever the
+    controller commanded: a grasp lost while the piece is held."""
+
+    start_s: float
+
+    def __post_init__(self):
+        if not np.isfinite(self.start_s) or self.start_s < 0:
+            raise ConfigError(f"grasp fault start_s={self.start_s} must be a time >= 0 s")
+
+    def install(self, cell) -> None:
+        """Register the fault on `cell`'s physics (a frame hook checked every control tick)."""
+        physics, fired = cell.physics, []
+        open_n = -cell.config.gripper.open_force_n
+
+        def let_go() -> None:
+            if not fired and physics.time_s >= self.start_s:
+                fired.append(physics.time_s)
+                physics.data.ctrl[physics.finger_act] = open_n
+
+        physics.add_frame_hook(let_go, every_s=cell.config.control_period_s)

@@ -91,13 +91,15 @@ def run_assembly(
     assembly: AssemblyConfig | None = None,
     sensor_fault=None,
     obstacles=(),
+    grasp_fault=None,
 ) -> dict:
     """Build the cell for `seed`, run the job (calibration -> scan -> MATCH -> pick -> raw
     positioning -> transition -> fine assembly), score it, and (with `out_dir`) write
     result.json, forces.csv, the images and plots. Returns the result dict.
     `sensor_fault` (a `jigsawbot.experiments.faults.SensorFault`) breaks the force
     sensors' stream at a chosen time, and `obstacles` put fixed blocks on the table, to
-    test the protective stop."""
+    test the protective stop; `grasp_fault` (a `GraspFault`) opens the fingers while the
+    piece is held."""
     from jigsawbot.experiments.faults import FaultySensors
     from jigsawbot.sim.truth import Truth
 
@@ -110,6 +112,8 @@ def run_assembly(
     if video:
         # One frame per 0.2 s of simulated time played at 20 fps: four times real speed.
         writer = start_video(cell, out, every_s=0.2)
+    if grasp_fault is not None:
+        grasp_fault.install(cell)
     config = _job_config(seed, rot_error_deg, trans_error_mm, assembly)
     sensors = cell.sensors if sensor_fault is None else FaultySensors(cell.sensors, sensor_fault)
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, sensors, cell.drawing(), config, progress=lambda m: _progress(m, quiet))

@@ -63,8 +63,10 @@ class CellPort:
         return (view if view is not None else self._physics.data.qpos[self._axes]).tolist()
 
     def halt(self) -> None:
-        """Set the target to where the axes are now: the ramp brings the set-point to rest there."""
-        self._physics.set_target(self.encoders())
+        """Stop the set-point ramp as soon as its acceleration limits allow: the target
+        becomes where it comes to rest (`CellPhysics.stopping_point`)."""
+        p = self._physics
+        p.set_target(p.stopping_point())
 
     def move_to(self, target: ArmPose, timeout_s: float, tol_m: float) -> bool:
         p = self._physics

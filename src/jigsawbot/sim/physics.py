@@ -290,6 +290,13 @@ class CellPhysics:
         self._target_list = target
         self._target_array = None
 
+    def stopping_point(self) -> list[float]:
+        """Where the set-point comes to rest if the ramp brakes now at its acceleration
+        limits: s + v |v| / (2 a) per axis."""
+        view = self._act_view
+        act = (view if view is not None else self.data.act[self._arm_act_state]).tolist()
+        return [s + v * abs(v) / (2.0 * a) for s, v, a in zip(act, self._setvel, self._amax_list)]
+
     @property
     def target(self) -> np.ndarray:
         """The servo target after clamping to the axis limits (the last command; a copy)."""
