@@ -3,9 +3,14 @@ on a plain fake (passes), and on broken fakes, each of which fails its check wit
 message that says what was wrong."""
 
 import pytest
-
 from _fake_cell import BROKEN, PRESS, fake_cell
-from jigsawbot.hardware.conformance import CHECKS, ConformanceError, PressSite, check_driver
+
+from jigsawbot.hardware.conformance import (
+    CHECKS,
+    ConformanceError,
+    PressSite,
+    check_driver,
+)
 
 
 def test_the_simulated_cell_passes_every_check(cell):

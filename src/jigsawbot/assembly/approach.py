@@ -11,6 +11,7 @@ import numpy as np
 from jigsawbot import paper
 from jigsawbot.assembly.context import Context, Seam
 from jigsawbot.assembly.motion import MoveResult, pose_offset
+from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
 from jigsawbot.hardware import ArmPose
@@ -22,7 +23,7 @@ def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveRes
     `lateral_m` shifts the approach along X_obj (a retry's search)."""
     plan = seam.plan
     cfg, tool = ctx.config, ctx.tool
-    rec = ctx.begin("approach")
+    rec = ctx.begin(Phase.APPROACH)
     beta = wrap_angle(plan.beta_rad)
     y_obj = plan.y_obj()
     a = plan.a_m
@@ -31,7 +32,7 @@ def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveRes
     ctx.motion.move(ctx.pose_at(target_xy, safe_z, seam.grasp.yaw_mate_rad))
     ctx.end(rec)
 
-    rec = ctx.begin("tilt")
+    rec = ctx.begin(Phase.TILT)
     here = ctx.motion.target
     tilt = paper.tilt_target(here.x, here.y, here.z, a, tool.handle_length_m, tool.f_m, cfg.tilt_rad, beta)
     p1_gripper = np.array([0.0, -seam.s * a, -ctx.bf])
@@ -43,7 +44,7 @@ def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveRes
     ctx.motion.tare()
     ctx.end(rec, target=[tilt.x, tilt.y, tilt.z, tilt.pitch])
 
-    rec = ctx.begin("lower")
+    rec = ctx.begin(Phase.LOWER)
     # Lowest point of the tilted piece: the convexity's far bottom edge. Expected
     # contact with Piece 1's top (z = thickness) at this link height; start the
     # guarded part a few millimetres above it.
@@ -55,14 +56,14 @@ def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveRes
         ArmPose(end.x, end.y, expected - mm(8.0), end.yaw, end.pitch, end.roll), until=ctx.touch_up()
     )
     if not result.stopped_by_condition:
-        raise AssemblyFailed("no_contact", "lowering onto Piece 1 found no contact")
+        raise AssemblyFailed(FailureReason.NO_CONTACT, "lowering onto Piece 1 found no contact")
     ctx.event("end_of_raw_positioning", result)
     below_expected = expected - result.measured.z
     ctx.end(rec, contact_z_m=result.measured.z, expected_z_m=expected)
     if below_expected > tool.piece_thickness_m * 0.6:
         # Landed on the table, not on Piece 1: the overshoot did not put the convexity
         # over Piece 1's top (large vision error).
-        raise AssemblyFailed("landed_off_piece", f"contact {below_expected * 1e3:.1f} mm below Piece 1's top")
+        raise AssemblyFailed(FailureReason.LANDED_OFF_PIECE, f"contact {below_expected * 1e3:.1f} mm below Piece 1's top")
     return result
 
 
@@ -78,7 +79,7 @@ def transition(ctx: Context, seam: Seam, contact: MoveResult) -> ArmPose:
     plan = seam.plan
     cfg = ctx.config
     y_obj, x_obj = plan.y_obj(), plan.x_obj()
-    rec = ctx.begin("edge1")
+    rec = ctx.begin(Phase.EDGE1)
     start = ctx.preloaded(ctx.motion.target)
     ctx.motion.move(start, until=None, speed_m_s=cfg.motion.contact_speed_m_s)
     e1 = ctx.motion.move(ctx.offset_xy(start, cfg.max_slide_m * y_obj), until=ctx.lost_up())
@@ -92,7 +93,7 @@ def transition(ctx: Context, seam: Seam, contact: MoveResult) -> ArmPose:
         ctx.end(rec, slide_mm=float((ctx.xy(e1.measured) - ctx.xy(start)) @ y_obj) * 1e3)
     ctx.event("edge1", e1)
 
-    rec = ctx.begin("edge2")
+    rec = ctx.begin(Phase.EDGE2)
     here = ctx.motion.target
     sunk = ArmPose(here.x, here.y, e1.measured.z - cfg.transition_depth_m, here.yaw, here.pitch, here.roll)
     ctx.motion.move(sunk, until=ctx.touch_up())
@@ -104,20 +105,20 @@ def transition(ctx: Context, seam: Seam, contact: MoveResult) -> ArmPose:
     )
     if not e2.stopped_by_condition:
         ctx.end(rec, "not_found")
-        raise AssemblyFailed("edge2_not_found", "no wall found along P1G1 after edge 1")
+        raise AssemblyFailed(FailureReason.EDGE2_NOT_FOUND, "no wall found along P1G1 after edge 1")
     ctx.event("edge2", e2)
     ctx.end(rec)
     mid_y = 0.5 * (ctx.xy(e1.measured) + ctx.xy(e2.measured))
     centre = ctx.at_xy(down, mid_y)
     ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
 
-    rec = ctx.begin("edges34")
+    rec = ctx.begin(Phase.EDGES34)
     e3 = ctx.motion.move(ctx.offset_xy(centre, cfg.max_edge_search_m * x_obj), until=ctx.touch_against(x_obj))
     ctx.motion.move(centre, speed_m_s=cfg.motion.contact_speed_m_s)
     e4 = ctx.motion.move(ctx.offset_xy(centre, -cfg.max_edge_search_m * x_obj), until=ctx.touch_against(-x_obj))
     if not (e3.stopped_by_condition and e4.stopped_by_condition):
         ctx.end(rec, "not_found")
-        raise AssemblyFailed("edges34_not_found", "the concavity's side walls were not both found")
+        raise AssemblyFailed(FailureReason.EDGES34_NOT_FOUND, "the concavity's side walls were not both found")
     ctx.event("edge3", e3)
     ctx.event("edge4", e4)
     pts = np.array([ctx.xy(r.measured) for r in (e1, e2, e3, e4)])
@@ -182,7 +183,7 @@ def _recover_edge1(ctx: Context, seam: Seam, start: ArmPose) -> MoveResult:
     and 4), then along it."""
     plan = seam.plan
     cfg = ctx.config
-    rec = ctx.begin("recover_edge1")
+    rec = ctx.begin(Phase.RECOVER_EDGE1)
     x_obj, y_obj = plan.x_obj(), plan.y_obj()
     ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
     for side in (+1.0, -1.0):
@@ -206,4 +207,4 @@ def _recover_edge1(ctx: Context, seam: Seam, start: ArmPose) -> MoveResult:
             break
         ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
     ctx.end(rec, "failed")
-    raise AssemblyFailed("edge1_not_found", "edge 1 not found along P1G1 nor after scanning across it")
+    raise AssemblyFailed(FailureReason.EDGE1_NOT_FOUND, "edge 1 not found along P1G1 nor after scanning across it")

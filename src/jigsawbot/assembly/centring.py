@@ -10,6 +10,7 @@ import numpy as np
 from jigsawbot.assembly.context import Context, Seam
 from jigsawbot.assembly.log import PhaseRecord
 from jigsawbot.assembly.motion import pose_offset
+from jigsawbot.assembly.vocabulary import Phase
 from jigsawbot.hardware import ArmPose
 from jigsawbot.units import deg, mm
 
@@ -20,7 +21,7 @@ def centre_in_clearance(ctx: Context, seam: Seam) -> None:
     again, and set it down: this removes the clearance offset left by working
     against edge 1 and the rotation error the elbow hit left."""
     cfg = ctx.config
-    rec = ctx.begin("centre")
+    rec = ctx.begin(Phase.CENTRE)
     here = ctx.motion.target
     table_link_z = ctx.robot.measured().z  # set_down left the piece resting on the table
     # Break the magnets' hold: command well above the hover height until the piece

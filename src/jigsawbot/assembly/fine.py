@@ -11,6 +11,7 @@ from jigsawbot import paper
 from jigsawbot.assembly.centring import centre_in_clearance
 from jigsawbot.assembly.context import Context, Seam
 from jigsawbot.assembly.motion import pose_offset, tool_point_in_world
+from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
 from jigsawbot.hardware import ArmPose
@@ -34,18 +35,18 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
     beta = wrap_angle(plan.beta_rad)
     theta = cfg.tilt_rad
 
-    rec = ctx.begin("back_to_edge1")
+    rec = ctx.begin(Phase.BACK_TO_EDGE1)
     back = ctx.motion.move(ctx.offset_xy(centre, -cfg.max_edge_search_m * y_obj), until=ctx.touch_against(-y_obj))
     if not back.stopped_by_condition:
         ctx.end(rec, "not_found")
-        raise AssemblyFailed("edge1_lost", "moving back along G1P1 found no wall at edge 1")
+        raise AssemblyFailed(FailureReason.EDGE1_LOST, "moving back along G1P1 found no wall at edge 1")
     ctx.event("edge1_again", back)
     wall = tool_point_in_world(back.measured, seam.tip_top())[:2]
     hinge_goal_xy = wall + (plan.tab_depth_m + ctx.clearance_m) * y_obj
     hinge_goal_z = plan.tab_depth_m * math.sin(theta) + cfg.tip_clearance_m
     ctx.end(rec, wall_xy=wall.tolist())
 
-    rec = ctx.begin("push_in")
+    rec = ctx.begin(Phase.PUSH_IN)
     here = ctx.motion.target
     hinge_now = tool_point_in_world(here, seam.p1_bottom())
     # Eq. (13)-(16) moves the piece a distance t along its own normal; choose t so the
@@ -74,7 +75,7 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
             if _remove_rotation_error(ctx, seam, side):
                 ctx.log.elbow_hit = side
                 break
-        rec = ctx.begin("push_in")
+        rec = ctx.begin(Phase.PUSH_IN)
         here = ctx.motion.target
         remaining = max(0.0, (here.z - target.z) / math.cos(theta))
         t2 = paper.push_in_target(here.x, here.y, here.z, remaining, theta, beta + ctx.log.rotation_removed_rad)
@@ -85,7 +86,7 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
 
     if seam.second_normal_xy is not None:
         _align_tilted(ctx, seam)
-    rec = ctx.begin("tilt_back")
+    rec = ctx.begin(Phase.TILT_BACK)
     here = ctx.motion.target
     # Eq. (21)-(24) about J = P1 on the bottom face (l = a; its depth below the link is
     # b + f + t, so f is passed as f + t), after the rotation alpha of eq. (17)-(20).
@@ -97,16 +98,16 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
     end = ctx.motion.target
     ctx.end(rec, target=[expected.x, expected.y, expected.z], reached=[end.x, end.y, end.z])
 
-    rec = ctx.begin("set_down")
+    rec = ctx.begin(Phase.SET_DOWN)
     here = ctx.motion.target
     down = ctx.motion.move(pose_offset(here, dz=-(hinge_goal_z + mm(2.0))), until=ctx.touch_up(), comply=cfg.compliance)
     if not down.stopped_by_condition:
         ctx.end(rec, "no_table")
-        raise AssemblyFailed("no_table_contact", "lowering the horizontal piece found no support")
+        raise AssemblyFailed(FailureReason.NO_TABLE_CONTACT, "lowering the horizontal piece found no support")
     above = down.measured.z - here.z + hinge_goal_z
     if above > 0.5 * tool.piece_thickness_m:
         ctx.end(rec, "not_seated", height_above_goal_mm=above * 1e3)
-        raise AssemblyFailed("not_seated", f"the piece came to rest {above * 1e3:.1f} mm above the table: it sits on Piece 1")
+        raise AssemblyFailed(FailureReason.NOT_SEATED, f"the piece came to rest {above * 1e3:.1f} mm above the table: it sits on Piece 1")
     ctx.end(rec, height_above_goal_mm=above * 1e3)
 
     if cfg.centre_in_clearance:
@@ -120,7 +121,7 @@ def _remove_rotation_error(ctx: Context, seam: Seam, side: str) -> bool:
     came free; if not, the wrist turns back to where it was."""
     plan = seam.plan
     cfg = ctx.config
-    rec = ctx.begin("rotate")
+    rec = ctx.begin(Phase.ROTATE)
     sign = 1.0 if side == "right" else -1.0
     here = ctx.motion.target
     pressed = ctx.up_force(ctx.motion.monitor.sample(), ctx.robot.measured())
@@ -160,7 +161,7 @@ def _align_tilted(ctx: Context, seam: Seam) -> None:
     wrist's yaw give way to the twist, then stand back where the lean began."""
     cfg = ctx.config
     y_obj = seam.plan.y_obj()
-    rec = ctx.begin("align_tilted")
+    rec = ctx.begin(Phase.ALIGN_TILTED)
     start = ctx.motion.target
     touch = ctx.motion.move(ctx.offset_xy(start, -mm(2.0) * y_obj), until=ctx.touch_against(-y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
     if not touch.stopped_by_condition:

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import math
 
-
 from jigsawbot import paper
 from jigsawbot.assembly.context import Context, Grasp
 from jigsawbot.assembly.motion import GraspWatch, pose_offset
 from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
 from jigsawbot.units import mm
@@ -34,13 +34,13 @@ def grasp_yaws(ctx: Context, plan: MatePlan) -> Grasp:
             yaw_g = yaw_m - plan.rotation_rad
             if lo.yaw <= yaw_g <= hi.yaw and lo.yaw <= yaw_m <= hi.yaw:
                 return Grasp(yaw_g, yaw_m, s_sign)
-    raise AssemblyFailed("yaw_out_of_range", f"no wrist yaw within [{lo.yaw:.2f}, {hi.yaw:.2f}] rad reaches the grasp and the mate")
+    raise AssemblyFailed(FailureReason.YAW_OUT_OF_RANGE, f"no wrist yaw within [{lo.yaw:.2f}, {hi.yaw:.2f}] rad reaches the grasp and the mate")
 
 
 def pick(ctx: Context, plan: MatePlan) -> Grasp:
     """Pick the piece up by its handle (Section 2.2): a guarded descent, the grasp force
     of eq. (1), a check that the fingers closed on the handle. Returns the grasp."""
-    rec = ctx.begin("pick")
+    rec = ctx.begin(Phase.PICK)
     tool, cfg = ctx.tool, ctx.config
     grasp = grasp_yaws(ctx, plan)
     yaw = grasp.yaw_grasp_rad
@@ -56,7 +56,7 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
     hit = ctx.motion.move(ctx.pose_at(plan.handle_xy, grasp_z, yaw), until=ctx.touch_up(), speed_m_s=cfg.motion.contact_speed_m_s * 3)
     if hit.stopped_by_condition:
         ctx.motion.move(above)
-        raise AssemblyFailed("grasp_blocked", "a finger touched the handle or the piece while descending to grasp")
+        raise AssemblyFailed(FailureReason.GRASP_BLOCKED, "a finger touched the handle or the piece while descending to grasp")
     # Eq. (1): the grasp may neither push nor overturn the piece.
     f_max = paper.max_grasp_force(
         k_mag=cfg.k_mag_n_per_m2,
@@ -73,7 +73,7 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
     if not (2 * tool.handle_radius_m - mm(1.0) <= opening <= 2 * tool.handle_radius_m + mm(1.5)):
         ctx.gripper.open()
         ctx.motion.move(above)
-        raise AssemblyFailed("grasp_missed", f"the fingers closed to {opening * 1e3:.1f} mm, not on the handle")
+        raise AssemblyFailed(FailureReason.GRASP_MISSED, f"the fingers closed to {opening * 1e3:.1f} mm, not on the handle")
     ctx.motion.tare()
     d = 2 * tool.handle_radius_m
     ctx.motion.grasp = GraspWatch(ctx.gripper, d - LOST_GRASP_MARGIN_M, d + LOST_GRASP_MARGIN_M)
@@ -84,7 +84,7 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
 
 
 def release(ctx: Context) -> None:
-    rec = ctx.begin("release")
+    rec = ctx.begin(Phase.RELEASE)
     ctx.motion.grasp = None
     ctx.gripper.open()
     ctx.motion.hold(0.2)

@@ -21,6 +21,7 @@ from jigsawbot.assembly.grasp import pick, release
 from jigsawbot.assembly.log import AssemblyLog
 from jigsawbot.assembly.motion import Motion, pose_offset
 from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed, JigsawbotError, SafetyStop
 from jigsawbot.hardware import ArmPose, CellDrawing, Gripper, Robot
 from jigsawbot.units import mm
@@ -91,7 +92,7 @@ class SeamInsertion:
     def _lift_clear(self) -> None:
         """Back up to the safe height, level, ready for a new approach."""
         ctx = self.ctx
-        rec = ctx.begin("retreat")
+        rec = ctx.begin(Phase.RETREAT)
         here = ctx.motion.target
         ctx.motion.move(pose_offset(here, dz=mm(8.0)), speed_m_s=ctx.config.motion.contact_speed_m_s * 2)
         up = ctx.motion.target
@@ -123,7 +124,7 @@ class FreePlacement(SeamInsertion):
         then lower it until the table pushes back. Raises `AssemblyFailed` if it meets
         nothing, or meets something well above the table (another piece)."""
         ctx = self.ctx
-        rec = ctx.begin("carry")
+        rec = ctx.begin(Phase.CARRY)
         here = ctx.motion.target
         safe_z = ctx.safe_link_z()
         if here.z < safe_z - 1e-4 or abs(here.pitch) > 1e-6:
@@ -133,7 +134,7 @@ class FreePlacement(SeamInsertion):
             ctx.motion.move(ArmPose(here.x, here.y, safe_z, here.yaw, 0.0, 0.0))
         ctx.motion.move(ctx.pose_at(handle_xy, safe_z, yaw))
         ctx.end(rec)
-        rec = ctx.begin("set_down")
+        rec = ctx.begin(Phase.SET_DOWN)
         above = ctx.pose_at(handle_xy, ctx.link_z_for_piece_bottom(mm(3.0)), yaw)
         ctx.motion.move(above)
         ctx.motion.tare()
@@ -143,9 +144,9 @@ class FreePlacement(SeamInsertion):
         )
         if not down.stopped_by_condition:
             ctx.end(rec, "no_table")
-            raise AssemblyFailed("no_table_contact", "lowering the piece found no support")
+            raise AssemblyFailed(FailureReason.NO_TABLE_CONTACT, "lowering the piece found no support")
         height = down.measured.z - ctx.link_z_for_piece_bottom(0.0)
         if height > 0.5 * ctx.tool.piece_thickness_m:
             ctx.end(rec, "not_seated", height_mm=height * 1e3)
-            raise AssemblyFailed("not_seated", f"the piece came to rest {height * 1e3:.1f} mm above the table: it sits on another piece")
+            raise AssemblyFailed(FailureReason.NOT_SEATED, f"the piece came to rest {height * 1e3:.1f} mm above the table: it sits on another piece")
         ctx.end(rec, height_mm=height * 1e3)

@@ -20,6 +20,7 @@ import numpy as np
 
 from jigsawbot import paper
 from jigsawbot.assembly.forces import ForceMonitor, GripperForce, gripper_to_world
+from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import SafetyStop
 from jigsawbot.hardware import ArmPose, Gripper, Robot
 from jigsawbot.units import deg, inch
@@ -138,6 +139,17 @@ def pose_offset(p: ArmPose, dx=0.0, dy=0.0, dz=0.0, dyaw=0.0, dpitch=0.0, droll=
     return ArmPose(p.x + dx, p.y + dy, p.z + dz, p.yaw + dyaw, p.pitch + dpitch, p.roll + droll)
 
 
+class PeakWindow:
+    """The largest forces the protective stop saw while this window was open (N): one
+    insertion's, one piece's (`Motion.open_peaks`)."""
+
+    __slots__ = ("force_n", "horizontal_force_n")
+
+    def __init__(self):
+        self.force_n = 0.0
+        self.horizontal_force_n = 0.0
+
+
 class Motion:
     """The primitives, bound to one robot and one force monitor."""
 
@@ -146,15 +158,27 @@ class Motion:
         self.monitor = monitor
         self.config = config
         self.history = ForceHistory()
-        self.phase = "start"
+        self.phase = Phase.START
         self.peak_force_n = 0.0
         self.peak_horizontal_force_n = 0.0
+        """The session's peaks; a part of it opens its own window (`open_peaks`)."""
+        self._windows: list[PeakWindow] = []
         self.protect = True
         self.grasp: GraspWatch | None = None
         """Set while a piece is held (`GraspWatch`): every move watches the grasp."""
         self._last_force: GripperForce | None = None
         self._target: ArmPose | None = None
         self._measured: ArmPose | None = None  # the encoders as read at the last tick
+
+    def open_peaks(self) -> PeakWindow:
+        """A window on the peak forces from now until `close_peaks`."""
+        w = PeakWindow()
+        self._windows.append(w)
+        return w
+
+    def close_peaks(self, window: PeakWindow) -> PeakWindow:
+        self._windows.remove(window)
+        return window
 
     @property
     def target(self) -> ArmPose:
@@ -333,20 +357,23 @@ class Motion:
         total = math.hypot(horizontal, wz)
         self.peak_force_n = max(self.peak_force_n, total)
         self.peak_horizontal_force_n = max(self.peak_horizontal_force_n, horizontal)
+        for w in self._windows:
+            w.force_n = max(w.force_n, total)
+            w.horizontal_force_n = max(w.horizontal_force_n, horizontal)
         if not self.protect:
             return
         cfg = self.config
         if self.monitor.fault is not None:
-            reason, what = "sensor_fault", self.monitor.fault
+            reason, what = FailureReason.SENSOR_FAULT, self.monitor.fault
         elif total > cfg.max_force_n:
-            reason, what = "force_limit", f"force {total:.2f} N over the {cfg.max_force_n:.1f} N limit"
+            reason, what = FailureReason.FORCE_LIMIT, f"force {total:.2f} N over the {cfg.max_force_n:.1f} N limit"
         elif horizontal > cfg.max_horizontal_force_n:
             reason, what = (
-                "horizontal_force_limit",
+                FailureReason.HORIZONTAL_FORCE_LIMIT,
                 f"horizontal force {horizontal:.2f} N over the {cfg.max_horizontal_force_n:.1f} N magnet envelope",
             )
         elif self.grasp is not None and not self._holding():
-            reason, what = "grasp_lost", f"the fingers opened to {self._opening_m * 1e3:.1f} mm, off the handle"
+            reason, what = FailureReason.GRASP_LOST, f"the fingers opened to {self._opening_m * 1e3:.1f} mm, off the handle"
             self.grasp = None  # nothing held any more: nothing left to watch
         else:
             return

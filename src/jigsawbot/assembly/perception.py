@@ -96,7 +96,8 @@ class Perception:
         image centre: X_rob = X - X_offset)."""
         return float(xy[0] + self.cam.x_offset), float(xy[1] + self.cam.y_offset)
 
-    def _move_camera(self, xy) -> tuple[float, float]:
+    def look_at(self, xy) -> tuple[float, float]:
+        """Move the camera over table point `xy`, let the arm settle; returns the arm x, y."""
         ax, ay = self.arm_xy_for_camera_at(xy)
         here = self.motion.target
         self.motion.move(ArmPose(ax, ay, max(here.z, self.config.travel_z_m), here.yaw, 0.0, 0.0))
@@ -124,7 +125,7 @@ class Perception:
         for j, y in enumerate(ys):
             row = xs if j % 2 == 0 else xs[::-1]  # boustrophedon: no long return moves
             for x in row:
-                arm = self._move_camera((x, y))
+                arm = self.look_at((x, y))
                 image = self.camera.capture()
                 report.images += 1
                 t0 = time.perf_counter()
@@ -174,7 +175,7 @@ class Perception:
         target = np.asarray(xy, float)
         shape = None
         for _ in range(cfg.centring_iterations + 2):
-            arm = self._move_camera(target)
+            arm = self.look_at(target)
             image = self.camera.capture()
             try:
                 shape = extract_shape(image)

@@ -3,10 +3,10 @@ scattered on the staging area, each with its handle; the robot finds and sees th
 solves the layout from their shapes alone (`jigsawbot.solve`), and nests them one by one
 into the assembly area, each by force into the one or two neighbours placed before it.
 
-Steps (`PuzzleAssembly.run`):
+Steps (`PuzzleJob.run`, on a `jigsawbot.assembly.workcell.Workcell`):
 
 1. See: calibrate, scan, centre over each piece, SHAPE/CORNER in one isotropic scale
-   (`AssemblyJob.perceive_all`); every piece's outline and sides in table coordinates
+   (`workcell.perceive_all`); every piece's outline and sides in table coordinates
    (`SeenPiece`).
 2. Solve the layout (`solve_layout`) and plan the assembly (`plan_assembly`): the slots
    row by row from a corner, so each new piece meets one placed neighbour (the first row
@@ -32,6 +32,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -39,14 +40,20 @@ from scipy.spatial import cKDTree
 
 from jigsawbot.assembly.grasp import release
 from jigsawbot.assembly.insertion import AssemblyLog, FreePlacement, SeamInsertion
-from jigsawbot.assembly.perception import Perception, ScanConfig
+from jigsawbot.assembly.perception import CentredView, ScanReport
 from jigsawbot.assembly.plan import MatePlan
+from jigsawbot.assembly.vocabulary import FailureReason, Phase, Strategy
+from jigsawbot.assembly.workcell import Workcell, perceive_all
 from jigsawbot.errors import ConfigError, HardwareError, JigsawbotError, VisionError
 from jigsawbot.frames import Pose2, rot2
 from jigsawbot.geometry import SideKind
+from jigsawbot.vision.calibration import CalibrationResult
 from jigsawbot.vision.match import PlaneFrame, cut_line, fit_reversed_sides
 from jigsawbot.vision.shape import trace_regions
 from jigsawbot.vision.track import fit_outline
+
+if TYPE_CHECKING:
+    from jigsawbot.solve import Solution
 
 HANDLE_CLEARANCE_M = 0.008
 """How far a held piece's lowest point stays above the other pieces' handles on free moves."""
@@ -268,7 +275,7 @@ class PieceRecord:
     piece: int
     slot: tuple[int, int]
     neighbours: tuple[tuple[int, int], ...]
-    strategy: str
+    strategy: Strategy
     success: bool = False
     failure_reason: str | None = None
     message: str = ""
@@ -310,51 +317,81 @@ class PieceRecord:
 class ReobserveFailed(VisionError):
     """A piece of known shape was not found where the job left it."""
 
-    reason = "reobserve_failed"
+    reason = FailureReason.REOBSERVE_FAILED
 
 
-class PuzzleAssembly:
-    """The whole-puzzle job on an `AssemblyJob`'s hardware (see the module docstring).
+@dataclass
+class PuzzleResult:
+    """What the whole-puzzle job saw and did. Nothing here comes from the simulator's truth."""
+
+    calibration: CalibrationResult | None = None
+    scan: ScanReport | None = None
+    views: list[CentredView] = field(default_factory=list)
+    features: list = field(default_factory=list)
+    """CORNER's features of every centred view in square pixels."""
+    solution: Solution | None = None
+    """The solved layout (`jigsawbot.solve.solve_layout`)."""
+    puzzle_plan: list[SlotPlan] = field(default_factory=list)
+    """The slots in placement order."""
+    pieces: list[PieceRecord] = field(default_factory=list)
+    """What the job did with each piece."""
+    failure_reason: str | None = None
+    message: str = ""
+
+
+class PuzzleJob:
+    """The whole-puzzle job on a `Workcell` (see the module docstring). `job_config` gives
+    the assembly's configuration, the injected error and the scan's compression;
     `on_placed(view index, its staging centre)` is called when the job believes a piece
-    is in place (the
-    experiment uses it to start watching that piece)."""
+    is in place (the experiment uses it to start watching that piece)."""
 
-    def __init__(self, job, config: PuzzleJobConfig, on_placed: Callable[[int], None] | None = None):
-        self.job = job
+    def __init__(self, cell: Workcell, job_config, config: PuzzleJobConfig, on_placed: Callable[[int, np.ndarray], None] | None = None):
+        self.cell = cell
+        self.job_config = job_config
         self.config = config
         self._on_placed = on_placed or (lambda k, xy: None)
-        self._progress = job._progress
-        drawing = job.drawing
+        self._progress = cell.progress
+        drawing = cell.drawing
         if drawing.assembly_min_m is None or drawing.assembly_max_m is None:
             raise ConfigError("the cell's drawing has no assembly area: a whole puzzle needs one (config_for_grid)")
         # Every piece here carries a handle, placed ones too: free moves with a piece
         # held must clear the handles' tops, not only the pieces (the two-piece job's
         # stationary piece has none).
-        tool = drawing.tool
-        clear = tool.handle_length_m + HANDLE_CLEARANCE_M
-        if job.config.assembly.safe_height_m < clear:
-            assembly = dataclasses.replace(job.config.assembly, safe_height_m=clear)
-            job.config = dataclasses.replace(job.config, assembly=assembly)
+        clear = drawing.tool.handle_length_m + HANDLE_CLEARANCE_M
+        self.assembly = job_config.assembly
+        """The insertions' configuration: the job's, with the safe height over the handles."""
+        if self.assembly.safe_height_m < clear:
+            self.assembly = dataclasses.replace(self.assembly, safe_height_m=clear)
 
-    def run(self, result) -> None:
-        """Fill `result` (a `JobResult`): views, features, the solution, the plan and one
-        `PieceRecord` per piece. Errors before the first placement end up in
-        `result.failure_reason`; a piece that fails is set aside and the job goes on."""
-        job, cfg = self.job, self.config
+    def run(self) -> PuzzleResult:
+        """See, solve, plan, place every piece (see the module docstring). A hardware error
+        ends the job with its reason (and a stop); anything else a run can meet ends up in
+        the result or in a piece's record, not raised."""
+        result = PuzzleResult()
+        self.cell.motion.tare()
         try:
-            job.perceive_all(result)
+            self._run(result)
+        except HardwareError as exc:
+            result.failure_reason, result.message = exc.reason, str(exc)
+            self.cell.stop_after(exc, result)
+        return result
+
+    def _run(self, result: PuzzleResult) -> None:
+        """Fill `result`: views, features, the solution, the plan and one `PieceRecord` per
+        piece. Errors before the first placement end up in `result.failure_reason`; a
+        piece that fails is set aside and the job goes on."""
+        job, cfg = self.cell, self.config
+        try:
+            perceive_all(job, result, self.job_config.scan_downsample, self.job_config.measure_scan_speedup)
             cam = result.calibration.camera
             self.cam = cam
-            self.perception = Perception(
-                job.robot, job.camera, job.motion, cam, ScanConfig(job.drawing.staging_min_m, job.drawing.staging_max_m)
-            )
             n = len(result.features)
             if n > cfg.rows * cfg.cols:
                 raise VisionError(f"the scan found {n} pieces, more than a {cfg.rows} x {cfg.cols} puzzle has")
             from jigsawbot.solve import solve_layout
 
             self._progress(f"solving the layout of {n} pieces from their shapes")
-            job.motion.phase = "solve"
+            job.motion.phase = Phase.SOLVE
             # One calibrated camera at one height sees every piece at one scale, so the
             # photo sets' per-image scale consensus is not needed (nor wanted) here.
             solution = solve_layout(result.features, cfg.rows, cfg.cols, clearance=job.drawing.clearance_m / cam.projection,
@@ -384,28 +421,27 @@ class PuzzleAssembly:
                 queue.append(sp)
                 continue
             if k > 0 and not placed_neighbours(sp.slot, self.placed):
-                rec = PieceRecord(sp.piece, sp.slot, (), "none", False, "no_placed_neighbour",
+                rec = PieceRecord(sp.piece, sp.slot, (), Strategy.NONE, False, FailureReason.NO_PLACED_NEIGHBOUR,
                                   "every neighbour of its slot was set aside, so nothing to nest it against")
             else:
                 rec = self._place_one(sp, k, total)
             k += 1
             result.pieces.append(rec)
         for p in solution.layout.unplaced:
-            result.pieces.append(PieceRecord(p, (-1, -1), (), "none", False, "not_in_layout", "the solver left it out of the layout"))
+            result.pieces.append(PieceRecord(p, (-1, -1), (), Strategy.NONE, False, FailureReason.NOT_IN_LAYOUT, "the solver left it out of the layout"))
 
     # -- one piece -------------------------------------------------------------------------
 
     def _place_one(self, sp: SlotPlan, k: int, total: int) -> PieceRecord:
-        job, cfg = self.job, self.config
+        job, cfg = self.cell, self.config
         around = placed_neighbours(sp.slot, self.placed)
         neighbours = tuple(nb for _, nb in around)
         dirs = [d for d, _ in around]
         pocket = len(dirs) > 1 and any(d != (dirs[0] + 2) % 4 for d in dirs[1:])
-        rec = PieceRecord(sp.piece, sp.slot, neighbours, "free" if not dirs else "l_pocket" if pocket else "one_neighbour",
+        rec = PieceRecord(sp.piece, sp.slot, neighbours, Strategy.FREE if not dirs else Strategy.L_POCKET if pocket else Strategy.ONE_NEIGHBOUR,
                           clearance_mm=job.drawing.clearance_m * 1e3)
         rec.start_s = job.robot.time_s()
-        peak_before = job.motion.peak_horizontal_force_n
-        job.motion.peak_horizontal_force_n = 0.0
+        peaks = job.motion.open_peaks()
         say = lambda phase: self._progress(f"piece {k + 1} of {total} (slot {sp.slot[0]},{sp.slot[1]}): {phase}")
         for attempt in range(cfg.attempts):
             rec.retries = attempt
@@ -417,7 +453,7 @@ class PuzzleAssembly:
                 rec.plan = plan.to_dict()
                 say(f"nesting ({rec.strategy.replace('_', ' ')})")
                 kind = FreePlacement if not neighbours else SeamInsertion
-                ins = kind(job.robot, job.gripper, job.drawing, job.config.assembly, job.motion)
+                ins = kind(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
                 log = ins.run(plan, n2)
                 rec.logs.append(log)
                 if log.failure_reason is None:
@@ -427,7 +463,7 @@ class PuzzleAssembly:
                     break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
             except HardwareError:
-                raise  # not this piece's failure: the job stops (`AssemblyJob.run_puzzle`)
+                raise  # not this piece's failure: the job stops (`PuzzleJob.run`)
             except JigsawbotError as exc:
                 rec.failure_reason = getattr(exc, "reason", type(exc).__name__)
                 rec.message = str(exc)
@@ -444,14 +480,13 @@ class PuzzleAssembly:
         if not rec.success:
             say(f"set aside after {cfg.attempts} attempt(s): {rec.failure_reason}")
         rec.end_s = job.robot.time_s()
-        rec.peak_horizontal_force_n = job.motion.peak_horizontal_force_n
-        job.motion.peak_horizontal_force_n = max(peak_before, rec.peak_horizontal_force_n)
+        rec.peak_horizontal_force_n = job.motion.close_peaks(peaks).horizontal_force_n
         return rec
 
     def _with_error(self, plan: MatePlan, k: int) -> MatePlan:
         """The job's injected error (the paper's eq. 25), the same size for every
         placement and in a direction drawn per piece."""
-        err = self.job.config.error
+        err = self.job_config.error
         if err.rotation_rad == 0.0 and err.translation_xy_m == (0.0, 0.0):
             return plan
         size = math.hypot(*err.translation_xy_m)
@@ -467,7 +502,7 @@ class PuzzleAssembly:
             # Free placement: the planned pose; its side 0 only orients the grasp.
             return mate_plan(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None
         self._reobserve(neighbours, rec, sp.slot)
-        pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.job.drawing.clearance_m)
+        pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.cell.drawing.clearance_m)
         pose, _ = fit_reversed_sides(pairs)
         # The first seam is the one the paper's moves nest along: the neighbour above
         # when there is one, else the one to the left (a deferred piece: any).
@@ -490,8 +525,7 @@ class PuzzleAssembly:
         was believed is noted (and the new piece follows it as it is)."""
         cfg = self.config
         aim = np.mean([self.placed[nb].centroid_m for nb in neighbours], axis=0)
-        arm = self.perception._move_camera(aim)
-        image = self.job.camera.capture()
+        image, arm = self.cell.look(aim)
         outlines = trace_regions(image, self.placed[neighbours[0]].polarity)
         if not outlines:
             raise ReobserveFailed("re-observation: nothing in view where the placed pieces should be")
@@ -512,7 +546,7 @@ class PuzzleAssembly:
                 )
             rec.neighbour_shift_mm[nb] = float(np.linalg.norm(now.centroid_m - believed.centroid_m)) * 1e3
             rec.neighbour_turn_deg[nb] = math.degrees(fit.pose.theta)
-            if rec.neighbour_shift_mm[nb] > self.job.drawing.clearance_m * 1e3:
+            if rec.neighbour_shift_mm[nb] > self.cell.drawing.clearance_m * 1e3:
                 self._progress(f"the piece in slot {nb[0]},{nb[1]} was found {rec.neighbour_shift_mm[nb]:.2f} mm from where it was left "
                                "(more than the clearance); the new piece follows it as it is")
             self.placed[nb] = now
@@ -520,17 +554,16 @@ class PuzzleAssembly:
     def _put_back(self, sp: SlotPlan, ins) -> None:
         """After a failed insertion: set the held piece down on its staging place again
         (it is still held as it was picked), then re-observe it there."""
-        job = self.job
+        job = self.cell
         moving = self.staged[sp.piece]
         if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + 0.0015:
-            put = FreePlacement(job.robot, job.gripper, job.drawing, job.config.assembly, job.motion)
+            put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
             try:
                 put.set_down(moving.centroid_m, ins.seam.grasp.yaw_grasp_rad)
             finally:
                 release(put.ctx)
         # Re-observe it where it lies now.
-        arm = self.perception._move_camera(moving.centroid_m)
-        image = job.camera.capture()
+        image, arm = job.look(moving.centroid_m)
         seen = PlaneFrame(self.cam, arm).to_plane(np.concatenate(trace_regions(image, moving.polarity) or [np.zeros((0, 2))]))
         if len(seen) == 0:
             raise ReobserveFailed("the piece put back was not found on its staging place")

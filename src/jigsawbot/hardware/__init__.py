@@ -56,7 +56,14 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from jigsawbot.errors import CommunicationLost, ConfigError, HardwareError, HardwareTimeout, LimitReached, ProtectiveStopped
+from jigsawbot.errors import (
+    CommunicationLost,
+    ConfigError,
+    HardwareError,
+    HardwareTimeout,
+    LimitReached,
+    ProtectiveStopped,
+)
 
 __all__ = [
     "AXES", "CHANNELS", "ArmPose", "ArmReading", "Camera", "CameraMount", "CellDrawing", "CommunicationLost",

@@ -19,7 +19,12 @@ import itertools
 
 import numpy as np
 
-from jigsawbot.errors import CommunicationLost, ConfigError, HardwareTimeout, ProtectiveStopped
+from jigsawbot.errors import (
+    CommunicationLost,
+    ConfigError,
+    HardwareTimeout,
+    ProtectiveStopped,
+)
 from jigsawbot.hardware import ArmPose, ArmReading, FingerForces, RobotStatus
 from jigsawbot.sim.config import CameraConfig, GripperConfig, RobotConfig
 from jigsawbot.sim.physics import CellPhysics, as_index, buffer_view
