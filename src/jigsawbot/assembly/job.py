@@ -173,6 +173,14 @@ class AssemblyJob:
         return self.cell.motion
 
     @property
+    def drawing(self) -> CellDrawing:
+        return self.cell.drawing
+
+    def nominal_camera(self):
+        """The camera mount's drawing as eq. (2)-(3)'s parameters (`Workcell.nominal_camera`)."""
+        return self.cell.nominal_camera()
+
+    @property
     def history(self):
         """The force history of the whole job (`ForceHistory`)."""
         return self.cell.history
