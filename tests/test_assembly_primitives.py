@@ -24,8 +24,8 @@ def arm(cell):
 
 
 def _free_spot(cell) -> tuple[float, float]:
-    """A table point the pieces do not cover (the cell keeps them inside the placement area)."""
-    (x0, y0), _ = cell.config.placement_min_m, cell.config.placement_max_m
+    """A table point the pieces do not cover (the cell keeps them inside the staging area)."""
+    (x0, y0), _ = cell.config.staging_min_m, cell.config.staging_max_m
     return x0 - 0.05, y0 - 0.05
 
 
@@ -164,16 +164,20 @@ def test_gripper_force_channels_match_the_array_forms():
 
 def test_finger_forces_from_six_floats_or_an_array_are_the_same_reading():
     """`FingerForces` made from the six channels (as the simulated sensors give them
-    every tick) and from the (2, 3) array read the same both ways, and stay read-only."""
+    every tick) and from the (2, 3) array read the same both ways, are equal, plain
+    frozen dataclasses, and raw unless they say otherwise."""
+    import dataclasses
+
     from jigsawbot.hardware import FingerForces
 
     values = np.random.default_rng(6).normal(size=(2, 3))
     a, b = FingerForces(0.5, values), FingerForces(0.5, values.ravel().tolist())
     np.testing.assert_array_equal(b.values, values)
     assert a.channels() == b.channels() == values.ravel().tolist()
-    assert b.values is b.values  # made once
+    assert a == b and dataclasses.is_dataclass(a) and not a.calibrated
+    assert all(type(v) is float for v in a.forces)
     np.testing.assert_array_equal(b.channel("side"), values[:, 1])
-    with pytest.raises(AttributeError, match="read-only"):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         b.time_s = 1.0
     with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
         FingerForces(0.0, np.zeros(6))
@@ -207,3 +211,29 @@ def test_moving_average_sums_the_window_in_slot_order():
         last = seen[-min(len(seen), window):]
         np.testing.assert_allclose(f.channels, np.mean(last, axis=0), rtol=0, atol=1e-12)
     assert seen[0] == [v / g for v, g in zip(np.random.default_rng(7).normal(size=(40, 6))[0].tolist(), gains)]
+
+
+def test_the_force_monitor_removes_the_gains_of_raw_readings_only():
+    """Calibration belongs to one side: raw readings are divided by the datasheet gains,
+    readings that say they are calibrated (newtons) are not, and the noise estimate follows."""
+    from jigsawbot.assembly.forces import ForceMonitor
+    from jigsawbot.hardware import FingerForces
+
+    class Feed:
+        calibrated = False
+
+        def read(self):
+            return FingerForces(0.0, [2.0, 3.0, 3.0, 2.0, 3.0, 3.0], calibrated=self.calibrated)
+
+        def noise_std_n(self):
+            return 0.3
+
+    feed = Feed()
+    monitor = ForceMonitor(feed)
+    monitor.sample()
+    assert monitor.last_compensated_list == [1.0] * 6
+    raw_noise = monitor.noise_n
+    feed.calibrated = True
+    monitor.sample()
+    assert monitor.last_compensated_list == [2.0, 3.0, 3.0, 2.0, 3.0, 3.0]
+    assert monitor.noise_n == pytest.approx(2.0 * raw_noise)  # the worst raw gain was 2

@@ -46,3 +46,35 @@ class AssemblyFailed(JigsawbotError):
 class WorkerDied(JigsawbotError):
     """A worker process died (killed, out of memory, a crash in a library) while it ran
     a piece of a command's work; the message names what it was working on."""
+
+
+class HardwareError(JigsawbotError):
+    """The hardware failed to do what it was asked: the base of the driver errors
+    (`jigsawbot.hardware` re-exports the family). `reason` is a short code."""
+
+    reason = "hardware_error"
+
+
+class CommunicationLost(HardwareError):
+    """The driver lost its link to the device (or the device was closed)."""
+
+    reason = "communication_lost"
+
+
+class LimitReached(HardwareError):
+    """A command asked for more than an axis or an actuator can give."""
+
+    reason = "limit_reached"
+
+
+class HardwareTimeout(HardwareError):
+    """A blocking call did not finish within its timeout."""
+
+    reason = "hardware_timeout"
+
+
+class ProtectiveStopped(HardwareError):
+    """A command met a latched protective stop: clear it (`Robot.clear_protective_stop`)
+    on purpose before moving again."""
+
+    reason = "protective_stop"

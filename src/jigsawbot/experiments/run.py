@@ -55,7 +55,7 @@ def build_two_piece_cell(seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, 
 
     puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, clearance_m=mm(clearance_mm)))
     pair = draw_pair(puzzle, np.random.default_rng([seed, 11]))
-    return build_cell(puzzle=puzzle, seed=seed, pair=pair, config=CellConfig(obstacles=tuple(obstacles)))
+    return build_cell(puzzle=puzzle, seed=seed, pieces=pair, config=CellConfig(obstacles=tuple(obstacles)))
 
 
 def start_video(cell, out: Path | None, every_s: float):
@@ -95,13 +95,15 @@ def run_assembly(
     assembly: AssemblyConfig | None = None,
     sensor_fault=None,
     obstacles=(),
+    grasp_fault=None,
 ) -> dict:
     """Build the cell for `seed`, run the job (calibration -> scan -> MATCH -> pick -> raw
     positioning -> transition -> fine assembly), score it, and (with `out_dir`) write
     result.json, forces.csv, the images and plots. Returns the result dict.
     `sensor_fault` (a `jigsawbot.experiments.faults.SensorFault`) breaks the force
     sensors' stream at a chosen time, and `obstacles` put fixed blocks on the table, to
-    test the protective stop."""
+    test the protective stop; `grasp_fault` (a `GraspFault`) opens the fingers while the
+    piece is held."""
     from jigsawbot.experiments.faults import FaultySensors
     from jigsawbot.sim.truth import Truth
 
@@ -115,6 +117,8 @@ def run_assembly(
     if video:
         # One frame per 0.2 s of simulated time played at 20 fps: four times real speed.
         writer = start_video(cell, out, every_s=0.2)
+    if grasp_fault is not None:
+        grasp_fault.install(cell)
     sensors = cell.sensors if sensor_fault is None else FaultySensors(cell.sensors, sensor_fault)
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, sensors, cell.drawing(), config, progress=lambda m: _progress(m, quiet))
     done = job.run()

@@ -2,7 +2,8 @@
 ends. Build one with `build_cell`.
 
 Hand the controller `cell.robot`, `cell.gripper`, `cell.camera` and `cell.sensors` only:
-they hold the physics they act on and nothing of the cell. Ground truth for scoring is
+they hold a port number and their own configuration, nothing of the cell or its physics
+(`jigsawbot.sim.hardware`). Ground truth for scoring is
 `jigsawbot.sim.truth.Truth(cell)`, built by whoever scores the run, from the cell's
 public state.
 """
@@ -10,6 +11,8 @@ public state.
 from __future__ import annotations
 
 import math
+import weakref
+from collections.abc import Sequence
 
 import numpy as np
 import shapely
@@ -19,7 +22,7 @@ from jigsawbot.frames import Pose2
 from jigsawbot.geometry import Puzzle, PuzzleConfig, generate_puzzle
 from jigsawbot.hardware import CellDrawing
 from jigsawbot.sim.config import CellConfig
-from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, SimRobot
+from jigsawbot.sim.hardware import SimCamera, SimForceSensors, SimGripper, Link, SimRobot, close_port, open_port
 from jigsawbot.sim.physics import CellPhysics
 from jigsawbot.sim.scene import PiecePlacement, build_spec, piece_name
 
@@ -43,10 +46,14 @@ class Cell:
         self.data = self.physics.data
         sensor_rng, camera_rng = rng.spawn(2)
         self.sensor_unit = config.sensor.draw(sensor_rng)
-        self.robot = SimRobot(self.physics, config.robot)
-        self.gripper = SimGripper(self.physics, config.gripper)
-        self.camera = SimCamera(self.physics, config.camera, camera_rng)
-        self.sensors = SimForceSensors(self.physics, self.sensor_unit, config.sensor.noise_std_n)
+        self.port = open_port(self.physics)
+        """The number of the front ends' port; closed with the cell (or when it is collected)."""
+        weakref.finalize(self, close_port, self.port)
+        link = Link(self.port)  # the front ends' shared link, connected
+        self.robot = SimRobot(link, config.robot, self.physics.timestep_s)
+        self.gripper = SimGripper(link, config.gripper)
+        self.camera = SimCamera(link, config.camera, camera_rng)
+        self.sensors = SimForceSensors(link, self.sensor_unit, config.sensor.noise_std_n)
         self.step(int(round(0.2 / self.model.opt.timestep)))  # let the magnets seat the pieces
         self.physics.reset_slip()
         self.start_poses = {n: self.piece2world(n) for n in self.piece_names}
@@ -88,7 +95,7 @@ class Cell:
 
     def calibration_target_xy(self) -> tuple[float, float]:
         """The surveyed table position (m) of the calibration target: a dark disc whose top
-        is at the pieces' top-face height, outside the placement area (the cell's drawing,
+        is at the pieces' top-face height, outside the staging area (the cell's drawing,
         known to a real controller as well)."""
         return tuple(self.config.calibration_target_xy_m)
 
@@ -103,6 +110,7 @@ class Cell:
         return self.physics.render_overview()
 
     def close(self) -> None:
+        close_port(self.port)
         self.physics.close()
 
     def __enter__(self):
@@ -119,9 +127,9 @@ def place_pieces(
     puzzle: Puzzle, ids: list[int], config: CellConfig, rng: np.random.Generator, handles: list[bool] | None = None
 ) -> list[PiecePlacement]:
     """Random non-overlapping poses (random yaw too) for pieces `ids`, in that order: each
-    centre of gravity inside the placement area, each outline on the table and at least
+    centre of gravity inside the staging area, each outline on the table and at least
     `min_gap_m` from the pieces placed before it."""
-    (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
+    (x0, y0), (x1, y1) = config.staging_min_m, config.staging_max_m
     table = shapely.box(0.0, 0.0, config.table.size_x_m, config.table.size_y_m)
     handles = list(handles) if handles is not None else [False] * len(ids)
     gap = config.piece.min_gap_m
@@ -141,8 +149,8 @@ def place_pieces(
         if len(placements) == len(ids):
             return placements
     raise ConfigError(
-        f"could not place {len(ids)} pieces {gap} m apart in the placement area "
-        f"{config.placement_min_m}..{config.placement_max_m}; enlarge it or lower PieceConfig.min_gap_m"
+        f"could not place {len(ids)} pieces {gap} m apart in the staging area "
+        f"{config.staging_min_m}..{config.staging_max_m}; enlarge it or lower PieceConfig.min_gap_m"
     )
 
 
@@ -150,25 +158,25 @@ def build_cell(
     puzzle: Puzzle | None = None,
     config: CellConfig | None = None,
     seed: int = 0,
-    pair: tuple[int, int] | None = None,
+    pieces: Sequence[int] | None = None,
     placements: list[tuple[float, float, float]] | None = None,
     handles: tuple[bool, ...] | None = None,
 ) -> Cell:
-    """A cell holding the pieces `pair` of `puzzle` (any number of piece ids, despite the
-    name; by default the first neighbouring pair), placed in that order as "piece1",
-    "piece2", ... `handles` says which carry a handle; by default the last one, so a
-    pair is (stationary, moving). `puzzle` defaults to
+    """A cell holding the pieces `pieces` of `puzzle` (any number of piece ids; by default
+    the first neighbouring pair), placed in that order as "piece1", "piece2", ...
+    `handles` says which carry a handle; by default the last one, so a pair is
+    (stationary, moving). `puzzle` defaults to
     `generate_puzzle(PuzzleConfig(seed=seed))` (1 x 2). Poses are random from `seed`
     unless `placements` gives (x, y, yaw) per piece (m, rad). Same arguments, same cell,
     same run."""
     config = config or CellConfig()
     puzzle = puzzle or generate_puzzle(PuzzleConfig(seed=seed))
-    if pair is None:
+    if pieces is None:
         a, _, b, _ = puzzle.neighbours()[0]
-        pair = (a, b)
-    ids = [int(i) for i in pair]
+        pieces = (a, b)
+    ids = [int(i) for i in pieces]
     if len(set(ids)) != len(ids) or not all(0 <= i < len(puzzle.pieces) for i in ids) or not ids:
-        raise ConfigError(f"pieces {tuple(pair)} must be different pieces of the {len(puzzle.pieces)}-piece puzzle")
+        raise ConfigError(f"pieces {tuple(pieces)} must be different pieces of the {len(puzzle.pieces)}-piece puzzle")
     handles = list(handles) if handles is not None else [k == len(ids) - 1 for k in range(len(ids))]
     if len(handles) != len(ids):
         raise ConfigError(f"handles={tuple(handles)} must give one flag per piece ({len(ids)})")
@@ -180,12 +188,12 @@ def build_cell(
         if len(placements) != len(ids):
             raise ConfigError(f"{len(placements)} placements given for {len(ids)} pieces")
         placed = [PiecePlacement(puzzle.pieces[i], Pose2(*map(float, p)), h) for i, p, h in zip(ids, placements, handles)]
-        (x0, y0), (x1, y1) = config.placement_min_m, config.placement_max_m
+        (x0, y0), (x1, y1) = config.staging_min_m, config.staging_max_m
         for k, p in enumerate(placed):
             q = p.piece2world
             if not (x0 <= q.x <= x1 and y0 <= q.y <= y1):
                 raise ConfigError(
-                    f"{piece_name(k)} at ({q.x:.3f}, {q.y:.3f}) m is outside the work envelope's placement area "
-                    f"{config.placement_min_m}..{config.placement_max_m}"
+                    f"{piece_name(k)} at ({q.x:.3f}, {q.y:.3f}) m is outside the work envelope's staging area "
+                    f"{config.staging_min_m}..{config.staging_max_m}"
                 )
     return Cell(config, puzzle, placed, cell_rng)

@@ -25,7 +25,7 @@ from jigsawbot.geometry import PuzzleConfig, generate_puzzle
 from jigsawbot.units import mm
 
 SUCCESS_NEIGHBOUR_PUSH_MM = 1.0
-"""The issue's limit: no placed piece is ever pushed more than this."""
+"""A run succeeds only if no placed piece is ever pushed more than this."""
 
 _PROBE = np.array([[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]])
 """Points of a piece's frame used to fit and compare poses (its centre and 10 mm along x, y)."""
@@ -52,7 +52,7 @@ def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEF
     puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm)))
     n = rows * cols
     config = config_for_grid(rows, cols, piece_size_m=puzzle.config.piece_size_m)
-    return build_cell(puzzle=puzzle, config=config, seed=seed, pair=list(range(n)), handles=[True] * n)
+    return build_cell(puzzle=puzzle, config=config, seed=seed, pieces=list(range(n)), handles=[True] * n)
 
 
 class _Watcher:
@@ -92,7 +92,7 @@ def run_puzzle(
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict."""
     from jigsawbot.assembly.job import AssemblyJob
-    from jigsawbot.assembly.puzzle import PuzzleJobConfig
+    from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
@@ -113,12 +113,23 @@ def run_puzzle(
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), config,
                       progress=lambda m: _progress(m, quiet))
     names_by_view: dict[int, str] = {}
+    # The job's callback only notes what it was told, in plain numbers: the watcher (which
+    # reads truth) takes the note on the cell's side, before the next physics step, so it
+    # sees the piece where it lay when the job reported it.
+    notes: list[tuple[int, tuple[float, ...]]] = []
 
     def on_placed(view: int, staging_xy) -> None:
-        names_by_view.setdefault(view, name_at(staging_xy))
-        watcher.placed(names_by_view[view])
+        notes.append((int(view), tuple(np.asarray(staging_xy, dtype=float).tolist())))
 
+    def take_notes() -> None:
+        while notes:
+            view, xy = notes.pop(0)
+            names_by_view.setdefault(view, name_at(xy))
+            watcher.placed(names_by_view[view])
+
+    cell.physics.add_before_step(take_notes)
     done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed)
+    take_notes()
     for k, v in enumerate(done.views):
         names_by_view.setdefault(k, name_at(v.centroid_xy))
     result: dict = {
