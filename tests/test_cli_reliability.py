@@ -170,10 +170,10 @@ def test_rows_times_cols_is_bounded(tmp_path):
     assert time.monotonic() - t0 < 30
     res = jigsawbot("solve", d2, "--rows", "1000", "--cols", "1000", cwd=tmp_path, timeout=60)
     assert_refused(res, "--rows 1000 --cols 1000 is 1000000 slots", "limit of 50000")
-    res = jigsawbot("solve", d2, "--rows", "100", "--cols", "100", cwd=tmp_path, timeout=120)
+    res = jigsawbot("solve", d2, "--rows", "100", "--cols", "100", "--workers", "1", cwd=tmp_path, timeout=120)
     assert_refused(res, "100 x 100 = 10000 slots, more than 4 x the 2 pieces found")
     assert res.stdout == ""
-    res = jigsawbot("solve", d2, "--rows", "2", "--cols", "4", "--json", cwd=tmp_path, timeout=120)  # 4 x 2 pieces: admitted
+    res = jigsawbot("solve", d2, "--rows", "2", "--cols", "4", "--json", "--workers", "1", cwd=tmp_path, timeout=120)  # 4 x 2 pieces: admitted
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["layout"]["rows"] * json.loads(res.stdout)["layout"]["cols"] == 8
 
