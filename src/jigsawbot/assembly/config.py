@@ -57,6 +57,35 @@ class AssemblyConfig:
     number of entries is the retry limit."""
     grasp_force_n: float = 6.0
     """Wanted grasp force; the pick-up uses min(this, eq. 1)."""
+    grasp_guard_m: float = mm(8.0)
+    """Choice: the last this much of the descent to the grasp is a guarded move, so a
+    finger landing on the handle's top or on the piece stops it (`grasp_blocked`)."""
+    grasp_descent_speed_factor: float = 3.0
+    """Choice: that guarded descent runs at this many times the contact speed."""
+    grasp_opening_below_m: float = mm(1.0)
+    grasp_opening_above_m: float = mm(1.5)
+    """Choice: the closed fingers must read the handle's diameter within -below / +above
+    (the pads give a little), or the grasp missed (`grasp_missed`)."""
+    lost_grasp_margin_m: float = mm(4.0)
+    """Choice: once held, an opening this far past the handle's diameter either way is a
+    lost grasp (a protective stop): room for the pads giving under load (held, the
+    opening reads 9.71-9.74 mm on the 10 mm handle), well short of closing on nothing."""
+    lift_speed_factor: float = 0.25
+    """Choice: the held piece leaves the magnets at this fraction of the free speed."""
+    release_lift_m: float = mm(30.0)
+    release_speed_factor: float = 4.0
+    """Choice: after opening, the fingers rise this far at this many times the contact
+    speed, with the protective stop off (they may brush the handle)."""
+    retry_lift_m: float = mm(8.0)
+    retry_lift_speed_factor: float = 2.0
+    """Choice: before a retry, back up this far at this many times the contact speed."""
+    retreat_lift_m: float = mm(10.0)
+    retreat_speed_factor: float = 4.0
+    """Choice: after a failed insertion, rise this far at this many times the contact speed."""
+    set_down_above_m: float = mm(3.0)
+    set_down_reach_m: float = mm(2.0)
+    """Choice: a free set-down starts with the piece's underside this far above the table
+    and lowers, guarded, to this far below it (it stops on the table's push)."""
     k_mag_n_per_m2: float = 1.4 / SQ_INCH_M2
     """The magnetic strip's specific pull, from its datasheet (the paper: 1.4 N/sq in)."""
     compliance: Compliance | None = Compliance()

@@ -12,12 +12,7 @@ from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
-from jigsawbot.units import mm
 
-LOST_GRASP_MARGIN_M = mm(4.0)
-"""How far the fingers may close past, or open beyond, the handle's diameter before the
-grasp counts as lost (the pick accepts -1 / +1.5 mm: this leaves room for the pads giving
-under load, well short of the fingers closing on nothing or opening off it)."""
 
 
 def grasp_yaws(ctx: Context, plan: MatePlan) -> Grasp:
@@ -51,9 +46,9 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
     ctx.motion.tare()
     # The last part of the descent is guarded: a finger landing on the handle's top or
     # on the piece means the handle is not where vision saw it.
-    above = ctx.pose_at(plan.handle_xy, grasp_z + mm(8.0), yaw)
+    above = ctx.pose_at(plan.handle_xy, grasp_z + cfg.grasp_guard_m, yaw)
     ctx.motion.move(above)
-    hit = ctx.motion.move(ctx.pose_at(plan.handle_xy, grasp_z, yaw), until=ctx.touch_up(), speed_m_s=cfg.motion.contact_speed_m_s * 3)
+    hit = ctx.motion.move(ctx.pose_at(plan.handle_xy, grasp_z, yaw), until=ctx.touch_up(), speed_m_s=cfg.motion.contact_speed_m_s * cfg.grasp_descent_speed_factor)
     if hit.stopped_by_condition:
         ctx.motion.move(above)
         raise AssemblyFailed(FailureReason.GRASP_BLOCKED, "a finger touched the handle or the piece while descending to grasp")
@@ -70,14 +65,14 @@ def pick(ctx: Context, plan: MatePlan) -> Grasp:
     force = min(cfg.grasp_force_n, f_max)
     ctx.gripper.close(force)
     opening = ctx.gripper.opening_m()
-    if not (2 * tool.handle_radius_m - mm(1.0) <= opening <= 2 * tool.handle_radius_m + mm(1.5)):
+    if not (2 * tool.handle_radius_m - cfg.grasp_opening_below_m <= opening <= 2 * tool.handle_radius_m + cfg.grasp_opening_above_m):
         ctx.gripper.open()
         ctx.motion.move(above)
         raise AssemblyFailed(FailureReason.GRASP_MISSED, f"the fingers closed to {opening * 1e3:.1f} mm, not on the handle")
     ctx.motion.tare()
     d = 2 * tool.handle_radius_m
-    ctx.motion.grasp = GraspWatch(ctx.gripper, d - LOST_GRASP_MARGIN_M, d + LOST_GRASP_MARGIN_M)
-    ctx.motion.move(ctx.pose_at(plan.handle_xy, safe_z, yaw), speed_m_s=cfg.motion.free_speed_m_s * 0.25)
+    ctx.motion.grasp = GraspWatch(ctx.gripper, d - cfg.lost_grasp_margin_m, d + cfg.lost_grasp_margin_m)
+    ctx.motion.move(ctx.pose_at(plan.handle_xy, safe_z, yaw), speed_m_s=cfg.motion.free_speed_m_s * cfg.lift_speed_factor)
     ctx.motion.tare()
     ctx.end(rec, grasp_force_n=force, eq1_max_grasp_force_n=f_max, opening_mm=opening * 1e3)
     return grasp
@@ -91,7 +86,8 @@ def release(ctx: Context) -> None:
     here = ctx.motion.target
     ctx.motion.protect = False  # the fingers may brush the handle on the way out
     try:
-        ctx.motion.move(pose_offset(here, dz=mm(30.0)), speed_m_s=ctx.config.motion.contact_speed_m_s * 4)
+        cfg = ctx.config
+        ctx.motion.move(pose_offset(here, dz=cfg.release_lift_m), speed_m_s=cfg.motion.contact_speed_m_s * cfg.release_speed_factor)
     finally:
         ctx.motion.protect = True
     ctx.end(rec)

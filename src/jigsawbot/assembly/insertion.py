@@ -24,7 +24,6 @@ from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed, JigsawbotError, SafetyStop
 from jigsawbot.hardware import ArmPose, CellDrawing, Gripper, Robot
-from jigsawbot.units import mm
 
 __all__ = ["AssemblyConfig", "AssemblyLog", "FreePlacement", "SeamInsertion"]
 
@@ -94,7 +93,8 @@ class SeamInsertion:
         ctx = self.ctx
         rec = ctx.begin(Phase.RETREAT)
         here = ctx.motion.target
-        ctx.motion.move(pose_offset(here, dz=mm(8.0)), speed_m_s=ctx.config.motion.contact_speed_m_s * 2)
+        cfg = ctx.config
+        ctx.motion.move(pose_offset(here, dz=cfg.retry_lift_m), speed_m_s=cfg.motion.contact_speed_m_s * cfg.retry_lift_speed_factor)
         up = ctx.motion.target
         ctx.motion.move(ArmPose(up.x, up.y, max(up.z, ctx.safe_link_z()), up.yaw, 0.0, 0.0))
         ctx.motion.tare()
@@ -104,7 +104,8 @@ class SeamInsertion:
         motion = self.ctx.motion
         try:
             motion.protect = False
-            motion.move(pose_offset(motion.target, dz=mm(10.0)), speed_m_s=self.ctx.config.motion.contact_speed_m_s * 4)
+            cfg = self.ctx.config
+            motion.move(pose_offset(motion.target, dz=cfg.retreat_lift_m), speed_m_s=cfg.motion.contact_speed_m_s * cfg.retreat_speed_factor)
         except JigsawbotError as exc:  # best effort after a failure, which is logged already: add why it failed too
             self.ctx.log.message += f" (the retreat after it failed too: {exc})"
         finally:
@@ -135,11 +136,11 @@ class FreePlacement(SeamInsertion):
         ctx.motion.move(ctx.pose_at(handle_xy, safe_z, yaw))
         ctx.end(rec)
         rec = ctx.begin(Phase.SET_DOWN)
-        above = ctx.pose_at(handle_xy, ctx.link_z_for_piece_bottom(mm(3.0)), yaw)
+        above = ctx.pose_at(handle_xy, ctx.link_z_for_piece_bottom(ctx.config.set_down_above_m), yaw)
         ctx.motion.move(above)
         ctx.motion.tare()
         down = ctx.motion.move(
-            ctx.pose_at(handle_xy, ctx.link_z_for_piece_bottom(-mm(2.0)), yaw),
+            ctx.pose_at(handle_xy, ctx.link_z_for_piece_bottom(-ctx.config.set_down_reach_m), yaw),
             until=ctx.touch_up(), speed_m_s=ctx.config.motion.contact_speed_m_s,
         )
         if not down.stopped_by_condition:

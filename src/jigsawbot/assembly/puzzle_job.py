@@ -556,7 +556,7 @@ class PuzzleJob:
         (it is still held as it was picked), then re-observe it there."""
         job = self.cell
         moving = self.staged[sp.piece]
-        if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + 0.0015:
+        if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
             put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
             try:
                 put.set_down(moving.centroid_m, ins.seam.grasp.yaw_grasp_rad)
