@@ -15,7 +15,6 @@ from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
 from jigsawbot.hardware import ArmPose
-from jigsawbot.units import mm
 
 
 def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveResult:
@@ -49,18 +48,18 @@ def raw_positioning(ctx: Context, seam: Seam, lateral_m: float = 0.0) -> MoveRes
     # contact with Piece 1's top (z = thickness) at this link height; start the
     # guarded part a few millimetres above it.
     expected = _expected_contact_link_z(ctx, seam, top_z=tool.piece_thickness_m)
-    start = ArmPose(end.x, end.y, expected + mm(5.0), end.yaw, end.pitch, end.roll)
+    start = ArmPose(end.x, end.y, expected + ctx.config.lower_start_above_m, end.yaw, end.pitch, end.roll)
     ctx.motion.move(start)
     ctx.motion.tare()
     result = ctx.motion.move(
-        ArmPose(end.x, end.y, expected - mm(8.0), end.yaw, end.pitch, end.roll), until=ctx.touch_up()
+        ArmPose(end.x, end.y, expected - ctx.config.lower_reach_m, end.yaw, end.pitch, end.roll), until=ctx.touch_up()
     )
     if not result.stopped_by_condition:
         raise AssemblyFailed(FailureReason.NO_CONTACT, "lowering onto Piece 1 found no contact")
     ctx.event("end_of_raw_positioning", result)
     below_expected = expected - result.measured.z
     ctx.end(rec, contact_z_m=result.measured.z, expected_z_m=expected)
-    if below_expected > tool.piece_thickness_m * 0.6:
+    if below_expected > tool.piece_thickness_m * ctx.config.landed_off_fraction:
         # Landed on the table, not on Piece 1: the overshoot did not put the convexity
         # over Piece 1's top (large vision error).
         raise AssemblyFailed(FailureReason.LANDED_OFF_PIECE, f"contact {below_expected * 1e3:.1f} mm below Piece 1's top")
@@ -143,16 +142,16 @@ def _realign_edge1(ctx: Context, seam: Seam, start: ArmPose, e1: MoveResult, sli
     plan = seam.plan
     cfg = ctx.config
     x_obj, y_obj = plan.x_obj(), plan.y_obj()
-    slow = cfg.motion.contact_speed_m_s * 2
+    slow = cfg.motion.contact_speed_m_s * cfg.search_speed_factor
     tried = []
     for lateral in cfg.realign_offsets_m:
         here = ctx.motion.target
-        ctx.motion.move(pose_offset(here, dz=mm(1.5)), speed_m_s=slow)
-        above = pose_offset(start, dz=mm(1.5) + cfg.preload_n / cfg.motion.arm_stiffness_n_per_m)
+        ctx.motion.move(pose_offset(here, dz=cfg.realign_lift_m), speed_m_s=slow)
+        above = pose_offset(start, dz=cfg.realign_lift_m + cfg.preload_n / cfg.motion.arm_stiffness_n_per_m)
         ctx.motion.move(above, speed_m_s=slow)
         d = np.sign(lateral) * x_obj
         shift = ctx.motion.move(ctx.offset_xy(above, abs(lateral) * d), until=ctx.touch_against(d), speed_m_s=slow)
-        land = ctx.motion.move(pose_offset(shift.measured if shift.stopped_by_condition else ctx.motion.target, dz=-mm(4.0)),
+        land = ctx.motion.move(pose_offset(shift.measured if shift.stopped_by_condition else ctx.motion.target, dz=-cfg.realign_land_reach_m),
                                until=ctx.touch_up(), speed_m_s=cfg.motion.contact_speed_m_s)
         if not land.stopped_by_condition:
             tried.append((lateral, None))
@@ -172,8 +171,8 @@ def _realign_edge1(ctx: Context, seam: Seam, start: ArmPose, e1: MoveResult, sli
     rec.detail["realign_failed"] = [[a * 1e3, None if b is None else b * 1e3] for a, b in tried]
     # None came on time: go back to where the first slide dropped off and carry on.
     here = ctx.motion.target
-    ctx.motion.move(pose_offset(here, dz=mm(1.5)), speed_m_s=slow)
-    ctx.motion.move(pose_offset(e1.measured, dz=mm(1.5)), speed_m_s=slow)
+    ctx.motion.move(pose_offset(here, dz=cfg.realign_lift_m), speed_m_s=slow)
+    ctx.motion.move(pose_offset(e1.measured, dz=cfg.realign_lift_m), speed_m_s=slow)
     ctx.motion.move(e1.measured, speed_m_s=cfg.motion.contact_speed_m_s)
     return e1
 
@@ -185,17 +184,17 @@ def _recover_edge1(ctx: Context, seam: Seam, start: ArmPose) -> MoveResult:
     cfg = ctx.config
     rec = ctx.begin(Phase.RECOVER_EDGE1)
     x_obj, y_obj = plan.x_obj(), plan.y_obj()
-    ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
+    ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * cfg.search_speed_factor)
     for side in (+1.0, -1.0):
         r = ctx.motion.move(ctx.offset_xy(start, side * cfg.max_edge_search_m * x_obj), until=ctx.lost_up())
         if r.stopped_by_condition:
             # Over the concavity across P1G1: back along -Y_obj onto Piece 1 and slide again.
             over = ctx.motion.target
-            lifted = pose_offset(over, dz=mm(2.0))
+            lifted = pose_offset(over, dz=cfg.recover_lift_m)
             ctx.motion.move(lifted)
             back = ctx.offset_xy(lifted, -cfg.overshoot_m * y_obj)
             ctx.motion.move(back)
-            land = ctx.motion.move(pose_offset(back, dz=-mm(6.0)), until=ctx.touch_up())
+            land = ctx.motion.move(pose_offset(back, dz=-cfg.recover_land_reach_m), until=ctx.touch_up())
             if not land.stopped_by_condition:
                 break
             slide_from = ctx.preloaded(ctx.motion.target)
@@ -205,6 +204,6 @@ def _recover_edge1(ctx: Context, seam: Seam, start: ArmPose) -> MoveResult:
                 ctx.end(rec, "ok", side=side)
                 return e1
             break
-        ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * 2)
+        ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s * cfg.search_speed_factor)
     ctx.end(rec, "failed")
     raise AssemblyFailed(FailureReason.EDGE1_NOT_FOUND, "edge 1 not found along P1G1 nor after scanning across it")

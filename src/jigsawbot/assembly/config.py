@@ -42,6 +42,24 @@ class AssemblyConfig:
     """Beyond the paper: edge 1 found more than this past the overshoot means the lowest
     edge rode over the mate's convexity beside the concavity (an offset across P1G1
     larger than the clearance); the slide is realigned across P1G1."""
+    lower_start_above_m: float = mm(5.0)
+    lower_reach_m: float = mm(8.0)
+    """Choice: the guarded lowering onto Piece 1 starts this far above the expected contact
+    and gives up this far below it (`no_contact`)."""
+    landed_off_fraction: float = 0.6
+    """Choice: a contact more than this fraction of the piece's thickness below the
+    expected one landed on the table beside Piece 1 (`landed_off_piece`)."""
+    search_speed_factor: float = 2.0
+    """Choice: the realignment's and the edge-1 recovery's repositioning moves run at this
+    many times the contact speed."""
+    realign_lift_m: float = mm(1.5)
+    realign_land_reach_m: float = mm(4.0)
+    """Choice: a realignment lifts this far off Piece 1 before shifting across P1G1, and
+    lands again, guarded, at most this far down."""
+    recover_lift_m: float = mm(2.0)
+    recover_land_reach_m: float = mm(6.0)
+    """Choice: the edge-1 recovery lifts this far over the concavity before backing onto
+    Piece 1, and lands again, guarded, at most this far down."""
     realign_offsets_m: tuple[float, ...] = (mm(0.8), -mm(0.8), mm(1.6), -mm(1.6), mm(2.4), -mm(2.4))
     """Shifts across P1G1 tried, in order, when edge 1 came late."""
     max_slide_m: float = mm(25.0)

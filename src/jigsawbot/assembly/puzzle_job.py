@@ -48,6 +48,7 @@ from jigsawbot.errors import ConfigError, HardwareError, JigsawbotError, VisionE
 from jigsawbot.frames import Pose2, rot2
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.calibration import CalibrationResult
+from jigsawbot.vision.corner import side_centre
 from jigsawbot.vision.match import PlaneFrame, cut_line, fit_reversed_sides
 from jigsawbot.vision.shape import trace_regions
 from jigsawbot.vision.track import fit_outline
@@ -85,11 +86,8 @@ class SeenPiece:
         )
 
     def side_centre(self, k: int) -> np.ndarray:
-        """The arc-length centre of side k (the paper's P of eq. 4-5)."""
-        pts = self.sides_m[k]
-        seg = np.hypot(*np.diff(pts, axis=0).T)
-        mid = 0.5 * (pts[1:] + pts[:-1])
-        return (mid * seg[:, None]).sum(axis=0) / max(seg.sum(), 1e-12)
+        """The arc-length centre of side k (the paper's P of eq. 4-5; `vision.corner.side_centre`)."""
+        return side_centre(self.sides_m[k])
 
     def side_normal(self, k: int) -> np.ndarray:
         """Unit outward normal of side k's chord (right of travel, counter-clockwise)."""

@@ -206,7 +206,8 @@ def _classify(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple[S
     return SideKind.BLANK, float(np.clip((in_b - KIND_THRESHOLD) / KIND_THRESHOLD, 0, 1)), -in_b
 
 
-def _side_centre(points: np.ndarray) -> np.ndarray:
+def side_centre(points: np.ndarray) -> np.ndarray:
+    """The arc-length centre of a side's polyline (the paper's P of eq. 4-5), in its units."""
     seg = np.hypot(*np.diff(points, axis=0).T)
     mids = 0.5 * (points[:-1] + points[1:])
     return (mids * seg[:, None]).sum(axis=0) / max(seg.sum(), 1e-12)
@@ -265,7 +266,7 @@ def find_corners(shape: PieceShape) -> PieceFeatures:
                 end_px=pts_px[-1],
                 length_px=float(np.linalg.norm(pts_px[-1] - pts_px[0])),
                 arc_length_px=float(seg.sum()),
-                centre_px=_side_centre(pts_px),
+                centre_px=side_centre(pts_px),
                 bulge=bulge,
             )
         )
