@@ -8,7 +8,7 @@ import pytest
 from _fake_cell import fake_cell
 from jigsawbot.assembly.job import JobConfig
 from jigsawbot.assembly.motion import PeakWindow
-from jigsawbot.assembly.puzzle_job import HANDLE_CLEARANCE_M, PuzzleJob, PuzzleJobConfig
+from jigsawbot.assembly.puzzle_job import PuzzleJob, PuzzleJobConfig
 from jigsawbot.assembly.workcell import Workcell
 from jigsawbot.errors import ConfigError
 from jigsawbot.sim.config import config_for_grid
@@ -24,7 +24,7 @@ def test_the_puzzle_job_raises_its_own_safe_height_and_leaves_the_jobs_config_al
     cell, drawing = _session()
     config = JobConfig()
     job = PuzzleJob(cell, config, PuzzleJobConfig(2, 2))
-    clear = drawing.tool.handle_length_m + HANDLE_CLEARANCE_M
+    clear = drawing.tool.handle_length_m + PuzzleJobConfig(2, 2).handle_clearance_m
     assert config.assembly.safe_height_m < clear  # so the raise is needed
     assert job.assembly.safe_height_m == clear
     assert config == JobConfig()  # untouched

@@ -56,9 +56,6 @@ from jigsawbot.vision.track import fit_outline
 if TYPE_CHECKING:
     from jigsawbot.solve import Solution
 
-HANDLE_CLEARANCE_M = 0.008
-"""How far a held piece's lowest point stays above the other pieces' handles on free moves."""
-
 UP, LEFT, DOWN, RIGHT = 0, 1, 2, 3
 """Directions in the layout (`jigsawbot.solve.layout`): a piece's side k faces direction
 (k + rot) % 4."""
@@ -258,6 +255,12 @@ class PuzzleJobConfig:
     fit_matched_min: float = 0.5
     """... or that finds less than this fraction of the side facing the new piece on the
     image's boundary (the block's other seams need not show)."""
+    side_match_factor: float = 1.5
+    """Choice: a point of that side counts as found within this many `fit_rms_max_m` of
+    the image's outline."""
+    handle_clearance_m: float = 0.008
+    """Choice: how far a held piece's lowest point stays above the other pieces' handles
+    on free moves (every piece here carries one)."""
 
     def __post_init__(self):
         if self.rows < 1 or self.cols < 1 or self.rows * self.cols < 2:
@@ -355,7 +358,7 @@ class PuzzleJob:
         # Every piece here carries a handle, placed ones too: free moves with a piece
         # held must clear the handles' tops, not only the pieces (the two-piece job's
         # stationary piece has none).
-        clear = drawing.tool.handle_length_m + HANDLE_CLEARANCE_M
+        clear = drawing.tool.handle_length_m + config.handle_clearance_m
         self.assembly = job_config.assembly
         """The insertions' configuration: the job's, with the safe height over the handles."""
         if self.assembly.safe_height_m < clear:
@@ -536,7 +539,7 @@ class PuzzleJob:
             d = nb[0] - slot[0], nb[1] - slot[1]
             towards_slot = next(k for k, step in STEP.items() if step == (-d[0], -d[1]))
             dist, _ = tree.query(now.sides_m[facing(self.rots[nb], towards_slot)])
-            side_matched = float(np.mean(dist < cfg.fit_rms_max_m * 1.5))
+            side_matched = float(np.mean(dist < cfg.fit_rms_max_m * cfg.side_match_factor))
             if fit.rms_m > cfg.fit_rms_max_m or side_matched < cfg.fit_matched_min:
                 raise ReobserveFailed(
                     f"re-observation: the piece in slot {nb} was not found (fit {fit.rms_m * 1e3:.2f} mm RMS; "
