@@ -48,15 +48,13 @@ from jigsawbot.errors import ConfigError, HardwareError, JigsawbotError, VisionE
 from jigsawbot.frames import Pose2, rot2
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.calibration import CalibrationResult
+from jigsawbot.vision.corner import side_centre
 from jigsawbot.vision.match import PlaneFrame, cut_line, fit_reversed_sides
 from jigsawbot.vision.shape import trace_regions
 from jigsawbot.vision.track import fit_outline
 
 if TYPE_CHECKING:
     from jigsawbot.solve import Solution
-
-HANDLE_CLEARANCE_M = 0.008
-"""How far a held piece's lowest point stays above the other pieces' handles on free moves."""
 
 UP, LEFT, DOWN, RIGHT = 0, 1, 2, 3
 """Directions in the layout (`jigsawbot.solve.layout`): a piece's side k faces direction
@@ -85,11 +83,8 @@ class SeenPiece:
         )
 
     def side_centre(self, k: int) -> np.ndarray:
-        """The arc-length centre of side k (the paper's P of eq. 4-5)."""
-        pts = self.sides_m[k]
-        seg = np.hypot(*np.diff(pts, axis=0).T)
-        mid = 0.5 * (pts[1:] + pts[:-1])
-        return (mid * seg[:, None]).sum(axis=0) / max(seg.sum(), 1e-12)
+        """The arc-length centre of side k (the paper's P of eq. 4-5; `vision.corner.side_centre`)."""
+        return side_centre(self.sides_m[k])
 
     def side_normal(self, k: int) -> np.ndarray:
         """Unit outward normal of side k's chord (right of travel, counter-clockwise)."""
@@ -260,6 +255,12 @@ class PuzzleJobConfig:
     fit_matched_min: float = 0.5
     """... or that finds less than this fraction of the side facing the new piece on the
     image's boundary (the block's other seams need not show)."""
+    side_match_factor: float = 1.5
+    """Choice: a point of that side counts as found within this many `fit_rms_max_m` of
+    the image's outline."""
+    handle_clearance_m: float = 0.008
+    """Choice: how far a held piece's lowest point stays above the other pieces' handles
+    on free moves (every piece here carries one)."""
 
     def __post_init__(self):
         if self.rows < 1 or self.cols < 1 or self.rows * self.cols < 2:
@@ -357,7 +358,7 @@ class PuzzleJob:
         # Every piece here carries a handle, placed ones too: free moves with a piece
         # held must clear the handles' tops, not only the pieces (the two-piece job's
         # stationary piece has none).
-        clear = drawing.tool.handle_length_m + HANDLE_CLEARANCE_M
+        clear = drawing.tool.handle_length_m + config.handle_clearance_m
         self.assembly = job_config.assembly
         """The insertions' configuration: the job's, with the safe height over the handles."""
         if self.assembly.safe_height_m < clear:
@@ -538,7 +539,7 @@ class PuzzleJob:
             d = nb[0] - slot[0], nb[1] - slot[1]
             towards_slot = next(k for k, step in STEP.items() if step == (-d[0], -d[1]))
             dist, _ = tree.query(now.sides_m[facing(self.rots[nb], towards_slot)])
-            side_matched = float(np.mean(dist < cfg.fit_rms_max_m * 1.5))
+            side_matched = float(np.mean(dist < cfg.fit_rms_max_m * cfg.side_match_factor))
             if fit.rms_m > cfg.fit_rms_max_m or side_matched < cfg.fit_matched_min:
                 raise ReobserveFailed(
                     f"re-observation: the piece in slot {nb} was not found (fit {fit.rms_m * 1e3:.2f} mm RMS; "
@@ -556,7 +557,7 @@ class PuzzleJob:
         (it is still held as it was picked), then re-observe it there."""
         job = self.cell
         moving = self.staged[sp.piece]
-        if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + 0.0015:
+        if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
             put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
             try:
                 put.set_down(moving.centroid_m, ins.seam.grasp.yaw_grasp_rad)
