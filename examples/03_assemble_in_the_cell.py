@@ -4,9 +4,15 @@
     .venv/bin/python examples/03_assemble_in_the_cell.py
 """
 
+import logging
+
 from jigsawbot.experiments.run import run_assembly
 
-result = run_assembly(seed=4, rot_error_deg=3.0, out_dir="out/example-assembly", quiet=False)
+# The library prints nothing by itself; this shows its progress lines as it goes.
+logging.basicConfig(level=logging.WARNING, format="%(message)s")
+logging.getLogger("jigsawbot").setLevel(logging.INFO)
+
+result = run_assembly(seed=4, rot_error_deg=3.0, out_dir="out/example-assembly")
 print("success:", result["success"], result["failure_reason"] or "")
 print(f"position error {result['position_error_mm']:.3f} mm, rotation error {result['rotation_error_deg']:.3f} deg")
 print(f"elbow hit: {result['elbow_hit']}, rotation error removed by it: {result['rotation_error_removed']}")

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -81,9 +82,10 @@ def interrupting_trial(spec) -> dict:
     return counting_trial(spec)
 
 
-def run_assembly(seed, rot_error_deg, trans_error_mm, clearance_mm=0.762, out_dir=None) -> dict:
+def run_assembly(seed, rot_error_deg, trans_error_mm, clearance_mm=0.762, out_dir=None, progress_level=logging.INFO) -> dict:
     """A fake of `jigsawbot.experiments.run.run_assembly`, with its signature."""
-    return {"success": rot_error_deg < THRESHOLD_DEG, "seed_seen": seed, "clearance_seen": clearance_mm, "out_dir_seen": out_dir}
+    return {"success": rot_error_deg < THRESHOLD_DEG, "seed_seen": seed, "clearance_seen": clearance_mm, "out_dir_seen": out_dir,
+            "progress_level_seen": progress_level}
 
 
 def crash_once_trial(spec) -> dict:

@@ -4,6 +4,7 @@ summary, plots, report and the CLI."""
 
 import csv
 import json
+import logging
 
 import pytest
 from typer.testing import CliRunner
@@ -189,7 +190,8 @@ def test_assembly_trial_calls_the_runner(monkeypatch, tmp_path):
     monkeypatch.setattr(trial_module, "RUNNER_MODULE", "_trials")
     spec = TrialSpec(1.5, 0.5, 0.762, 2, 7, run_dir=str(tmp_path))
     out = trial_module.run_assembly_trial(spec)
-    assert out == {"success": True, "seed_seen": 7, "clearance_seen": 0.762, "out_dir_seen": str(tmp_path)}
+    assert out == {"success": True, "seed_seen": 7, "clearance_seen": 0.762, "out_dir_seen": str(tmp_path),
+                   "progress_level_seen": logging.DEBUG}  # a trial's progress lines: under -v only
     assert trial_module.run_assembly_trial(TrialSpec(1.5, 0.5, None, 2, 7))["clearance_seen"] == 0.762  # runner's default
     monkeypatch.setattr(trial_module, "RUNNER_MODULE", "jigsawbot.experiments._no_such_runner")
     with pytest.raises(TrialUnavailable, match="cannot be imported"):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli.app import app
+from jigsawbot.cli.app import app, job_progress_level
 from jigsawbot.cli._checks import finite, interrupt_note
 from jigsawbot.errors import ConfigError
 from jigsawbot.paper import FIT_TOLERANCE_M
@@ -54,7 +54,7 @@ def assemble(
                         "(files stamped with another run_id, or none, are from an earlier run)"):
         result = run_assembly(
             seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error, clearance_mm=clearance_mm,
-            out_dir=out, video=video, quiet=as_json,
+            out_dir=out, video=video, progress_level=job_progress_level(as_json),
         )
     if as_json:
         typer.echo(json.dumps(result, default=float))
@@ -75,7 +75,8 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
     with interrupt_note(f"the assembly did not finish; {out}/result.json is not from this run "
                         "(files stamped with another run_id, or none, are from an earlier run)"):
         result = run_puzzle(rows, cols, seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error,
-                            clearance_mm=clearance_mm, out_dir=out, video=video, quiet=as_json)
+                            clearance_mm=clearance_mm, out_dir=out, video=video,
+                            progress_level=job_progress_level(as_json))
     if as_json:
         typer.echo(json.dumps(result, default=float))
     else:

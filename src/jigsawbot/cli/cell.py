@@ -1,10 +1,11 @@
 """`jigsawbot cell`: build the two-piece simulated cell, run its physical checks and write
-its pictures. Progress goes to stderr; with --json the result is one JSON object alone
+its pictures. Progress lines are logged (stderr; -q hides them); with --json the result is one JSON object alone
 on stdout. Exits 1 when a measured value is more than 10 % from its configured value."""
 
 from __future__ import annotations
 
 import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -15,8 +16,7 @@ from jigsawbot.cli.app import app
 from jigsawbot.cli._checks import interrupt_note
 
 
-def _log(msg: str) -> None:
-    typer.echo(msg, err=True)
+log = logging.getLogger(__name__)
 
 
 @app.command()
@@ -49,10 +49,10 @@ def _run_cell(seed: int, writer):
     from jigsawbot.sim import Truth, build_cell, checks
 
     t_start = time.perf_counter()
-    _log(f"building the cell (seed {seed})")
+    log.info(f"building the cell (seed {seed})")
     cell_ = build_cell(seed=seed)
     try:
-        _log("pictures: arm camera over piece 1, overview")
+        log.info("pictures: arm camera over piece 1, overview")
         # Each write is checked (an OutputError names the file); only written files are listed.
         camera_png = writer.png("camera.png", checks.camera_over(cell_, "piece1"))
         overview_png = writer.png("overview.png", cell_.render_overview()[:, :, ::-1])
@@ -61,13 +61,13 @@ def _run_cell(seed: int, writer):
         for _ in range(frames):
             cell_.camera.capture()
         render_ms = (time.perf_counter() - t) / frames * 1e3
-        _log("sensor noise at rest")
+        log.info("sensor noise at rest")
         noise = checks.sensor_noise(cell_)
-        _log("stiffness from a blocked move against the table")
+        log.info("stiffness from a blocked move against the table")
         stiff = checks.stiffness(cell_)
-        _log("slip force: pushing piece 1 sideways at the contact speed")
+        log.info("slip force: pushing piece 1 sideways at the contact speed")
         slip = checks.slip_force(cell_, "piece1")
-        _log("physics speed")
+        log.info("physics speed")
         sps = checks.steps_per_s(cell_)
         results = [slip, noise, stiff]
         ok = all(r.ok for r in results)

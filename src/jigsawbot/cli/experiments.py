@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli.app import app
+from jigsawbot.cli.app import app, show_progress
 from jigsawbot.cli._checks import finite, interrupt_note
 from jigsawbot.errors import ConfigError
 
@@ -73,14 +73,14 @@ def sweep(
     keep_runs: bool = typer.Option(False, help="Keep each trial's run folder in OUT/runs/."),
     limit_deg: float = typer.Option(None, callback=finite(0.0), help="Predicted tolerance to draw, deg (default: eq. 26-27 for a 0.25 in pseudo radius)."),
     trial: str = typer.Option(DEFAULT_TRIAL, help="Trial function MODULE:FUNCTION taking a TrialSpec, returning a dict; a folder holds the trials of one function only."),
-    progress: bool = typer.Option(True, help="Progress bar on stderr."),
+    progress: bool = typer.Option(True, help="Progress bar on stderr (off under -q)."),
     force: bool = typer.Option(False, "--force", help="Allow grids of more than 100000 trials."),
 ) -> None:
     """Run assemblies over a grid of injected vision errors x seeds.
 
     One row per trial is appended to OUT/trials.csv as it finishes (rerun to resume);
     then OUT/summary.csv, summary.json and the plots are written. The job's size is
-    printed first; Ctrl-C or SIGTERM stops the workers, keeps every finished row and
+    said first (on stderr, as the bar); Ctrl-C or SIGTERM stops the workers, keeps every finished row and
     says so in one line."""
     from jigsawbot.experiments import trial as trial_module
     from jigsawbot.experiments.errors import Interrupted, RunInterrupted
@@ -112,10 +112,9 @@ def sweep(
     args += ["--force"] if force else []
     try:
         result = run_sweep(
-            grid, fn, out, workers=workers, ray_address=ray, progress=progress, command=shlex.join(args),
+            grid, fn, out, workers=workers, ray_address=ray, progress=progress and show_progress(), command=shlex.join(args),
             timeout_s=timeout or None, retry_crashed=retry_crashed, keep_runs=keep_runs,
             theoretical_limit_deg=limit_deg, experiment=trial, max_trials=limit,
-            log=lambda msg: typer.echo(msg, err=True),
         )
     except KeyboardInterrupt as exc:
         how = str(exc) if isinstance(exc, Interrupted) and str(exc) else (

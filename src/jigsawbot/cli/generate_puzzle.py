@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import json
+import logging
 import sys
 from pathlib import Path
 
 import typer
 
-from jigsawbot.cli.app import app
+from jigsawbot.cli.app import app, show_progress
 from jigsawbot.cli._checks import MAX_PIECES, finite, interrupt_note
 from jigsawbot.errors import ConfigError
 from jigsawbot.paper import FIT_TOLERANCE_M
 
+
+log = logging.getLogger(__name__)
 
 MAX_PIECE_SIZE_MM = 1e6
 """Pieces up to 1 km a side: far past any puzzle, and far below the sizes (about 1e100 mm)
@@ -55,11 +58,11 @@ def puzzle(
         jitter=jitter,
     )
     writer = RunWriter(out)
-    typer.echo(f"puzzle: {rows} x {cols} = {n} pieces", err=True)
+    log.info("puzzle: %d x %d = %d pieces", rows, cols, n)
     with interrupt_note(f"the puzzle was not written; files in {out} are from an earlier run, if any"):
         made = generate_puzzle(cfg)
         svg = writer.adopt(atomic_write_bytes(writer.path("puzzle.svg"), _stamp_svg(puzzle_to_svg(made), writer.run_id)).name)
-        with tqdm(total=n, desc="puzzle.json", unit="piece", file=sys.stderr, disable=n < 100, dynamic_ncols=True) as bar:
+        with tqdm(total=n, desc="puzzle.json", unit="piece", file=sys.stderr, disable=n < 100 or not show_progress(), dynamic_ncols=True) as bar:
             data = puzzle_to_dict(made, on_piece=lambda i: bar.update(1))
         js = writer.finish("puzzle.json", data)
     typer.echo(json.dumps({"svg": str(svg), "json": str(js), "pieces": n, "run_id": writer.run_id}))

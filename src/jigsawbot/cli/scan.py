@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli.app import app
+from jigsawbot.cli.app import app, job_progress_level
 from jigsawbot.cli._checks import interrupt_note
 
 
@@ -25,7 +25,7 @@ def scan(
     from jigsawbot.experiments.run import run_scan
 
     with interrupt_note(f"the scan did not finish; {out}/scan.json is not from this run"):
-        result = run_scan(seed=seed, out_dir=out, quiet=as_json)
+        result = run_scan(seed=seed, out_dir=out, progress_level=job_progress_level(as_json))
     if as_json:
         typer.echo(json.dumps(result, default=float))
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import json
+import logging
 import math
 import os
 import sys
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from jigsawbot.cli import app
+from jigsawbot.cli.app import app, show_progress
 from jigsawbot.cli._checks import MAX_PIECES, interrupt_note
 from jigsawbot.errors import ConfigError, VisionError, WorkerDied
 from jigsawbot.solve import Solution, solve_layout
@@ -21,6 +22,8 @@ from jigsawbot.vision.folder import FoundPiece, image_files, pieces_in_folder
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name
 from jigsawbot.vision.overlay import draw_contact_sheet, draw_layout
 from jigsawbot.workers import WorkerSet, usable_cores
+
+log = logging.getLogger(__name__)
 
 CANDIDATES = 5
 """Candidates listed per side: the best over every side of every other piece."""
@@ -34,15 +37,17 @@ FILES = ("solved.png", "pieces.png", "solution.json")
 
 
 def _progress(stage: str):
-    """A progress line on stderr, rewritten in place (only when stderr is a terminal,
-    else at the end of the stage)."""
-    tty = sys.stderr.isatty()
+    """A stage's counter: rewritten in place on stderr while it goes, when stderr is a
+    terminal (as a progress bar: not under -q), and logged once at the end of the stage."""
+    live = sys.stderr.isatty() and show_progress()
 
     def report(done: int, total: int) -> None:
-        if tty:
+        if live:
             print(f"\r{stage}: {done}/{total}", end="", file=sys.stderr, flush=True)
         if done == total:
-            print(("\r" if tty else "") + f"{stage}: {done}/{total}", file=sys.stderr, flush=True)
+            if live:
+                print("\r", end="", file=sys.stderr)  # the log line below overwrites the counter
+            log.info("%s: %d/%d", stage, done, total)
 
     return report
 
@@ -68,7 +73,7 @@ def _workers(asked: int | None, files: int) -> int:
     cores = usable_cores()
     n = min(cores if asked is None else asked, cores, max(1, files))
     if asked is not None and n < asked:
-        print(f"solve: --workers {asked} capped at {n} ({cores} usable core(s), {files} image file(s))", file=sys.stderr)
+        log.info("solve: --workers %d capped at %d (%d usable core(s), %d image file(s))", asked, n, cores, files)
     return n
 
 
@@ -143,7 +148,7 @@ def solve(
             raise VisionError(f"{display_name(folder)} is empty: put the piece images in it")
         raise VisionError(f"{display_name(folder)} holds no image file (PNG, JPEG, BMP or TIFF)")
     workers = _workers(workers, len(files))
-    print(f"solve: {len(files)} image file(s) in {display_name(folder)}, {workers} worker(s)", file=sys.stderr)
+    log.info("solve: %d image file(s) in %s, %d worker(s)", len(files), display_name(folder), workers)
     where = "nothing was written" if out is None else (
         f"{display_name(out)}/solution.json is not from this run (files stamped with another run_id, or none, are from an earlier run)")
     with interrupt_note(f"solve interrupted; {where}"):
@@ -168,6 +173,8 @@ def solve(
 def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_pixels: int, writer, run_id: str, t0: float):
     found, rejected = pieces_in_folder(files, workers, _progress("pieces"), max_pixels=max_pixels)
     rejected_json = [{"file": r.file, "reason": r.reason} for r in rejected]
+    for r in rejected:
+        log.debug("solve: rejected %s: %s", r.file, r.reason)
     t1 = time.perf_counter()
     readable = len(files) - sum(1 for r in rejected if r.reason.startswith("cannot read image file"))
     if readable == 0:
@@ -178,7 +185,7 @@ def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_
         raise ConfigError(f"{len(found)} pieces found, more than --rows x --cols = {rows} x {cols} = {rows * cols} slots")
     if rows is not None and rows * cols > SLOTS_PER_PIECE * len(found):
         raise ConfigError(f"--rows x --cols = {rows} x {cols} = {rows * cols} slots, more than {SLOTS_PER_PIECE} x the {len(found)} pieces found")
-    print(f"solve: {len(found)} piece(s), {len(rejected)} rejected; side costs", file=sys.stderr)
+    log.info("solve: %d piece(s), %d rejected; side costs", len(found), len(rejected))
     sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers)
     t2 = time.perf_counter()
     timings = {"pieces": t1 - t0, "solve": t2 - t1}
@@ -193,6 +200,7 @@ def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_
         writer.png("pieces.png", draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile))
         timings["render"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0
+    log.debug("solve: timings %s", ", ".join(f"{k} {v:.3f} s" for k, v in timings.items()))
     report = solution_json(found, sol, rejected_json, timings)
     report["run_id"] = run_id
     if writer is not None:

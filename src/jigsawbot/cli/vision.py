@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -14,6 +15,8 @@ from jigsawbot.cli.app import app
 from jigsawbot.cli._checks import check_overlay_path, finite, interrupt_note
 from jigsawbot.errors import VisionError
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:  # the vision stack is imported when `match` runs, not for every command
     import numpy as np
@@ -74,7 +77,7 @@ def match(
         img_a, a = _piece(image_a, max_pixels)
         img_b, b = _piece(image_b, max_pixels)
         if (warning := scale_mismatch(a.shape, b.shape)) is not None:
-            typer.echo(f"warning: {warning}", err=True)
+            log.warning("%s", warning)
         result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
     best = result.best
     move = PlaneFrame().to_image(result.translation)[0]  # plane -> image axes

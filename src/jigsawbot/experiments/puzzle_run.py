@@ -11,6 +11,7 @@ the true solved layout and scores each piece.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jigsawbot.experiments.run import (
-    DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, _job_config, _progress, start_video,
+    DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, _job_config, job_progress, start_video,
 )
 from jigsawbot.frames import Pose2, wrap_angle
 from jigsawbot.geometry import PuzzleConfig, generate_puzzle
@@ -86,11 +87,12 @@ def run_puzzle(
     clearance_mm: float = DEFAULT_CLEARANCE_MM,
     out_dir: Path | str | None = None,
     video: bool = False,
-    quiet: bool = True,
+    progress_level: int = logging.INFO,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
-    assembly.mp4. Returns the result dict."""
+    assembly.mp4. Returns the result dict. The job's progress lines are logged on
+    `jigsawbot.assembly` at `progress_level`."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
@@ -111,7 +113,7 @@ def run_puzzle(
         return min(start, key=lambda n: float(np.linalg.norm(start[n] - np.asarray(xy))))
 
     job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), config,
-                      progress=lambda m: _progress(m, quiet))
+                      progress=job_progress(progress_level))
     names_by_view: dict[int, str] = {}
     # The job's callback only notes what it was told, in plain numbers: the watcher (which
     # reads truth) takes the note on the cell's side, before the next physics step, so it

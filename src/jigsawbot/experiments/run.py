@@ -9,8 +9,8 @@ blank in the others.
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -33,9 +33,14 @@ SUCCESS_PIECE1_MOVED_MM = 1.0
 DEFAULT_CLEARANCE_MM = paper.FIT_TOLERANCE_M * 1e3
 
 
-def _progress(msg: str, quiet: bool) -> None:
-    if not quiet:
-        print(f"[assemble] {msg}", file=sys.stderr, flush=True)
+JOB_LOG = logging.getLogger("jigsawbot.assembly")
+"""Where the job's progress lines go: the job takes a plain callable, so the experiment
+hands it this logger's (the controller itself never configures logging)."""
+
+
+def job_progress(level: int = logging.INFO):
+    """The job's `progress` callable: each line logged on `JOB_LOG` at `level`."""
+    return lambda msg: JOB_LOG.log(level, "%s", msg)
 
 
 def draw_pair(puzzle, rng: np.random.Generator) -> tuple[int, int]:
@@ -91,7 +96,7 @@ def run_assembly(
     clearance_mm: float = DEFAULT_CLEARANCE_MM,
     out_dir: Path | str | None = None,
     video: bool = False,
-    quiet: bool = True,
+    progress_level: int = logging.INFO,
     assembly: AssemblyConfig | None = None,
     sensor_fault=None,
     obstacles=(),
@@ -99,7 +104,8 @@ def run_assembly(
 ) -> dict:
     """Build the cell for `seed`, run the job (calibration -> scan -> MATCH -> pick -> raw
     positioning -> transition -> fine assembly), score it, and (with `out_dir`) write
-    result.json, forces.csv, the images and plots. Returns the result dict.
+    result.json, forces.csv, the images and plots. Returns the result dict. The job's
+    progress lines are logged on `jigsawbot.assembly` at `progress_level`.
     `sensor_fault` (a `jigsawbot.experiments.faults.SensorFault`) breaks the force
     sensors' stream at a chosen time, and `obstacles` put fixed blocks on the table, to
     test the protective stop; `grasp_fault` (a `GraspFault`) opens the fingers while the
@@ -120,7 +126,7 @@ def run_assembly(
     if grasp_fault is not None:
         grasp_fault.install(cell)
     sensors = cell.sensors if sensor_fault is None else FaultySensors(cell.sensors, sensor_fault)
-    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, sensors, cell.drawing(), config, progress=lambda m: _progress(m, quiet))
+    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, sensors, cell.drawing(), config, progress=job_progress(progress_level))
     done = job.run()
     truth = Truth(cell)
     result: dict = {"seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm, "clearance_mm": clearance_mm}
@@ -208,9 +214,11 @@ def _score_vision(truth, done: JobResult) -> dict:
     }
 
 
-def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: float = DEFAULT_CLEARANCE_MM, quiet: bool = True) -> dict:
+def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: float = DEFAULT_CLEARANCE_MM,
+             progress_level: int = logging.INFO) -> dict:
     """The vision steps alone in the cell (`jigsawbot scan`): calibrate, scan, centre,
-    SHAPE/CORNER/MATCH; writes the views and overlays into `out_dir`."""
+    SHAPE/CORNER/MATCH; writes the views and overlays into `out_dir`. The job's progress
+    lines are logged on `jigsawbot.assembly` at `progress_level`."""
 
     from jigsawbot.sim.truth import Truth
 
@@ -218,7 +226,7 @@ def run_scan(seed: int = 0, out_dir: Path | str | None = None, clearance_mm: flo
     cell = build_two_piece_cell(seed, clearance_mm)
     try:
         job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), JobConfig(measure_scan_speedup=True),
-                          progress=lambda m: _progress(m, quiet))
+                          progress=job_progress(progress_level))
         done = job.run(assemble=False)
         if done.failure_reason is not None:
             raise JigsawbotError(done.message)

@@ -26,6 +26,7 @@ Files in the sweep folder DIR:
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import signal
@@ -33,8 +34,8 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,6 +56,8 @@ from jigsawbot.experiments.triallog import (
     read_sweep_json,
     write_json,
 )
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "CSV_FIELDS", "MAX_TRIALS", "RESULT_FIELDS", "STATUS_CRASHED", "STATUS_OK", "Grid", "SweepResult",
@@ -102,17 +105,13 @@ def _sigterm_as_interrupt(out_dir: Path):
         signal.signal(signal.SIGTERM, old)
 
 
-def _stderr(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def run_sweep(
     grid: Grid,
     trial_fn: TrialFn,
     out_dir: Path | str,
     workers: int | None = None,
     ray_address: str | None = None,
-    progress: bool = True,
+    progress: bool = False,
     *,
     command: str | None = None,
     timeout_s: float | None = None,
@@ -123,7 +122,6 @@ def run_sweep(
     ray_init_kwargs: Mapping | None = None,
     experiment: str | None = None,
     max_trials: int | None = MAX_TRIALS,
-    log: Callable[[str], None] | None = None,
 ) -> SweepResult:
     """Run every trial of `grid` not yet in DIR/trials.csv (call
     `jigsawbot.experiments.summary.write_summary(DIR)` afterwards for the summary).
@@ -141,8 +139,9 @@ def run_sweep(
     plots; start_method: multiprocessing start method of the local workers;
     experiment: the name of what the trials measure, recorded in sweep.json (default:
     the trial function's `module:name`); a folder whose trials.csv holds another
-    experiment's rows is refused; max_trials: refuse larger grids (None: no limit);
-    log: where the one-line job size goes (default: stderr when `progress`).
+    experiment's rows is refused; max_trials: refuse larger grids (None: no limit).
+    The job's size is logged on `jigsawbot.experiments.sweep` at INFO, each finished
+    trial at DEBUG.
 
     Ctrl-C and SIGTERM stop and reap the workers; every row written so far stays, the
     invocation is marked interrupted, and a rerun with the same arguments continues
@@ -156,8 +155,6 @@ def run_sweep(
     if timeout_s is not None and (not math.isfinite(timeout_s) or timeout_s < 0):
         raise ConfigError(f"timeout must be a finite number of seconds >= 0 (0: no limit), got {timeout_s}")
     grid.check_size(max_trials)
-    if log is None:
-        log = _stderr if progress else (lambda msg: None)
     name = experiment or _fn_name(trial_fn)
     ensure_output_dir(out_dir)
     with folder_lock(out_dir), _sigterm_as_interrupt(out_dir):
@@ -183,8 +180,8 @@ def run_sweep(
                 for s in pending
             ]
         where = f"on Ray at {ray_address}" if ray_address else ("in this process" if workers == 0 else f"on {workers} worker(s)")
-        log(f"sweep: {grid.describe()}; {len(specs) - len(pending)} already in {out_dir / 'trials.csv'}, "
-            f"{len(pending)} to run {where}")
+        log.info("sweep: %s; %d already in %s, %d to run %s",
+                 grid.describe(), len(specs) - len(pending), out_dir / "trials.csv", len(pending), where)
 
         if theoretical_limit_deg is not None:
             meta["theoretical_limit_deg"] = float(theoretical_limit_deg)
@@ -220,17 +217,20 @@ def run_sweep(
             bar.update(1)
             bar.set_postfix(ok=counts["ran"] - counts["crashed"], crashed=counts["crashed"],
                             success=counts["success"], refresh=False)
+            log.debug("trial %s %s in %.3f s%s", row["key"], row["status"], row.get("runner_wall_time_s") or 0.0,
+                      f": {row['error']}" if row.get("error") else "")
 
         t0 = time.perf_counter()
         try:
-            if not pending:
-                pass
-            elif ray_address:
-                run_ray(pending, trial_fn, ray_address, timeout_s, on_row, ray_init_kwargs)
-            elif workers == 0:
-                run_inline(pending, trial_fn, timeout_s, on_row)
-            else:
-                run_local(pending, trial_fn, workers, timeout_s, on_row, start_method)
+            with _log_above(progress):
+                if not pending:
+                    pass
+                elif ray_address:
+                    run_ray(pending, trial_fn, ray_address, timeout_s, on_row, ray_init_kwargs)
+                elif workers == 0:
+                    run_inline(pending, trial_fn, timeout_s, on_row)
+                else:
+                    run_local(pending, trial_fn, workers, timeout_s, on_row, start_method)
         except KeyboardInterrupt:
             invocation["interrupted"] = True
             raise
@@ -240,6 +240,16 @@ def run_sweep(
             invocation.update(finished_unix=time.time(), elapsed_s=elapsed, ran=counts["ran"], crashed=counts["crashed"])
             write_json(out_dir / "sweep.json", meta)
     return SweepResult(out_dir, len(specs), len(specs) - len(pending), counts["ran"], counts["crashed"], elapsed)
+
+
+def _log_above(bar_shown: bool):
+    """While the bar is shown, the `jigsawbot` logger's console lines are written above it
+    (through tqdm) instead of through it."""
+    if not bar_shown:
+        return nullcontext()
+    from tqdm.contrib.logging import logging_redirect_tqdm
+
+    return logging_redirect_tqdm(loggers=[logging.getLogger("jigsawbot")])
 
 
 def _progress_bar(total: int, initial: int, enabled: bool):

@@ -5,6 +5,7 @@ imported when the first trial runs so the sweep engine works without it."""
 from __future__ import annotations
 
 import importlib
+import logging
 
 from jigsawbot.experiments.errors import TrialUnavailable
 from jigsawbot.experiments.grid import TrialSpec
@@ -37,9 +38,10 @@ def check_available() -> None:
 def run_assembly_trial(spec: TrialSpec) -> dict:
     """Run one assembly with the spec's seed and injected errors; returns the runner's
     result dict (keys of `jigsawbot.experiments.triallog.RESULT_FIELDS`). A spec without a
-    clearance leaves the runner's default."""
+    clearance leaves the runner's default. The job's progress lines are debugging lines
+    here: a sweep's own line and bar say how it goes."""
     kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
-              "out_dir": spec.run_dir}
+              "out_dir": spec.run_dir, "progress_level": logging.DEBUG}
     if spec.clearance_mm is not None:  # None: the runner's own default clearance
         kwargs["clearance_mm"] = spec.clearance_mm
     return dict(_runner()(**kwargs))
