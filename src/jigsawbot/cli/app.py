@@ -29,9 +29,6 @@ LOGGER = "jigsawbot"
 PREFIXES = {"jigsawbot.assembly": "[assemble] "}
 """Shown before the records of these loggers (the job's progress lines carry no prefix of their own)."""
 
-_state = {"progress": True}
-
-
 class _StderrHandler(logging.StreamHandler):
     """A handler writing to whatever `sys.stderr` is when a record comes (a test's capture,
     a redirection made after start-up), not to the one there when it was made."""
@@ -71,27 +68,24 @@ def configure_logging(verbose: int = 0, quiet: bool = False) -> logging.Handler:
     remove_logging()
     handler = _StderrHandler()
     handler.setFormatter(_Formatter())
-    handler._jigsawbot_cli = True
     logger.addHandler(handler)
     logger.setLevel(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
     logger.propagate = False  # the command owns the process: a root handler would print each line twice
-    _state["progress"] = not quiet
     return handler
 
 
 def remove_logging() -> None:
     """Undo `configure_logging` (the library is silent again)."""
     logger = logging.getLogger(LOGGER)
-    for h in [h for h in logger.handlers if getattr(h, "_jigsawbot_cli", False)]:
+    for h in [h for h in logger.handlers if isinstance(h, _StderrHandler)]:
         logger.removeHandler(h)
         logger.setLevel(logging.NOTSET)
         logger.propagate = True
-    _state["progress"] = True
 
 
 def show_progress() -> bool:
-    """Whether progress bars and counters are shown (not under `-q`)."""
-    return _state["progress"]
+    """Whether progress bars and counters are shown: when progress lines are (not under `-q`)."""
+    return logging.getLogger(LOGGER).isEnabledFor(logging.INFO)
 
 
 def job_progress_level(as_json: bool) -> int:

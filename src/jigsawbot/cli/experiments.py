@@ -80,8 +80,8 @@ def sweep(
 
     One row per trial is appended to OUT/trials.csv as it finishes (rerun to resume);
     then OUT/summary.csv, summary.json and the plots are written. The job's size is
-    said first (on stderr, as the bar); Ctrl-C or SIGTERM stops the workers, keeps every finished row and
-    says so in one line."""
+    said first, on stderr; Ctrl-C or SIGTERM stops the workers, keeps every finished row
+    and says so in one line."""
     from jigsawbot.experiments import trial as trial_module
     from jigsawbot.experiments.errors import Interrupted, RunInterrupted
     from jigsawbot.experiments.grid import MAX_TRIALS, Grid, parse_values
