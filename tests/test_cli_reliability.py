@@ -305,6 +305,33 @@ def test_piece_ids_are_unique(tmp_path):
     assert len(placed) == len(set(placed)) == 5
 
 
+# --- 12: the same photo under two names ---------------------------------------------------------
+
+
+@needs_photos
+def test_the_same_picture_twice_is_placed_once(tmp_path):
+    from jigsawbot.experiments.outputs import write_png
+    from jigsawbot.vision.imagefile import read_image
+
+    d = tmp_path / "d"
+    d.mkdir()
+    write_png(d / "a.png", small(2))
+    write_png(d / "b.png", small(5))
+    shutil.copyfile(d / "b.png", d / "z-copy.png")  # the same bytes
+    write_png(d / "c.png", read_image(d / "a.png"), run_id="another chunk")  # the same pixels, other bytes
+    assert (d / "c.png").read_bytes() != (d / "a.png").read_bytes()
+    res = jigsawbot("solve", d, "--json", "--workers", "2", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    data = json.loads(res.stdout)
+    reasons = {r["file"]: r["reason"] for r in data["rejected"]}
+    assert set(reasons) == {"z-copy.png", "c.png"}
+    assert reasons["z-copy.png"].startswith("the same picture as b.png, pixel for pixel")
+    assert reasons["c.png"].startswith("the same picture as a.png, pixel for pixel")
+    assert sorted(p["id"] for p in data["pieces"]) == ["a", "b"]
+    assert "warning: c.png: the same picture as a.png" in res.stderr
+
+
 # --- 11, 16, 24, 25: the output folder -----------------------------------------------------------
 
 

@@ -5,13 +5,16 @@ background): one piece takes the file's stem as its id, several take `<stem>-<k>
 k = 1, 2, ... in reading order (`extract_shapes`); where these collide, the whole file
 name stands for the stem (`unique_ids`). Regions cut by the image border are
 ignored. A file that cannot be read or holds no whole piece is *rejected* with a reason
-and the rest go on.
+and the rest go on; so is a file whose picture is, pixel for pixel, one read before it (the
+same photo under two names would otherwise be placed twice, side by side).
 """
 
 from __future__ import annotations
 
+import hashlib
+import logging
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Callable
@@ -26,6 +29,8 @@ from jigsawbot.vision.shape import extract_shapes
 from jigsawbot.workers import WorkerSet, count, run_each
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+log = logging.getLogger(__name__)
 
 
 THUMB_PX = 400
@@ -44,6 +49,13 @@ class FoundPiece:
     features: PieceFeatures
     thumb: np.ndarray
     thumb_map: tuple[float, float, float]
+    picture: str = field(default="", compare=False)
+    """A digest of the decoded image the piece was found in (its size and pixels): equal for
+    the same picture in two files, whatever their format or metadata."""
+
+
+def _picture_digest(image: np.ndarray) -> str:
+    return hashlib.blake2b(repr((image.shape, image.dtype.str)).encode() + np.ascontiguousarray(image).tobytes(), digest_size=16).hexdigest()
 
 
 def _thumb(image: np.ndarray, features: PieceFeatures) -> tuple[np.ndarray, tuple[float, float, float]]:
@@ -135,11 +147,12 @@ def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> t
         why = f"{seg.fragments} piece(s) cut by the image border" if seg.fragments else (seg.rejected[0] if seg.rejected else "nothing stands out of the background")
         return [], [Rejected(name, f"no whole piece in the image ({why})")]
     found, rejected = [], []
+    picture = _picture_digest(image)
     for k, shape in enumerate(seg.shapes, 1):
         pid = stem if len(seg.shapes) == 1 else f"{stem}-{k}"
         try:
             features = find_corners(shape)
-            found.append(FoundPiece(pid, name, features, *_thumb(image, features)))
+            found.append(FoundPiece(pid, name, features, *_thumb(image, features), picture=picture))
         except VisionError as exc:
             rejected.append(Rejected(name if len(seg.shapes) == 1 else f"{name} (piece {k})", str(exc)))
     if seg.fragments:
@@ -177,9 +190,19 @@ def pieces_in_folder(
         run_each(enumerate(files), partial(_pieces_in_item, max_pixels=max_pixels), workers, take, failed, died)
     found: list[FoundPiece] = []
     rejected: list[Rejected] = []
+    first_with: dict[str, str] = {}  # picture digest -> the first file (in name order) that showed it
     for k in range(len(files)):
-        found.extend(results[k][0])
-        rejected.extend(results[k][1])
+        pieces, refused = results[k]
+        rejected.extend(refused)
+        if pieces and pieces[0].picture in first_with:
+            first = first_with[pieces[0].picture]
+            why = f"the same picture as {first}, pixel for pixel: left out, so that its pieces are not placed twice"
+            log.warning("%s: %s", pieces[0].file, why)
+            rejected.append(Rejected(pieces[0].file, why))
+            continue
+        if pieces:
+            first_with[pieces[0].picture] = pieces[0].file
+        found.extend(pieces)
     return unique_ids(found, files), rejected
 
 
