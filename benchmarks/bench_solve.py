@@ -39,6 +39,8 @@ then `solve_layout`). Scored against the render's truth:
                    cut outline (both ways) is <= 1 % of the piece's size (sqrt of its area);
   corners_ok       share of pieces whose four corners each lie within 2 % of the piece's
                    size of a true corner (corners_ok_5pct: within 5 %);
+  corners_ok_of_outline_ok  the same among the pieces whose outline is right (CORNER
+                   apart from segmentation);
   kinds_ok         share of sides whose flat / tab / blank kind is right;
   side_rank_first, adjacency as above; layout_right: every piece placed and every
                    neighbour pair side by side.
@@ -57,6 +59,7 @@ precise fit (`fit_reversed_side`) summed over the piece's four known neighbours.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import sys
@@ -323,7 +326,7 @@ def _match_truth(found, rendered, file_index):
     return out
 
 
-def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row: int = 0, keep=None) -> dict:
+def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row: int = 0, keep=None, plain: bool = False) -> dict:
     import tempfile
 
     from jigsawbot.geometry import PuzzleConfig, generate_puzzle
@@ -333,6 +336,8 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
 
     big = rows * cols > 400
     cond = scene_for(seed, big, style_row)
+    if plain:
+        cond = dataclasses.replace(cond, printed=False)
     puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, style=style))
     t_gen = time.perf_counter()
     rendered = render_puzzle(puzzle, cond, seed)
@@ -381,6 +386,8 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
         "spurious": sum(t is None for t in truth), "rejected": len(rejected),
         "outline_ok": float((oe <= 0.01).sum() / n), "outline_p95_rel_median": float(np.median(oe)) if len(oe) else None,
         "corners_ok": float((ce <= 0.02).sum() / n), "corners_ok_5pct": float((ce <= 0.05).sum() / n),
+        # CORNER apart from segmentation: among the pieces whose outline is right.
+        "corners_ok_of_outline_ok": float(((ce <= 0.02) & (oe <= 0.01)).sum() / max((oe <= 0.01).sum(), 1)),
         "kinds_ok": kinds_ok / max(kinds_total, 1),
     })
     t2 = time.perf_counter()
@@ -452,6 +459,7 @@ def main() -> None:
     ap.add_argument("--style", default="regular", help="styled: cut styles, comma-separated")
     ap.add_argument("--seeds", default="1", help="styled: puzzle seeds, comma-separated")
     ap.add_argument("--held-back", action="store_true", help="styled: allow the held-back seeds and style (measure them once)")
+    ap.add_argument("--plain", action="store_true", help="styled: plain pieces instead of the recipe's printed ones (to measure CORNER apart from the print)")
     ap.add_argument("--sheet", default=None, help="styled: contact sheet PNG of the first puzzle ({style} in the name is replaced)")
     ap.add_argument("--rows", type=int, default=10)
     ap.add_argument("--cols", type=int, default=10)
@@ -472,7 +480,7 @@ def main() -> None:
         for row, style in enumerate(styles):
             for k, seed in enumerate(seeds):
                 keep = [] if (args.sheet and k == 0) else None
-                results.append(styled(style, args.rows, args.cols, seed, args.workers, row, keep))
+                results.append(styled(style, args.rows, args.cols, seed, args.workers, row, keep, args.plain))
                 r = results[-1]
                 print(f"{style} seed {seed}: found {r['found']}/{r['pieces']} outline {r['outline_ok']:.3f} corners {r['corners_ok']:.3f} "
                       f"rank-first {r['side_rank_first_all']:.3f} adjacency {r['adjacency_all']:.3f}", file=sys.stderr)

@@ -66,3 +66,26 @@ def test_a_plain_rectangle_has_four_flat_sides():
     assert all(s.kind == SideKind.FLAT for s in f.sides)
     d = np.linalg.norm(f.corners_px[:, None] - rect[None], axis=2).min(axis=1)
     assert d.max() < 0.5
+
+
+@pytest.mark.parametrize("style", ["irregular", "irregular+varied-tabs+wavy"])
+def test_corners_of_skewed_pieces_lie_on_the_outline(style):
+    """Irregular cuts (corner angles 55-125 degrees, sides up to 2:1, off-centre tabs,
+    wavy sides): CORNER's corners within 2 % of the piece size of the true ones, on the
+    outline, and the side kinds right."""
+    from shapely.geometry import Polygon
+    import shapely
+
+    from jigsawbot.vision.synthetic import SceneConditions, render_puzzle
+
+    puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=21, style=style))
+    rendered = render_puzzle(puzzle, SceneConditions(printed=False, piece_px=150), seed=21)
+    for im in rendered.images:
+        t = im.pieces[0]
+        f = find_corners(extract_shape(im.image))
+        d = np.linalg.norm(t.corners_px[:, None] - f.corners_px[None], axis=2)
+        assert d.min(axis=1).max() < 0.02 * t.size_px, (t.piece_id, d.min(axis=1) / t.size_px)
+        outline = Polygon(f.shape.contour_px).exterior
+        assert np.all(shapely.distance(shapely.points(f.corners_px), outline) < 0.015 * t.size_px)
+        first = int(np.argmin(np.linalg.norm(t.corners_px - f.sides[0].start_px, axis=1)))
+        assert [s.kind.value for s in f.sides] == [t.side_kinds[(first + k) % 4] for k in range(4)]

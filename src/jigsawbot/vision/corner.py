@@ -10,10 +10,15 @@ corner, and a tab's bulb turns a lot in total. So (1) candidates are the local m
 the left (convex) turning angle over a chord of about 6 % of the piece size, (2) each
 candidate is refined to the intersection of straight lines fitted to its two arms,
 which also measures how straight the arms are and the angle between them, and (3) every
-ordered quadruple of candidates is scored by how well it forms a large near-rectangle
-whose corners have straight, perpendicular arms. A tab's shoulders turn the wrong way
-(concave) and never become candidates; a blank's mouth has a curved arm and lies inside
-the rectangle of the true corners, so its quadruples lose on both counts.
+ordered quadruple of candidates is scored by how well its corners' arms run along the
+quadrilateral's own edges (a side leaves one corner and reaches the next along the chord
+between them, a tab or blank in between turning back to it), how straight those arms are
+and how large the quadrilateral is. Nothing asks for a rectangle: corner angles of 55-125
+degrees, sides differing by 2:1 and skewed pieces score as well as square ones. A tab's
+shoulders turn the wrong way (concave) and never become candidates; a blank's mouth or a
+tab's bulb has a curved arm that runs across the chord, and lies inside (the mouth) the
+quadrilateral of the true corners. A corner is where its arms' lines meet, kept on the
+outline (`ON_OUTLINE`).
 """
 
 from __future__ import annotations
@@ -26,6 +31,10 @@ import numpy as np
 from jigsawbot.errors import VisionError
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.shape import PieceShape
+
+ON_OUTLINE = 0.015
+"""A corner where its arms' lines meet, unless that is farther than this fraction of the
+piece size from the outline (then the outline's nearest point)."""
 
 KIND_THRESHOLD = 0.08
 """A side whose largest bulge off its corner-to-corner chord exceeds this fraction of the
@@ -113,6 +122,8 @@ class _Candidate:
     turn_deg: float
     arm_angle_deg: float  # angle between the arms' lines (90 for a square corner)
     straightness: float  # arms' RMS line residual / piece size
+    arm_in: np.ndarray  # unit direction of the arm arriving at the corner, along travel
+    arm_out: np.ndarray  # unit direction of the arm leaving it
 
 
 def _turning_angles(curve: np.ndarray, k: int) -> np.ndarray:
@@ -151,11 +162,21 @@ def _candidates(curve: np.ndarray, size: float, spacing: float, max_candidates: 
         if np.dot(d2, after[-1] - after[0]) < 0:
             d2 = -d2
         point = _intersect(c1, d1, c2, d2)
+        near = _wrap_take(curve, i - gap - arm, i + gap + arm + 1)
+        # Corners lie on the outline: where the arms' lines meet off it (curved arms,
+        # a corner much sharper or blunter than the arms say), take the outline's point
+        # nearest to where they meet.
         if point is None or np.linalg.norm(point - curve[i]) > 0.1 * size:
             point = curve[i]
+        elif np.min(np.linalg.norm(near - point, axis=1)) > ON_OUTLINE * size:
+            point = near[int(np.argmin(np.linalg.norm(near - point, axis=1)))]
         angle = np.degrees(np.arccos(np.clip(np.dot(d1, d2), -1.0, 1.0)))
-        out.append(_Candidate(i, point, float(np.degrees(turn[i])), float(angle), float((r1 + r2) / size)))
+        out.append(_Candidate(i, point, float(np.degrees(turn[i])), float(angle), float((r1 + r2) / size), d1, d2))
     return out
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)), -1.0, 1.0))))
 
 
 def _quad_cost(cands: tuple[_Candidate, ...], n: int, size: float, max_area: float) -> float:
@@ -163,21 +184,23 @@ def _quad_cost(cands: tuple[_Candidate, ...], n: int, size: float, max_area: flo
     cost = 0.0
     edges = np.roll(pts, -1, axis=0) - pts
     lengths = np.linalg.norm(edges, axis=1)
-    if lengths.min() < 0.4 * size:
+    if lengths.min() < 0.35 * size:
         return np.inf
-    # Interior angles of the quadrilateral: a rectangle's are 90 degrees.
     for i in range(4):
-        a, b = -edges[i - 1], edges[i]
-        ang = np.degrees(np.arccos(np.clip(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1)))
-        cost += ((ang - 90.0) / 8.0) ** 2
-        # Each corner's own arms: straight and about perpendicular (jitter tilts them).
-        cost += ((cands[i].arm_angle_deg - 90.0) / 25.0) ** 2
-        cost += ((cands[i].turn_deg - 90.0) / 30.0) ** 2
+        ang = _angle_deg(-edges[i - 1], edges[i])  # the quadrilateral's interior angle
+        # Cut corners run from 55 to 125 degrees; a mild pull towards 90 settles ties.
+        cost += (max(0.0, abs(ang - 90.0) - 35.0) / 5.0) ** 2 + ((ang - 90.0) / 40.0) ** 2
+        # A side leaves one corner and reaches the next along the chord between them,
+        # whatever the corner angles (a tab or blank in between turns back to it): the
+        # corners' arms lie along the quadrilateral's edges. A corner on a tab's bulb or
+        # a blank's mouth has an arm across the chord.
+        cost += (_angle_deg(cands[i].arm_out, edges[i]) / 10.0) ** 2 + (_angle_deg(cands[i].arm_in, edges[i - 1]) / 10.0) ** 2
+        cost += ((cands[i].turn_deg - (180.0 - ang)) / 30.0) ** 2
         # Straight arms are what tells a corner from a tab's bulb or a blank's mouth
         # (true corners measure ~0.001 of the piece size, bulbs and mouths ~0.01).
         cost += (cands[i].straightness / 0.003) ** 2
-    # Opposite sides of similar length (pieces are near-rectangular).
-    cost += ((lengths[0] - lengths[2]) / (0.1 * size)) ** 2 + ((lengths[1] - lengths[3]) / (0.1 * size)) ** 2
+    # Opposite sides of a cut piece differ, but rarely by half the piece size.
+    cost += ((lengths[0] - lengths[2]) / (0.5 * size)) ** 2 + ((lengths[1] - lengths[3]) / (0.5 * size)) ** 2
     # Contour samples between corners: four comparable sides, none tiny.
     idx = np.array([c.index for c in cands])
     arcs = (np.roll(idx, -1) - idx) % n
