@@ -8,6 +8,7 @@ import shapely
 
 from jigsawbot.geometry import PuzzleConfig, generate_puzzle
 from jigsawbot.vision import extract_shapes
+from jigsawbot.vision.background import normalise_any
 from jigsawbot.vision.synthetic import SceneConditions, render_puzzle
 
 
@@ -27,7 +28,7 @@ def test_printed_pieces_on_plain_backgrounds(background, typical):
     rendered = render_puzzle(puzzle, SceneConditions(background=background, piece_px=150, per_image=6, jpeg_quality=70), seed=31)
     im = rendered.images[0]
     assert sum(t.dark_edge > 0.05 for t in im.pieces) >= 2  # dark print at the edge of some
-    seg = extract_shapes(im.image)
+    seg = extract_shapes(im.image, normalised=normalise_any(im.image))
     assert len(seg.shapes) == 6
     errors = []
     for t in im.pieces:

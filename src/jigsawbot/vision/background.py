@@ -19,7 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from jigsawbot.errors import NoPieceFound
-from jigsawbot.vision.shape import _border_ring, _eval_surface, _fit_surface
+from jigsawbot.vision.shape import _border_ring, _eval_surface, _fit_surface, normalise, to_gray_float
 
 MODEL_SIDE_PX = 320
 """The background model is fitted on a copy shrunk to this long side."""
@@ -101,3 +101,12 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     bg_l = float(np.median(lightness[~filled])) if (~filled).any() else 50.0
     polarity = "light" if float(np.median(lightness[filled])) > bg_l else "dark"
     return f, polarity
+
+
+def normalise_any(image) -> tuple[np.ndarray, str]:
+    """(f, polarity) for `shape.extract_shapes`: the colour model for a colour image, the
+    gray one (`shape.normalise`) for a gray or flat-looking one."""
+    gray = to_gray_float(image)  # validates the input whatever its kind
+    if image.ndim == 3 and image.shape[2] >= 3 and float(gray.max() - gray.min()) >= 0.02:
+        return colour_normalise(image)
+    return normalise(image)

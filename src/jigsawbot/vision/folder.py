@@ -1,6 +1,7 @@
 """Every piece in a folder of images: SHAPE and CORNER per file, spread over processes.
 
-An image may hold one piece or several whole pieces (a scan of many pieces on a plain
+Colour images are segmented by a colour model of their background
+(`background.normalise_any`). An image may hold one piece or several whole pieces (a scan of many pieces on a plain
 background): one piece takes the file's stem as its id, several take `<stem>-<k>`,
 k = 1, 2, ... in reading order (`extract_shapes`). Regions cut by the image border are
 ignored. A file that cannot be read or holds no whole piece is *rejected* with a reason
@@ -19,6 +20,7 @@ import cv2
 import numpy as np
 
 from jigsawbot.errors import VisionError
+from jigsawbot.vision.background import normalise_any
 from jigsawbot.vision.corner import PieceFeatures, find_corners
 from jigsawbot.vision.shape import extract_shapes, load_image
 
@@ -77,7 +79,7 @@ def pieces_in_file(path: Path) -> tuple[list[FoundPiece], list[Rejected]]:
     path = Path(path)
     try:
         image = load_image(path)
-        seg = extract_shapes(image)
+        seg = extract_shapes(image, normalised=normalise_any(image))
     except VisionError as exc:
         return [], [Rejected(path.name, str(exc))]
     if not seg.shapes:

@@ -546,26 +546,19 @@ def _reading_order(regions: list[Region]) -> list[Region]:
     return out
 
 
-def _normalise_any(image) -> tuple[np.ndarray, str]:
-    gray = to_gray_float(image)  # validates the input whatever its kind
-    if image.ndim == 3 and image.shape[2] >= 3 and float(gray.max() - gray.min()) >= 0.02:
-        from jigsawbot.vision.background import colour_normalise  # it builds on this module
-
-        return colour_normalise(image)
-    return normalise(image)
-
-
 def extract_shapes(
     image,
     spacing_px: float = 0.5,
     min_piece_fraction: float = 0.25,
     min_area_px: float = DEFAULT_MIN_AREA_PX,
+    normalised: tuple[np.ndarray, str] | None = None,
 ) -> Segmentation:
     """SHAPE for every whole piece in `image` (see `Segmentation`); regions below
     `min_piece_fraction` of the largest plausible piece are dust. Raises `NoPieceFound`
-    only for an image without contrast. A colour image is segmented by a colour model of
-    its background (`vision.background`), a gray one by `normalise`."""
-    f, polarity = _normalise_any(image)
+    only for an image without contrast. normalised: the image's (f, polarity) if already
+    made by another model of the background (`vision.background.normalise_any`), else
+    `normalise`'s."""
+    f, polarity = normalise(image) if normalised is None else normalised
     labels, regions = _regions(f, min_area_px, 0.0)
     plausible = [r for r in regions if r.reason is None]
     largest = max((r.area_px for r in plausible), default=0.0)
