@@ -86,6 +86,6 @@ def test_corners_of_skewed_pieces_lie_on_the_outline(style):
         d = np.linalg.norm(t.corners_px[:, None] - f.corners_px[None], axis=2)
         assert d.min(axis=1).max() < 0.02 * t.size_px, (t.piece_id, d.min(axis=1) / t.size_px)
         outline = Polygon(f.shape.contour_px).exterior
-        assert np.all(shapely.distance(shapely.points(f.corners_px), outline) < 0.015 * t.size_px)
+        assert np.all(shapely.distance(shapely.points(f.corners_px), outline) <= max(0.015 * t.size_px, 3.0) + 1e-9)
         first = int(np.argmin(np.linalg.norm(t.corners_px - f.sides[0].start_px, axis=1)))
         assert [s.kind.value for s in f.sides] == [t.side_kinds[(first + k) % 4] for k in range(4)]

@@ -33,8 +33,10 @@ from jigsawbot.geometry import SideKind
 from jigsawbot.vision.shape import PieceShape
 
 ON_OUTLINE = 0.015
+ON_OUTLINE_MIN_PX = 3.0
 """A corner where its arms' lines meet, unless that is farther than this fraction of the
-piece size from the outline (then the outline's nearest point)."""
+piece size (and at least ON_OUTLINE_MIN_PX, about what blur rounds off a sharp corner)
+from the outline: then the outline's nearest point."""
 
 KIND_THRESHOLD = 0.08
 """A side whose largest bulge off its corner-to-corner chord exceeds this fraction of the
@@ -168,7 +170,7 @@ def _candidates(curve: np.ndarray, size: float, spacing: float, max_candidates: 
         # nearest to where they meet.
         if point is None or np.linalg.norm(point - curve[i]) > 0.1 * size:
             point = curve[i]
-        elif np.min(np.linalg.norm(near - point, axis=1)) > ON_OUTLINE * size:
+        elif np.min(np.linalg.norm(near - point, axis=1)) > max(ON_OUTLINE * size, ON_OUTLINE_MIN_PX):
             point = near[int(np.argmin(np.linalg.norm(near - point, axis=1)))]
         angle = np.degrees(np.arccos(np.clip(np.dot(d1, d2), -1.0, 1.0)))
         out.append(_Candidate(i, point, float(np.degrees(turn[i])), float(angle), float((r1 + r2) / size), d1, d2))
