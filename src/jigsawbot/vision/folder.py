@@ -1,7 +1,8 @@
 """Every piece in a folder of images: SHAPE and CORNER per file, spread over processes.
 
-An image may hold one piece or several whole pieces (a scan of many pieces on a plain
-background): one piece takes the file's stem as its id, several take `<stem>-<k>`,
+Colour images are segmented by a colour model of their background
+(`background.normalise_any`). An image may hold one piece or several whole pieces (a scan
+of many pieces on a plain background): one piece takes the file's stem as its id, several take `<stem>-<k>`,
 k = 1, 2, ... in reading order (`extract_shapes`); where these collide, the whole file
 name stands for the stem (`unique_ids`). Regions cut by the image border are
 ignored. A file that cannot be read or holds no whole piece is *rejected* with a reason
@@ -23,6 +24,7 @@ import cv2
 import numpy as np
 
 from jigsawbot.errors import JigsawbotError, VisionError, WorkerDied
+from jigsawbot.vision.background import normalise_any
 from jigsawbot.vision.corner import PieceFeatures, find_corners
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name, read_image
 from jigsawbot.vision.shape import extract_shapes
@@ -138,7 +140,7 @@ def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> t
     name, stem = display_name(path.name), display_name(path.stem)
     try:
         image = read_image(path, max_pixels)
-        seg = extract_shapes(image)
+        seg = extract_shapes(image, normalised=normalise_any(image))
     except VisionError as exc:
         return [], [Rejected(name, str(exc))]
     except MemoryError:

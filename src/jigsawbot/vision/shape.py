@@ -540,11 +540,14 @@ def extract_shapes(
     spacing_px: float = 0.5,
     min_piece_fraction: float = 0.25,
     min_area_px: float = DEFAULT_MIN_AREA_PX,
+    normalised: tuple[np.ndarray, str] | None = None,
 ) -> Segmentation:
     """SHAPE for every whole piece in `image` (see `Segmentation`); regions below
     `min_piece_fraction` of the largest plausible piece are dust. Raises `NoPieceFound`
-    only for an image without contrast."""
-    f, polarity = normalise(image)
+    only for an image without contrast. normalised: the image's (f, polarity) if already
+    made by another model of the background (`vision.background.normalise_any`), else
+    `normalise`'s."""
+    f, polarity = normalise(image) if normalised is None else normalised
     labels, regions = _regions(f, min_area_px, 0.0)
     plausible = [r for r in regions if r.reason is None]
     largest = max((r.area_px for r in plausible), default=0.0)
