@@ -605,3 +605,35 @@ def test_a_solve_killed_while_writing_leaves_whole_files_told_apart_by_their_ids
         assert ids["solved.png"] != ids["solution.json"]
     else:  # the run got to its end first: one run throughout
         assert len(set(ids.values())) == 1
+
+
+# --- a signal while the command is still loading -------------------------------------------------
+
+SLOW_TYPER = """
+import importlib, os, sys, time
+time.sleep(float(os.environ.get("SLOW_IMPORT_S", "3")))  # a slow disk, a cold cache
+here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != here]
+del sys.modules["typer"]
+sys.modules["typer"] = importlib.import_module("typer")  # the real one, bound by the import
+"""
+
+
+@pytest.mark.parametrize("sig,status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_while_the_command_loads_gives_one_line(tmp_path, sig, status):
+    shim = tmp_path / "shim"
+    (shim / "typer").mkdir(parents=True)
+    (shim / "typer" / "__init__.py").write_text(SLOW_TYPER)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(shim), str(SRC), str(TESTS)]), SLOW_IMPORT_S="3")
+    proc = subprocess.Popen([*COMMAND, "tolerance"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.5)  # the interpreter is up; the commands' imports are still sleeping in the shim
+        assert proc.poll() is None
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == status, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and ("interrupted" in lines[0] or "terminated" in lines[0]), err

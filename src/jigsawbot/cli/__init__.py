@@ -1,43 +1,39 @@
-"""The `jigsawbot` command. Each group of subcommands lives in its own module and
-registers itself on `app`; errors from `jigsawbot.errors` are printed without a
-traceback and exit non-zero."""
+"""The `jigsawbot` command line (`main`, the console script, and `app`, the Typer
+application). This module imports nothing heavy: `main` installs its signal handlers
+first and only then imports the commands (`jigsawbot.cli.commands`: Typer, numpy, OpenCV
+and the rest take a second or two), so that Ctrl-C or SIGTERM while the command is still
+loading ends it with one line and the usual status (130, 143), as it does later on."""
 
 from __future__ import annotations
 
 import signal
 import sys
 
-import typer
 
-from jigsawbot.cli.app import app  # sets MUJOCO_GL before any simulator import
-from jigsawbot.errors import JigsawbotError
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM while the commands are being imported (a `KeyboardInterrupt`, as later)."""
 
-from jigsawbot.cli import generate_puzzle as _generate_puzzle  # noqa: F401  (registers its commands)
-from jigsawbot.cli import cell as _cell  # noqa: F401  (registers its commands)
-from jigsawbot.cli import vision as _vision  # noqa: F401  (registers its commands)
-from jigsawbot.cli import experiments as _experiments  # noqa: F401  (registers its commands)
-from jigsawbot.cli import assemble as _assemble  # noqa: F401  (registers its commands)
-from jigsawbot.cli import scan as _scan  # noqa: F401  (registers its commands)
-from jigsawbot.cli import tolerance as _tolerance  # noqa: F401  (registers its commands)
-from jigsawbot.cli import solve as _solve  # noqa: F401  (registers its commands)
+    exit_code = 128 + signal.SIGTERM
 
 
-def _terminated(signum, frame):
-    from jigsawbot.experiments.errors import Interrupted
-
-    raise Interrupted("terminated (SIGTERM)", exit_code=128 + signum)
+def _terminated_early(signum, frame):
+    raise _Terminated("terminated (SIGTERM) while starting")
 
 
 def main() -> None:
-    """Run the command line. An error of the `jigsawbot.errors` family is printed as
-    `error: ...`, one line, the last on stderr, and exits 2 (an interrupted run: 130 for
-    Ctrl-C, 143 for SIGTERM). SIGTERM is handled like Ctrl-C, so each command cleans up."""
-    signal.signal(signal.SIGTERM, _terminated)
+    """Run the command line (see `jigsawbot.cli.commands.run` for the error contract)."""
+    signal.signal(signal.SIGTERM, _terminated_early)
     try:
-        app()
-    except JigsawbotError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        sys.exit(getattr(exc, "exit_code", 2))
-    except KeyboardInterrupt as exc:  # a SIGTERM outside any command's own handling
-        typer.echo(f"error: {exc or 'interrupted'}", err=True)
+        from jigsawbot.cli.commands import run
+    except KeyboardInterrupt as exc:
+        sys.stderr.write(f"error: {str(exc) or 'interrupted while starting (Ctrl-C)'}\n")
         sys.exit(getattr(exc, "exit_code", 130))
+    run()
+
+
+def __getattr__(name: str):
+    if name == "app":  # the Typer application, with every command registered
+        from jigsawbot.cli.commands import app
+
+        return app
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
