@@ -5,7 +5,7 @@ own folder, and print (and with --out write) the comparison as JSON.
         --out docs/results/mujoco-versions/comparison.json
 
 Each version's folder DIR/<name>/ may hold: `no-error-50/trials.csv` and `rot3/trials.csv`
-(`jigsawbot sweep`), `3x3-zero-error.jsonl` and `3x3-rot2-trans1.jsonl`
+(`jigsawbot sweep`; or kept alone as `no-error-50-trials.csv`, `rot3-trials.csv`), `3x3-zero-error.jsonl` and `3x3-rot2-trans1.jsonl`
 (`benchmarks/sweep_puzzle.py`), `overhead*.json` (`bench_overhead.py`), `resting*.json`
 (`bench_resting.py`); and DIR/timing.csv rows `round,version,job,seed,user_s,sys_s,wall_s`
 (`/usr/bin/time` of whole `jigsawbot assemble` runs, the versions alternated). What is
@@ -21,6 +21,11 @@ import statistics
 from pathlib import Path
 
 from _report import emit
+
+
+def _first(*paths: Path) -> Path:
+    """The first of `paths` that exists (a sweep's folder, or its trials.csv kept alone)."""
+    return next((p for p in paths if p.exists()), paths[-1])
 
 
 def _sweep(path: Path) -> dict | None:
@@ -101,8 +106,8 @@ def main() -> int:
         label, name = item.split("=", 1)
         d = args.folder / name
         report["versions_compared"][label] = {
-            "no_error_50": _sweep(d / "no-error-50" / "trials.csv"),
-            "rot_3deg_20": _sweep(d / "rot3" / "trials.csv"),
+            "no_error_50": _sweep(_first(d / "no-error-50" / "trials.csv", d / "no-error-50-trials.csv")),
+            "rot_3deg_20": _sweep(_first(d / "rot3" / "trials.csv", d / "rot3-trials.csv")),
             "puzzle_3x3_zero_error": _puzzles(d / "3x3-zero-error.jsonl"),
             "puzzle_3x3_rot2_trans1": _puzzles(d / "3x3-rot2-trans1.jsonl"),
             "bench_overhead": _overhead(d),
