@@ -625,7 +625,10 @@ def test_a_signal_while_the_command_loads_gives_one_line(tmp_path, sig, status):
     (shim / "typer").mkdir(parents=True)
     (shim / "typer" / "__init__.py").write_text(SLOW_TYPER)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(shim), str(SRC), str(TESTS)]), SLOW_IMPORT_S="3")
-    proc = subprocess.Popen([*COMMAND, "tolerance"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT at its default in the child: a test run started in the background of a shell
+    # ignores it, and a Python started with SIGINT ignored keeps ignoring it.
+    proc = subprocess.Popen([*COMMAND, "tolerance"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         time.sleep(1.5)  # the interpreter is up; the commands' imports are still sleeping in the shim
         assert proc.poll() is None
