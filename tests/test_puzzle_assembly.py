@@ -1,6 +1,6 @@
 """The whole puzzle in the cell: the re-observation's outline fit, the block's
-outline tracing, the --grid checks, and whole assemblies end to end (a 3 x 3 in the fast
-set, a 2 x 2 and a 4 x 4 in the slow one), scored from truth afterwards."""
+outline tracing, the --grid checks, and whole assemblies end to end (a 2 x 2 in the fast
+set, a 3 x 3 and a 4 x 4 in the slow one), scored from truth afterwards."""
 
 import json
 import subprocess
@@ -99,15 +99,19 @@ def _check_puzzle(result, rows, cols):
         assert len(p["neighbours_at_insertion"]) == {"free": 0, "one_neighbour": 1, "l_pocket": 2}[p["strategy"]]
 
 
-def test_a_three_by_three_puzzle_is_assembled_end_to_end(tmp_path):
-    """Nine scattered pieces found, solved from their shapes, nested one by one: the
-    first set down free, the first row and column against one neighbour, the other four
-    into L-shaped pockets; then one insertion's force history by slot and by id."""
+@pytest.mark.parametrize("rows, cols, seed", [
+    (2, 2, 3),
+    pytest.param(3, 3, 0, marks=pytest.mark.slow),
+])
+def test_a_puzzle_is_assembled_end_to_end_by_the_command(tmp_path, rows, cols, seed):
+    """The scattered pieces found, solved from their shapes, nested one by one: the first
+    set down free, the first row and column against one neighbour, the others into
+    L-shaped pockets; then one insertion's force history by slot and by id."""
     out = tmp_path / "run"
-    r = _jigsawbot("assemble", "--grid", "3x3", "--seed", "0", "--out", out, "--json", cwd=tmp_path)
+    r = _jigsawbot("assemble", "--grid", f"{rows}x{cols}", "--seed", str(seed), "--out", out, "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     result = json.loads((out / "result.json").read_text())
-    _check_puzzle(result, 3, 3)
+    _check_puzzle(result, rows, cols)
     assert (out / "forces.csv").is_file() and (out / "overview.png").is_file()
     pocket = next(p for p in result["per_piece"] if p["strategy"] == "l_pocket")
     r = _jigsawbot("forces", out, "--piece", ",".join(map(str, pocket["slot"])), cwd=tmp_path)
@@ -117,7 +121,7 @@ def test_a_three_by_three_puzzle_is_assembled_end_to_end(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rows, cols, seed", [(2, 2, 3), (4, 4, 0)])
+@pytest.mark.parametrize("rows, cols, seed", [(4, 4, 0)])
 def test_other_puzzles_are_assembled_end_to_end(rows, cols, seed):
     from jigsawbot.experiments.puzzle_run import run_puzzle
 
