@@ -37,11 +37,12 @@ test: $(STAMP)
 test-all: $(STAMP_RAY)
 	$(BIN)/python -m pytest -q
 
-# Remake the lock files from pyproject.toml (needs uv: `pip install uv`), for Python 3.11 on
+# Remake the lock files from pyproject.toml (needs uv: `pip install uv`), with the dev and gym
+# extras (gymnasium is small and pure Python), for Python 3.11 on
 # Linux: one version of each package, with the hashes of all its wheels (any CPU). The Ray
 # lock is constrained by the main one, so the packages they share have the same versions.
 lock:
-	$(UV) pip compile pyproject.toml --extra dev --python-version 3.11 --python-platform linux --generate-hashes \
+	$(UV) pip compile pyproject.toml --extra dev --extra gym --python-version 3.11 --python-platform linux --generate-hashes \
 		-c lock-constraints.txt -o requirements.lock --quiet
-	$(UV) pip compile pyproject.toml --extra dev --extra ray --python-version 3.11 --python-platform linux --generate-hashes \
+	$(UV) pip compile pyproject.toml --extra dev --extra gym --extra ray --python-version 3.11 --python-platform linux --generate-hashes \
 		-c lock-constraints.txt -c requirements.lock -o requirements-ray.lock --quiet
