@@ -24,6 +24,7 @@ ALLOWED = {
     "assembly": BASE | {"paper", "geometry", "vision", "solve", "hardware"},
     "sim": BASE | {"paper", "geometry", "vision", "solve", "hardware", "assembly"},
     "experiments": None,  # everything
+    "envs": None,  # everything (sim and experiments included)
     "cli": None,
 }
 NO_SIMULATOR = {"units", "frames", "errors", "workers", "paper", "geometry", "hardware", "vision", "solve", "assembly"}

@@ -8,6 +8,7 @@ Scoring (`jigsawbot.sim.truth`) reads it from outside, dm_control-style.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import threading
@@ -165,6 +166,38 @@ class CellPhysics:
         self._frames: _Frames | None = None
         self._anchor: list[tuple[float, float] | None] = [None] * len(self.piece_names)
         self.slip_events: list[SlipEvent] = []
+
+    # --- snapshots --------------------------------------------------------------------
+    _SNAPSHOT_SKIP = frozenset({"model", "data", "config", "_frames", "_hooks", "_before_step", "_opt"})
+
+    def snapshot(self) -> tuple:
+        """The whole state a later `restore` returns to: MuJoCo's full physics state
+        (`mj_getState`), the sleep state (which that leaves out), the model fields the
+        magnets and the parking write, and this object's own per-tick state. Hooks are
+        not part of it."""
+        m, d = self.model, self.data
+        sig = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        state = np.empty(mujoco.mj_stateSize(m, sig))
+        mujoco.mj_getState(m, d, state, sig)
+        sleep = {n: getattr(d, n).copy() for n in ("tree_asleep", "tree_awake", "body_awake")}
+        model = {n: getattr(m, n).copy() for n in ("body_gravcomp", "body_contype", "body_conaffinity")}
+        own = {k: copy.deepcopy(v) for k, v in self.__dict__.items()
+               if k not in self._SNAPSHOT_SKIP and not (isinstance(v, np.ndarray) and v.base is not None)}
+        return state, sleep, model, own
+
+    def restore(self, snapshot: tuple) -> None:
+        """Return to a `snapshot` of this physics (`mj_resetData`, `mj_setState`, then `mj_forward`)."""
+        state, sleep, model, own = snapshot
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)  # no scratch from the steps since the snapshot
+        mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        for n, v in sleep.items():
+            getattr(d, n)[...] = v
+        for n, v in model.items():
+            getattr(m, n)[...] = v
+        for k, v in own.items():
+            setattr(self, k, copy.deepcopy(v))
+        mujoco.mj_forward(m, d)
 
     # --- time ----------------------------------------------------------------------------
     @property
