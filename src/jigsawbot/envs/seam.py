@@ -122,8 +122,7 @@ class SeamInsertionEnv(gymnasium.Env):
             ep = self._episodes[key] = self._build(*key)
             while len(self._episodes) > CACHED_CELLS:
                 _, old = self._episodes.popitem(last=False)
-                if old is not self._ep:
-                    old.cell.close()
+                old.cell.close()  # the least recently used; `reset` replaces the current one
         self._episodes.move_to_end(key)
         return ep
 
