@@ -357,12 +357,19 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def sigint_default() -> None:
+    """For a child that the test interrupts: SIGINT at its default. A test run started in a
+    shell's background ignores SIGINT, and a Python started with SIGINT ignored keeps
+    ignoring it, so the Ctrl-C cases would pass or fail by how pytest was started."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_sweep(tmp_path: Path, calls: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(TESTS)]), JIGSAWBOT_TEST_CALLS=str(calls))
     args = ["sweep", "--rot-errors", "0:9:1", "--trials", "4", "--out", "sw", "--workers", "2", "--no-progress",
             "--trial", "_trials:slow_trial"]
     return subprocess.Popen([*COMMAND, *args], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=sigint_default)
 
 
 @pytest.mark.slow
@@ -421,7 +428,8 @@ def test_ctrl_c_while_assemble_overwrites_an_earlier_run(tmp_path):
     forces_mtime = (out / "forces.csv").stat().st_mtime_ns
 
     proc = subprocess.Popen([*COMMAND, "assemble", "--seed", "1", "--out", str(out)], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=sigint_default)
     try:
         # Ctrl-C just after the new forces.csv lands: the images, plot and result.json are still to come.
         _wait_for(lambda: (out / "forces.csv").stat().st_mtime_ns != forces_mtime, 600, "the new forces.csv")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_bad_inputs import COMMAND, SRC, TESTS, _session, _wait_for, assert_refused, jigsawbot, last_line, poison  # noqa: F401
+from test_bad_inputs import COMMAND, SRC, TESTS, _session, _wait_for, assert_refused, jigsawbot, last_line, poison, sigint_default  # noqa: F401
 
 PHOTOS = TESTS.parent / ".." / "shared" / "data" / "real-pieces-100" / "photos"
 needs_photos = pytest.mark.skipif(not PHOTOS.is_dir(), reason="../shared/data/real-pieces-100 not present")
@@ -34,7 +34,7 @@ def photos(folder: Path, numbers, names=None) -> Path:
 def popen(*args, cwd: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(TESTS)]))
     return subprocess.Popen([*COMMAND, *map(str, args)], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=sigint_default)
 
 
 def _cmdline(pid: int) -> str:
@@ -625,10 +625,8 @@ def test_a_signal_while_the_command_loads_gives_one_line(tmp_path, sig, status):
     (shim / "typer").mkdir(parents=True)
     (shim / "typer" / "__init__.py").write_text(SLOW_TYPER)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(shim), str(SRC), str(TESTS)]), SLOW_IMPORT_S="3")
-    # SIGINT at its default in the child: a test run started in the background of a shell
-    # ignores it, and a Python started with SIGINT ignored keeps ignoring it.
     proc = subprocess.Popen([*COMMAND, "tolerance"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=sigint_default)
     try:
         time.sleep(1.5)  # the interpreter is up; the commands' imports are still sleeping in the shim
         assert proc.poll() is None
