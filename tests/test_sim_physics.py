@@ -227,6 +227,43 @@ def test_a_parked_piece_woken_without_a_touch_is_an_error():
     cell.close()
 
 
+def test_pieces_asleep_together_are_parked_together():
+    """Three pieces nested in a row, in contact, fall asleep as one island: MuJoCo puts
+    them in one sleep cycle and wakes the whole cycle when one is touched. The closed
+    fingers come in from the far end and touch only the last piece. None may be parked
+    then (the first, 80 mm away, would wake with its contacts off: the crash a 10 x 10
+    puzzle met)."""
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+
+    puzzle = generate_puzzle(PuzzleConfig(rows=1, cols=3, seed=0))
+    squeeze = 0.0008  # just over the clearance: each piece rests against the one before
+    placements = [(0.20, 0.20, 0.0)]
+    for k in (1, 2):
+        rel = puzzle.relative_pose(k, 0)
+        placements.append((0.20 + rel.x - k * squeeze, 0.20 + rel.y, rel.theta))
+    cell = build_cell(puzzle=puzzle, seed=0, pieces=(0, 1, 2), placements=placements)
+    cell.step(3000)
+    names = ["piece1", "piece2", "piece3"]
+    trees = [int(cell.model.body_treeid[cell.model.body(n).id]) for n in names]
+    asleep = cell.data.tree_asleep
+    assert sorted(int(asleep[t]) for t in trees) == sorted(trees) and int(asleep[trees[0]]) != trees[0]  # one cycle
+    assert cell.physics.parked.all()
+    z = cell.config.gripper.length_m + 0.002
+    cell.gripper.close(6.0)
+    cell.robot.move_to(ArmPose(0.34, 0.20, z + 0.03))
+    cell.robot.move_to(ArmPose(0.34, 0.20, z))
+    assert not cell.physics.parked.any()  # the near piece's cycle-mates come back in with it
+    for k in range(400):
+        cell.robot.command(ArmPose(0.34 - 0.05 * 0.005 * k, 0.20, z))
+        cell.step(5)
+        if _awake(cell, "piece3"):
+            break
+    assert all(_awake(cell, n) for n in names)  # the touch woke the whole cycle, and no error
+    cell.step(50)
+    assert Truth(cell).displacement_from_start_m("piece1") < 1e-3  # it kept its table contact
+    cell.close()
+
+
 def _grasp_and_press(stateless: bool):
     """A grasp and a press on the table in calls of uneven length (the gripper's settle
     steps leave the calls off the 5-step tick grid), recording the state and the finger

@@ -356,6 +356,9 @@ class CellPhysics:
         self._robot_collider_list = [
             b for b in range(1, m.nbody) if m.body_rootid[b] == robot_root and (m.body_contype[b] or m.body_conaffinity[b])]
         self._radius_list = radius.tolist()
+        self._piece_tree = [int(m.body_treeid[b]) for b in pb]
+        self._piece_of_tree = {t: k for k, t in enumerate(self._piece_tree)}
+        self._tree_asleep = self.data.tree_asleep  # a view: read on each parking check
         self._n_parked = 0
         d = self.data
         self._xfrc, self._qfrc = d.xfrc_applied, d.qfrc_applied
@@ -432,8 +435,7 @@ class CellPhysics:
         # How far anything moves in a control tick, at most.
         reach = (PARK_PIECE_SPEED_BOUND_M_S if self._awake_pieces else self._robot_speed_bound) * tick * self._dt
         threshold = PARK_MARGIN_M + PARK_RECHECK_MIN_TICKS * reach
-        park = [False] * len(body_ids)
-        nearest = math.inf  # the smallest clearance of a parked piece
+        gaps = [-math.inf] * len(body_ids)  # each sleeping piece's clearance to the movers
         for k, b in enumerate(body_ids):
             if awake[k]:
                 continue
@@ -445,8 +447,18 @@ class CellPhysics:
                 c = math.sqrt(dx * dx + dy * dy + dz * dz) - own - r
                 if c < gap:
                     gap = c
+            gaps[k] = gap
+        # MuJoCo puts trees that fell asleep together (one island: pieces in contact) in
+        # one sleep cycle (`tree_asleep`) and wakes the whole cycle when one is touched. So
+        # a piece is parked only if every piece of its cycle is clear: a touch on a piece
+        # next to the gripper must not wake a far one with its contacts off.
+        park = [False] * len(body_ids)
+        nearest = math.inf  # the smallest clearance of a parked piece
+        for cycle in self._sleep_cycles(awake):
+            gap = min(gaps[k] for k in cycle) if cycle[0] >= 0 else -math.inf
             if gap > threshold:
-                park[k] = True
+                for k in cycle:
+                    park[k] = True
                 nearest = min(nearest, gap)
         self._set_parked(park)
         # Next check: before anything could close the smallest clearance of a parked piece.
@@ -454,6 +466,28 @@ class CellPhysics:
         if nearest < math.inf:
             ticks = max(PARK_RECHECK_MIN_TICKS, min(ticks, int((nearest - PARK_MARGIN_M) / reach)))
         self._park_next = self.steps + ticks * tick
+
+    def _sleep_cycles(self, awake: list[bool]) -> list[list[int]]:
+        """The sleeping pieces grouped by MuJoCo's sleep cycles (`tree_asleep[t]` is the
+        next tree of `t`'s cycle). A cycle holding a tree that is not a piece comes as
+        `[-1]` (never parked). Scalar code: a handful of trees, every few ticks."""
+        nxt = self._tree_asleep.tolist()
+        piece_of = self._piece_of_tree
+        seen: set[int] = set()
+        cycles = []
+        for k, a in enumerate(awake):
+            t0 = self._piece_tree[k]
+            if a or t0 in seen:
+                continue
+            members, t = [], t0
+            for _ in range(len(nxt)):
+                seen.add(t)
+                members.append(piece_of.get(t, -1))
+                t = nxt[t]
+                if t == t0 or t < 0:
+                    break
+            cycles.append([-1] if -1 in members or t != t0 else members)
+        return cycles
 
     def _update_magnets(self, force_all: bool = False) -> None:
         """Each awake piece's pull for its underside height now (scalar code: a handful
