@@ -35,6 +35,14 @@ def test_versions_are_the_running_ones():
     _check(versions())
 
 
+def test_the_processor_is_on_record():
+    """The last digits of a run depend on the CPU's SIMD paths: the record says which."""
+    c = versions()["cpu"]
+    assert c["machine"] == platform.machine()
+    if Path("/proc/cpuinfo").exists() and platform.machine() == "x86_64":
+        assert c["model"] and "sse4_2" in c["simd"]
+
+
 def test_run_files_sweeps_and_benchmarks_record_them(tmp_path):
     done = subprocess.run([sys.executable, "-c", "from jigsawbot.cli import main; main()", "puzzle", "--rows", "2", "--cols", "2", "--seed", "1",
                            "--out", str(tmp_path / "p")], capture_output=True, text=True)
