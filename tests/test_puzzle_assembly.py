@@ -126,3 +126,43 @@ def test_other_puzzles_are_assembled_end_to_end(rows, cols, seed):
     from jigsawbot.experiments.puzzle_run import run_puzzle
 
     _check_puzzle(run_puzzle(rows, cols, seed=seed), rows, cols)
+
+
+INJECT = '''
+import sys
+import jigsawbot.sim.physics as physics
+AT = float(sys.argv.pop(1))
+_step = physics.CellPhysics.step
+def step(self, n=1):
+    if self.time_s >= AT:
+        raise RuntimeError("injected fault in the physics step")
+    return _step(self, n)
+physics.CellPhysics.step = step
+from jigsawbot.cli import main
+main()
+'''
+
+
+@pytest.mark.slow
+def test_an_internal_error_ends_the_run_cleanly_with_its_files(tmp_path):
+    """An exception raised inside the physics step during the second piece (a bug, not a
+    hardware error): no traceback, result.json written with `internal_error`, where it
+    was raised and the piece placed before it; every piece has an outcome; forces.csv
+    and overview.png are whole and of this run; the last stderr line says so."""
+    script = tmp_path / "inject.py"
+    script.write_text(INJECT)
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, str(script), "40", "assemble", "--grid", "2x2", "--seed", "0", "--out", str(out)],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 70, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: internal error") and "injected fault" in last and str(out) in last
+    result = json.loads((out / "result.json").read_text())
+    assert result["failure_reason"] == "internal_error" and "inject.py" in result["message"]
+    outcomes = [(p["success"], p["failure_reason"]) for p in result["per_piece"]]
+    assert outcomes == [(True, None), (False, "internal_error"), (False, "not_attempted"), (False, "not_attempted")]
+    assert result["pieces_in_tolerance"] == 1 and not result["success"]
+    assert set(result["files"]) >= {"forces.csv", "overview.png"}
+    rows = (out / "forces.csv").read_text().splitlines()
+    assert len(rows) > 100 and all(result["run_id"] in line for line in rows[1:3])

@@ -369,13 +369,40 @@ class PuzzleJob:
         ends the job with its reason (and a stop); anything else a run can meet ends up in
         the result or in a piece's record, not raised."""
         result = PuzzleResult()
+        self._current: PieceRecord | None = None
         self.cell.motion.tare()
         try:
             self._run(result)
         except HardwareError as exc:
             result.failure_reason, result.message = exc.reason, str(exc)
             self.cell.stop_after(exc, result)
+        except Exception as exc:  # noqa: BLE001 - a bug must not lose the run: see `_internal_error`
+            self._internal_error(exc, result)
         return result
+
+    def _internal_error(self, exc: Exception, result: PuzzleResult) -> None:
+        """Any other exception is a bug (in jigsawbot, a driver or a library), but a long
+        run must not end in a traceback in front of an empty folder: the piece being
+        placed is recorded as failed, the arm stops and backs off, and the result says
+        `internal_error`, where it was raised, and the pieces placed so far."""
+        import logging
+        import traceback
+
+        frame = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+        where = f" (at {frame.filename.rsplit('/', 1)[-1]}:{frame.lineno}, in {frame.name})" if frame else ""
+        logging.getLogger("jigsawbot.assembly").debug("internal error", exc_info=exc)
+        result.failure_reason = FailureReason.INTERNAL_ERROR
+        result.message = f"{type(exc).__name__}: {exc}{where}"
+        rec = self._current
+        if rec is not None and all(r is not rec for r in result.pieces):
+            rec.success, rec.failure_reason, rec.message = False, FailureReason.INTERNAL_ERROR, result.message
+            result.pieces.append(rec)
+        tried = {r.piece for r in result.pieces}
+        for sp in result.puzzle_plan:
+            if sp.piece not in tried:
+                result.pieces.append(PieceRecord(sp.piece, sp.slot, (), Strategy.NONE, False, FailureReason.NOT_ATTEMPTED,
+                                                 "the run stopped before this piece"))
+        result.message += "; " + self.cell.back_off(self.assembly.safe_height_m)
 
     def _run(self, result: PuzzleResult) -> None:
         """Fill `result`: views, features, the solution, the plan and one `PieceRecord` per
@@ -441,6 +468,7 @@ class PuzzleJob:
         pocket = len(dirs) > 1 and any(d != (dirs[0] + 2) % 4 for d in dirs[1:])
         rec = PieceRecord(sp.piece, sp.slot, neighbours, Strategy.FREE if not dirs else Strategy.L_POCKET if pocket else Strategy.ONE_NEIGHBOUR,
                           clearance_mm=job.drawing.clearance_m * 1e3)
+        self._current = rec
         rec.start_s = job.robot.time_s()
         peaks = job.motion.open_peaks()
         say = lambda phase: self._progress(f"piece {k + 1} of {total} (slot {sp.slot[0]},{sp.slot[1]}): {phase}")

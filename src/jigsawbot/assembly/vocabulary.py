@@ -61,6 +61,10 @@ class FailureReason(StrEnum):
     REOBSERVE_FAILED = "reobserve_failed"
     NO_PLACED_NEIGHBOUR = "no_placed_neighbour"
     NOT_IN_LAYOUT = "not_in_layout"
+    # a bug (any exception that is not jigsawbot's own): the run ends cleanly, with its files
+    INTERNAL_ERROR = "internal_error"
+    NOT_ATTEMPTED = "not_attempted"
+    """A piece the run never got to (it stopped on a hardware or internal error)."""
 
 
 class Strategy(StrEnum):

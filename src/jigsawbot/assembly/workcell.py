@@ -9,6 +9,8 @@ public methods: neither reaches into the other, nor into the session's internals
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -128,6 +130,19 @@ class Workcell:
             self.robot.stop()
         except HardwareError as again:
             result.message += f" (stopping the arm failed too: {again})"
+
+    def back_off(self, rise_m: float, wait_s: float = 1.0) -> str:
+        """After an internal error: stop the arm, then raise it by `rise_m` (within its
+        limits) where it stands, best effort. Returns what happened, in words."""
+        try:
+            self.robot.stop()
+            now = self.robot.measured()
+            upper = self.robot.limits()[1]
+            self.robot.command(dataclasses.replace(now, z=min(now.z + rise_m, upper.z)))
+            self.robot.wait(wait_s)
+            return f"the arm stopped and backed off {rise_m * 1e3:.0f} mm"
+        except Exception as again:  # noqa: BLE001 - the run's files matter more than the arm's last move
+            return f"backing the arm off failed too ({type(again).__name__}: {again})"
 
     def look(self, xy) -> tuple[np.ndarray, tuple[float, float]]:
         """`look_at(xy)`, then one image: (image, arm x, y it was taken from)."""

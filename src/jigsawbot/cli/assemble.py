@@ -77,8 +77,11 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
         result = run_puzzle(rows, cols, seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error,
                             clearance_mm=clearance_mm, out_dir=out, video=video,
                             progress_level=job_progress_level(as_json))
+    internal = result.get("failure_reason") == "internal_error"
     if as_json:
         typer.echo(json.dumps(result, default=float))
+    elif internal:
+        pass  # said once, on stderr, below
     else:
         verdict = "SUCCESS" if result["success"] else f"FAILED ({result.get('failure_reason')})"
         worst = result.get("max_position_error_mm")
@@ -88,4 +91,11 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
             + f", layout {'right' if result['layout_correct'] else 'wrong'}, pushes <= {result['max_neighbour_displacement_mm']:.2f} mm, "
             f"wall {result['wall_time_s']:.0f} s; results in {out}"
         )
+    if internal:
+        # A bug, not the user's input: the run still wrote its files (result.json says
+        # where it stopped); the one line says so, last, and the status is not 2.
+        typer.echo(f"error: internal error, the assembly stopped: {result.get('message')}; "
+                   f"{result.get('pieces_in_tolerance', 0)} of {result.get('pieces_total')} pieces were in place; "
+                   f"results so far in {out} (run with -v for the traceback)", err=True)
+        raise typer.Exit(70)  # EX_SOFTWARE
     raise typer.Exit(0 if result["success"] else 1)
