@@ -112,6 +112,8 @@ def test_a_puzzle_is_assembled_end_to_end_by_the_command(tmp_path, rows, cols, s
     assert r.returncode == 0, r.stderr[-2000:]
     result = json.loads((out / "result.json").read_text())
     _check_puzzle(result, rows, cols)
+    n = rows * cols
+    assert f"{n}/{n}" in r.stderr and f"placed={n}, failed=0" in r.stderr  # the progress bar, on stderr
     assert (out / "forces.csv").is_file() and (out / "overview.png").is_file()
     pocket = next(p for p in result["per_piece"] if p["strategy"] == "l_pocket")
     r = _jigsawbot("forces", out, "--piece", ",".join(map(str, pocket["slot"])), cwd=tmp_path)

@@ -189,13 +189,13 @@ class AssemblyJob:
         """The two-piece job (`TwoPieceJob.run`)."""
         return TwoPieceJob(self.cell, self.config).run(assemble)
 
-    def run_puzzle(self, config, on_placed=None):
+    def run_puzzle(self, config, on_placed=None, on_record=None):
         """The whole puzzle (`jigsawbot.assembly.puzzle_job.PuzzleJob`): see every piece,
         solve the layout, nest the pieces one by one. `config`: a `PuzzleJobConfig` (the
         grid). Returns a `PuzzleResult`."""
         from jigsawbot.assembly.puzzle_job import PuzzleJob
 
-        return PuzzleJob(self.cell, self.config, config, on_placed).run()
+        return PuzzleJob(self.cell, self.config, config, on_placed, on_record).run()
 
     def perceive(self, result: TwoPieceResult) -> None:
         TwoPieceJob(self.cell, self.config).perceive(result)

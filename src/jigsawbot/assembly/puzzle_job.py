@@ -344,13 +344,16 @@ class PuzzleJob:
     """The whole-puzzle job on a `Workcell` (see the module docstring). `job_config` gives
     the assembly's configuration, the injected error and the scan's compression;
     `on_placed(view index, its staging centre)` is called when the job believes a piece
-    is in place (the experiment uses it to start watching that piece)."""
+    is in place (the experiment uses it to start watching that piece); `on_record(record,
+    pieces planned)` when it is done with a piece, placed or not (a progress bar)."""
 
-    def __init__(self, cell: Workcell, job_config, config: PuzzleJobConfig, on_placed: Callable[[int, np.ndarray], None] | None = None):
+    def __init__(self, cell: Workcell, job_config, config: PuzzleJobConfig, on_placed: Callable[[int, np.ndarray], None] | None = None,
+                 on_record: Callable[[PieceRecord, int], None] | None = None):
         self.cell = cell
         self.job_config = job_config
         self.config = config
         self._on_placed = on_placed or (lambda k, xy: None)
+        self._on_record = on_record or (lambda rec, total: None)
         self._progress = cell.progress
         drawing = cell.drawing
         if drawing.assembly_min_m is None or drawing.assembly_max_m is None:
@@ -455,6 +458,7 @@ class PuzzleJob:
                 rec = self._place_one(sp, k, total)
             k += 1
             result.pieces.append(rec)
+            self._on_record(rec, total)
         for p in solution.layout.unplaced:
             result.pieces.append(PieceRecord(p, (-1, -1), (), Strategy.NONE, False, FailureReason.NOT_IN_LAYOUT, "the solver left it out of the layout"))
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from jigsawbot.cli.app import app, job_progress_level
+from jigsawbot.cli.app import app, job_progress_level, show_progress
 from jigsawbot.cli._checks import finite, interrupt_note
 from jigsawbot.errors import ConfigError
 from jigsawbot.paper import FIT_TOLERANCE_M
@@ -76,7 +76,7 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
                         "(files stamped with another run_id, or none, are from an earlier run)"):
         result = run_puzzle(rows, cols, seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error,
                             clearance_mm=clearance_mm, out_dir=out, video=video,
-                            progress_level=job_progress_level(as_json))
+                            progress_level=job_progress_level(as_json), progress_bar=show_progress())
     internal = result.get("failure_reason") == "internal_error"
     if as_json:
         typer.echo(json.dumps(result, default=float))

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jigsawbot.experiments.progress import log_above
+from jigsawbot.experiments.progress import progress_bar as progress_bar_for
 from jigsawbot.experiments.run import (
     DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, _job_config, job_progress, start_video,
 )
@@ -88,11 +90,13 @@ def run_puzzle(
     out_dir: Path | str | None = None,
     video: bool = False,
     progress_level: int = logging.INFO,
+    progress_bar: bool = False,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict. The job's progress lines are logged on
-    `jigsawbot.assembly` at `progress_level`."""
+    `jigsawbot.assembly` at `progress_level`; `progress_bar` shows a bar on stderr of the
+    pieces done (in place by the job's own account, failed), its ETA and the last failure."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
@@ -130,7 +134,23 @@ def run_puzzle(
             watcher.placed(names_by_view[view])
 
     cell.physics.add_before_step(take_notes)
-    done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed)
+    bar = progress_bar_for(rows * cols, progress_bar, desc="assemble", unit="piece")
+    tally = {"placed": 0, "failed": 0}
+
+    def on_record(rec, total: int) -> None:
+        if bar.total != total:
+            bar.total = total
+        tally["placed" if rec.success else "failed"] += 1
+        if not rec.success:
+            tally["last failure"] = f"slot {rec.slot[0]},{rec.slot[1]}: {rec.failure_reason}"
+        bar.set_postfix(tally, refresh=False)
+        bar.update(1)
+
+    try:
+        with log_above(progress_bar):
+            done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed, on_record)
+    finally:
+        bar.close()
     take_notes()
     for k, v in enumerate(done.views):
         names_by_view.setdefault(k, name_at(v.centroid_xy))

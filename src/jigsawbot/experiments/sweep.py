@@ -31,11 +31,10 @@ import math
 import os
 import signal
 import socket
-import sys
 import threading
 import time
 from collections.abc import Mapping
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +43,7 @@ from jigsawbot.experiments.errors import Interrupted, SweepError
 from jigsawbot.experiments.executors import TrialFn, TrialTimeout, execute_trial, run_inline, run_local, run_ray
 from jigsawbot.experiments.grid import MAX_TRIALS, Grid, TrialSpec, parse_values, trial_key
 from jigsawbot.experiments.lock import folder_lock
+from jigsawbot.experiments.progress import log_above, progress_bar
 from jigsawbot.experiments.outputs import ensure_output_dir
 from jigsawbot.experiments.provenance import versions
 from jigsawbot.experiments.triallog import (
@@ -207,7 +207,7 @@ def run_sweep(
         write_json(out_dir / "sweep.json", meta)
 
         counts = {"ran": 0, "crashed": 0, "success": 0}
-        bar = _progress_bar(len(specs), len(specs) - len(pending), progress)
+        bar = progress_bar(len(specs), progress, "sweep", "trial", initial=len(specs) - len(pending))
 
         def on_row(row: dict) -> None:
             trials_log.append(row)
@@ -222,7 +222,7 @@ def run_sweep(
 
         t0 = time.perf_counter()
         try:
-            with _log_above(progress):
+            with log_above(progress):
                 if not pending:
                     pass
                 elif ray_address:
@@ -240,20 +240,3 @@ def run_sweep(
             invocation.update(finished_unix=time.time(), elapsed_s=elapsed, ran=counts["ran"], crashed=counts["crashed"])
             write_json(out_dir / "sweep.json", meta)
     return SweepResult(out_dir, len(specs), len(specs) - len(pending), counts["ran"], counts["crashed"], elapsed)
-
-
-def _log_above(bar_shown: bool):
-    """While the bar is shown, the `jigsawbot` logger's console lines are written above it
-    (through tqdm) instead of through it."""
-    if not bar_shown:
-        return nullcontext()
-    from tqdm.contrib.logging import logging_redirect_tqdm
-
-    return logging_redirect_tqdm(loggers=[logging.getLogger("jigsawbot")])
-
-
-def _progress_bar(total: int, initial: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, desc="sweep", unit="trial", file=sys.stderr,
-                disable=not enabled, dynamic_ncols=True, smoothing=0.1)
