@@ -219,3 +219,68 @@ def test_cli_sweep_and_report(tmp_path, monkeypatch):
     res = runner.invoke(app, ["sweep", "--rot-errors", "0", "--trials", "1", "--out", str(tmp_path / "x")])
     assert isinstance(res.exception, TrialUnavailable)
     assert not (tmp_path / "x" / "trials.csv").exists()
+
+
+def test_puzzle_trial_maps_the_whole_puzzle_to_the_trial_fields(monkeypatch, tmp_path):
+    """`sweep --grid`: each trial a whole puzzle; its worst piece, worst push and slips
+    fill the trials.csv fields, the pieces go to `extra` compactly."""
+    import pickle
+
+    import jigsawbot.experiments.puzzle_run as puzzle_run
+
+    seen = {}
+
+    def fake_run_puzzle(rows, cols, **kw):
+        seen.update(rows=rows, cols=cols, **kw)
+        return {"grid": f"{rows}x{cols}", "success": False, "failure_reason": "1 piece(s) not placed in tolerance: edge2_not_found",
+                "max_position_error_mm": 0.4, "max_rotation_error_deg": 0.2, "max_tilt_error_deg": 0.1,
+                "max_neighbour_displacement_mm": 0.3, "slips": 2, "peak_horizontal_force_n": 1.5, "sim_time_s": 300.0,
+                "wall_time_s": 40.0, "pieces_total": 4, "pieces_placed": 3, "pieces_in_tolerance": 3, "layout_correct": True,
+                "per_piece": [{"slot": [0, 0], "id": 0, "success": True, "logs": ["big"], "plan": {"x": 1}}]}
+
+    monkeypatch.setattr(puzzle_run, "run_puzzle", fake_run_puzzle)
+    fn = pickle.loads(pickle.dumps(trial_module.PuzzleTrial(2, 2, cut="wavy")))  # workers take it
+    out = fn(TrialSpec(2.0, 1.0, None, 0, 7, run_dir=str(tmp_path)))
+    assert seen == {"rows": 2, "cols": 2, "seed": 7, "rot_error_deg": 2.0, "trans_error_mm": 1.0, "out_dir": str(tmp_path),
+                    "progress_level": logging.DEBUG, "cut": "wavy"}
+    assert out["success"] is False and out["slipped"] is True and out["position_error_mm"] == 0.4
+    assert out["piece1_displacement_mm"] == 0.3 and out["pieces_in_tolerance"] == 3 and out["cut"] == "wavy"
+    assert out["per_piece"][0]["slot"] == [0, 0] and "logs" not in out["per_piece"][0]
+    assert "grid=2x2, cut=wavy" in fn.name
+
+
+def test_cli_sweep_grid_options_are_checked_first(tmp_path):
+    from jigsawbot.cli import app
+
+    runner = CliRunner()
+    for args, message in ((["--grid", "2x2", "--cut", "zigzag"], "--cut: unknown cut style"),
+                          (["--cut", "wavy"], "--cut needs --grid"),
+                          (["--grid", "1x1"], "a puzzle of 2 to 100 pieces"),
+                          (["--grid", "2x2", "--trial", "_trials:threshold_trial"], "not both")):
+        res = runner.invoke(app, ["sweep", "--rot-errors", "0", "--trials", "1", "--out", str(tmp_path / "o"), *args])
+        assert res.exit_code != 0 and message in str(res.exception) + res.output, args
+        assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_puzzle_sweep_runs_resumes_and_reports(tmp_path):
+    """`sweep --grid 2x2` through the real command: whole-puzzle rows in trials.csv, a
+    rerun resumes (runs nothing), and `report` reads the folder."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-c", "from jigsawbot.cli import main; main()", "-q", "sweep", "--rot-errors", "0", "--trials", "1",
+           "--grid", "2x2", "--out", str(out), "--workers", "1"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1])["ran"] == 1
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    extra = json.loads(rows[0]["extra"])
+    assert rows[0]["success"] == "True" and extra["grid"] == "2x2" and extra["pieces_in_tolerance"] == 4
+    assert json.loads((out / "sweep.json").read_text())["experiment"].endswith("(grid=2x2, cut=regular)")
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and json.loads(r.stdout.strip().splitlines()[-1])["ran"] == 0
+    r = subprocess.run([sys.executable, "-c", "from jigsawbot.cli import main; main()", "report", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and (out / "report.md").exists()

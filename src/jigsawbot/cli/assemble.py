@@ -17,6 +17,7 @@ from jigsawbot.paper import FIT_TOLERANCE_M
 @app.command()
 def assemble(
     grid: str = typer.Option(None, "--grid", help="Assemble a whole R x C puzzle (e.g. 3x3) scattered on the table; without it, the paper's two pieces."),
+    cut: str = typer.Option("regular", "--cut", help="With --grid: the cut style, 'regular' or parts of irregular, varied-tabs, wavy joined by '+' (the generator's styles)."),
     seed: int = typer.Option(0, min=0, help="Seed of the puzzle, the placement and the sensors, >= 0 (same seed, same run)."),
     rot_error: float = typer.Option(0.0, "--rot-error", callback=finite(), help="Rotation error added to the vision solution, degrees (eq. 25)."),
     trans_error: float = typer.Option(0.0, "--trans-error", callback=finite(0.0), help="Translation error added to the handle target, mm (>= 0; its direction is drawn from the seed)."),
@@ -40,6 +41,12 @@ def assemble(
         PuzzleConfig(clearance_m=clearance_mm * 1e-3)  # the puzzle's own checks, before any work
     except ConfigError as exc:
         raise ConfigError(f"--clearance-mm {clearance_mm:g}: {exc}") from None
+    try:
+        PuzzleConfig(style=cut)
+    except ConfigError as exc:
+        raise ConfigError(f"--cut: {exc}") from None
+    if cut != "regular" and grid is None:
+        raise ConfigError("--cut needs --grid: the two-piece cell is the paper's regular cut")
     rows_cols = None
     if grid is not None:
         from jigsawbot.experiments.puzzle_run import parse_grid
@@ -47,7 +54,7 @@ def assemble(
         rows_cols = parse_grid(grid)
     ensure_output_dir(out)  # before the simulator and controller are even imported
     if rows_cols is not None:
-        _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out, video, as_json)
+        _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out, video, as_json, cut)
     from jigsawbot.experiments.run import run_assembly
 
     with interrupt_note(f"the assembly did not finish; {out}/result.json is not from this run "
@@ -68,7 +75,7 @@ def assemble(
     raise typer.Exit(0 if result["success"] else 1)
 
 
-def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out: Path, video: bool, as_json: bool) -> None:
+def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out: Path, video: bool, as_json: bool, cut: str) -> None:
     from jigsawbot.experiments.puzzle_run import run_puzzle
 
     rows, cols = rows_cols
@@ -76,7 +83,7 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
                         "(files stamped with another run_id, or none, are from an earlier run)"):
         result = run_puzzle(rows, cols, seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error,
                             clearance_mm=clearance_mm, out_dir=out, video=video,
-                            progress_level=job_progress_level(as_json), progress_bar=show_progress())
+                            progress_level=job_progress_level(as_json), progress_bar=show_progress(), cut=cut)
     internal = result.get("failure_reason") == "internal_error"
     if as_json:
         typer.echo(json.dumps(result, default=float))

@@ -72,6 +72,8 @@ def sweep(
     retry_crashed: bool = typer.Option(False, help="Run again the trials recorded as crashed (the summary counts each trial once, its last row)."),
     keep_runs: bool = typer.Option(False, help="Keep each trial's run folder in OUT/runs/."),
     limit_deg: float = typer.Option(None, callback=finite(0.0), help="Predicted tolerance to draw, deg (default: eq. 26-27 for a 0.25 in pseudo radius)."),
+    puzzle_grid: str = typer.Option(None, "--grid", help="Whole-puzzle trials: assemble an R x C puzzle (e.g. 3x3) per trial, the errors injected at every placement."),
+    cut: str = typer.Option("regular", "--cut", help="With --grid: the cut style ('regular', or parts of irregular, varied-tabs, wavy joined by '+')."),
     trial: str = typer.Option(DEFAULT_TRIAL, help="Trial function MODULE:FUNCTION taking a TrialSpec, returning a dict; a folder holds the trials of one function only."),
     progress: bool = typer.Option(True, help="Progress bar on stderr (off under -q)."),
     force: bool = typer.Option(False, "--force", help="Allow grids of more than 100000 trials."),
@@ -97,8 +99,22 @@ def sweep(
         seed_base=seed_base,
     )
     grid.check_size(limit)
+    puzzle = None
+    if puzzle_grid is not None:
+        from jigsawbot.experiments.puzzle_run import parse_grid
+        from jigsawbot.geometry import PuzzleConfig
+
+        if trial != DEFAULT_TRIAL:
+            raise ConfigError("give --grid or --trial, not both: --grid runs whole-puzzle trials")
+        try:
+            PuzzleConfig(style=cut)
+        except ConfigError as exc:
+            raise ConfigError(f"--cut: {exc}") from None
+        puzzle = trial_module.PuzzleTrial(*parse_grid(puzzle_grid), cut=cut)
+    elif cut != "regular":
+        raise ConfigError("--cut needs --grid: two-piece trials are the paper's regular cut")
     ensure_output_dir(out)
-    fn = load_trial_function(trial)
+    fn = puzzle if puzzle is not None else load_trial_function(trial)
     if fn is trial_module.run_assembly_trial:
         trial_module.check_available()  # fail now, not as hundreds of crashed rows
     args = ["jigsawbot", "sweep", "--rot-errors", rot_errors, "--trans-errors", trans_errors]
@@ -109,12 +125,13 @@ def sweep(
     args += ["--limit-deg", f"{limit_deg:g}"] if limit_deg is not None else []
     args += ["--keep-runs"] if keep_runs else []
     args += ["--trial", trial] if trial != DEFAULT_TRIAL else []
+    args += ["--grid", puzzle_grid] + (["--cut", cut] if cut != "regular" else []) if puzzle is not None else []
     args += ["--force"] if force else []
     try:
         result = run_sweep(
             grid, fn, out, workers=workers, ray_address=ray, progress=progress and show_progress(), command=shlex.join(args),
             timeout_s=timeout or None, retry_crashed=retry_crashed, keep_runs=keep_runs,
-            theoretical_limit_deg=limit_deg, experiment=trial, max_trials=limit,
+            theoretical_limit_deg=limit_deg, experiment=puzzle.name if puzzle is not None else trial, max_trials=limit,
         )
     except KeyboardInterrupt as exc:
         how = str(exc) if isinstance(exc, Interrupted) and str(exc) else (

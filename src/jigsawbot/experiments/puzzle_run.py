@@ -47,12 +47,13 @@ def parse_grid(text: str) -> tuple[int, int]:
     return r, c
 
 
-def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM):
-    """Every piece of an R x C puzzle, scattered at random on a `config_for_grid` cell."""
+def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, cut: str = "regular"):
+    """Every piece of an R x C puzzle of cut style `cut` (`PuzzleConfig.style`), scattered
+    at random on a `config_for_grid` cell."""
     from jigsawbot.sim.cell import build_cell
     from jigsawbot.sim.config import config_for_grid
 
-    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm)))
+    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm), style=cut))
     n = rows * cols
     config = config_for_grid(rows, cols, piece_size_m=puzzle.config.piece_size_m)
     return build_cell(puzzle=puzzle, config=config, seed=seed, pieces=list(range(n)), handles=[True] * n)
@@ -91,6 +92,7 @@ def run_puzzle(
     video: bool = False,
     progress_level: int = logging.INFO,
     progress_bar: bool = False,
+    cut: str = "regular",
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
@@ -103,7 +105,7 @@ def run_puzzle(
 
     wall0 = time.perf_counter()
     config = _job_config(seed, rot_error_deg, trans_error_mm, None)
-    cell = build_puzzle_cell(rows, cols, seed, clearance_mm)
+    cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut)
     out = Path(out_dir) if out_dir is not None else None
     writer = None
     if video:
@@ -155,7 +157,7 @@ def run_puzzle(
     for k, v in enumerate(done.views):
         names_by_view.setdefault(k, name_at(v.centroid_xy))
     result: dict = {
-        "grid": f"{rows}x{cols}", "seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm,
+        "grid": f"{rows}x{cols}", "cut": cut, "seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm,
         "clearance_mm": clearance_mm,
     }
     result.update(score_puzzle(cell, truth, done, names_by_view, watcher))

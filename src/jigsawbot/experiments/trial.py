@@ -45,3 +45,48 @@ def run_assembly_trial(spec: TrialSpec) -> dict:
     if spec.clearance_mm is not None:  # None: the runner's own default clearance
         kwargs["clearance_mm"] = spec.clearance_mm
     return dict(_runner()(**kwargs))
+
+
+# The compact per-piece record a puzzle trial keeps in trials.csv's `extra` column (the
+# whole `per_piece` of result.json stays in the run folder with --keep-runs).
+_PIECE_KEYS = ("slot", "id", "strategy", "success", "failure_reason", "position_error_mm", "rotation_error_deg", "max_push_mm", "retries")
+
+
+class PuzzleTrial:
+    """The trial function of `jigsawbot sweep --grid RxC [--cut STYLE]`: one whole-puzzle
+    assembly (`jigsawbot.experiments.puzzle_run.run_puzzle`) per `TrialSpec`, with the
+    spec's seed and its injected errors at every placement. A plain object, so that the
+    sweep's worker processes can take it. The trials.csv fields are the whole puzzle's:
+    `success` is the whole puzzle in tolerance, `position_error_mm` / `rotation_error_deg`
+    / `tilt_error_deg` the worst piece's, `piece1_displacement_mm` the worst push of a
+    placed neighbour, `slipped` any slip."""
+
+    def __init__(self, rows: int, cols: int, cut: str = "regular"):
+        self.rows, self.cols, self.cut = int(rows), int(cols), str(cut)
+
+    @property
+    def name(self) -> str:
+        """What the folder's trials measure (sweep.json's `experiment`)."""
+        return f"jigsawbot.experiments.trial:PuzzleTrial(grid={self.rows}x{self.cols}, cut={self.cut})"
+
+    def __call__(self, spec: TrialSpec) -> dict:
+        from jigsawbot.experiments.puzzle_run import run_puzzle
+
+        kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
+                  "out_dir": spec.run_dir, "progress_level": logging.DEBUG, "cut": self.cut}
+        if spec.clearance_mm is not None:
+            kwargs["clearance_mm"] = spec.clearance_mm
+        r = run_puzzle(self.rows, self.cols, **kwargs)
+        out = {
+            "success": r["success"], "failure_reason": r.get("failure_reason") or "",
+            "position_error_mm": r.get("max_position_error_mm"), "rotation_error_deg": r.get("max_rotation_error_deg"),
+            "tilt_error_deg": r.get("max_tilt_error_deg"), "piece1_displacement_mm": r.get("max_neighbour_displacement_mm"),
+            "slipped": bool(r.get("slips")), "peak_horizontal_force_n": r.get("peak_horizontal_force_n"),
+            "sim_time_s": r.get("sim_time_s"), "wall_time_s": r.get("wall_time_s"),
+            "grid": r["grid"], "cut": self.cut, "pieces_total": r["pieces_total"], "pieces_placed": r.get("pieces_placed"),
+            "pieces_in_tolerance": r.get("pieces_in_tolerance"), "layout_correct": r.get("layout_correct"),
+            "max_seam_error_mm": r.get("max_seam_error_mm"), "slips": r.get("slips"),
+            "by_neighbour_count": r.get("by_neighbour_count"),
+            "per_piece": [{k: p.get(k) for k in _PIECE_KEYS} for p in r.get("per_piece", [])],
+        }
+        return out
