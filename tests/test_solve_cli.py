@@ -34,11 +34,14 @@ def test_json_schema_files_and_rejections(folder, tmp_path):
     res = RUNNER.invoke(app, ["solve", str(path), "--json", "--out", str(out), "--workers", "2"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.stdout)
-    assert {"pieces", "layout", "unplaced", "rejected", "timings_s"} <= set(data)
+    assert {"schema_version", "pieces", "layout", "unplaced", "rejected", "timings_s"} <= set(data)
+    assert data["schema_version"] == 2
     ids = {p["id"] for p in data["pieces"]}
     assert ids == {f"p{k}" for k in range(6)}
     for piece in data["pieces"]:
         assert len(piece["sides"]) == 4
+        corners = np.array(piece["corners_px"])
+        assert corners.shape == (4, 2) and np.all(corners >= 0)
         for side in piece["sides"]:
             assert side["kind"] in ("tab", "blank", "flat")
             cands = side["candidates"]
@@ -51,8 +54,21 @@ def test_json_schema_files_and_rejections(folder, tmp_path):
     assert all(isinstance(a, float) for row in lay["rotation_deg"] for a in row)
     assert data["unplaced"] == []
     assert {r["file"] for r in data["rejected"]} == {"noise.png", "broken.jpg"}
-    for name in ("solution.json", "solved.png", "pieces.png"):
+    for name in ("solution.json", "solved.png", "pieces.png", "outlines.json"):
         assert (out / name).is_file()
+    outlines = json.loads((out / "outlines.json").read_text())
+    assert outlines["schema_version"] == 1 and outlines["run_id"] == data["run_id"]
+    by_id = {p["id"]: p for p in outlines["pieces"]}
+    assert set(by_id) == ids
+    for piece in data["pieces"]:
+        o = by_id[piece["id"]]
+        assert np.allclose(np.array(o["corners_px"]) / o["scale"], piece["corners_px"], atol=0.01)
+        outline = np.array(o["outline_px"])
+        for k, side in enumerate(o["sides"]):  # corner k starts side k, and lies on the outline
+            assert np.allclose(side["points_px"][0], o["corners_px"][k], atol=1.0)
+            assert np.min(np.linalg.norm(outline - o["corners_px"][k], axis=1)) < 2.5  # sub-pixel corners
+    # One fit per pair of neighbours in the layout, each a close one (the pieces were cut to fit).
+    assert len(outlines["fits"]) == 7 and all(f["rms_px"] < 2.0 for f in outlines["fits"])
     assert cv2.imread(str(out / "solved.png")) is not None
     assert json.loads((out / "solution.json").read_text())["layout"] == lay
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left

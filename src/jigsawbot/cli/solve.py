@@ -18,6 +18,7 @@ from jigsawbot.cli.app import app, show_progress
 from jigsawbot.cli._checks import MAX_PIECES, interrupt_note
 from jigsawbot.errors import ConfigError, VisionError, WorkerDied
 from jigsawbot.solve import Solution, solve_layout
+from jigsawbot.solve.outlines import SOLUTION_SCHEMA_VERSION, corners_px, outlines_json, unplaced
 from jigsawbot.vision.folder import FoundPiece, image_files, pieces_in_folder
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name
 from jigsawbot.vision.overlay import draw_contact_sheet, draw_layout
@@ -33,7 +34,7 @@ SLOTS_PER_PIECE = 4
 more than this factor: a grid mostly of holes is a typing error, and the layout's cost
 grows with the slots."""
 
-FILES = ("solved.png", "pieces.png", "solution.json")
+FILES = ("solved.png", "pieces.png", "outlines.json", "solution.json")
 
 
 def _progress(stage: str):
@@ -93,14 +94,15 @@ def solution_json(found: list[FoundPiece], sol: Solution, rejected: list[dict], 
                 if math.isfinite(row[j])
             ]
             sides.append({"kind": side.kind.value, "candidates": cands})
-        pieces.append({"id": piece.id, "file": piece.file, "sides": sides})
+        pieces.append({"id": piece.id, "file": piece.file, "corners_px": corners_px(piece.features), "sides": sides})
     lay = sol.layout
     grid = [[None if p is None else ids[p] for p in row] for row in lay.grid]
     turns = [[None if p is None else round(float(sol.rotation_deg[p]), 2) for p in row] for row in lay.grid]
     return {
+        "schema_version": SOLUTION_SCHEMA_VERSION,
         "pieces": pieces,
         "layout": {"rows": lay.rows, "cols": lay.cols, "grid": grid, "rotation_deg": turns},
-        "unplaced": [ids[p] for p in lay.unplaced],
+        "unplaced": unplaced(ids, sol),
         "rejected": rejected,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }
@@ -198,6 +200,7 @@ def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_
         writer.png("solved.png", draw_layout(placements, sol.layout.rows, sol.layout.cols))
         tile = 220 if len(found) <= 100 else 140  # a sheet of 1000 pieces stays below 5000 px a side
         writer.png("pieces.png", draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile))
+        writer.json("outlines.json", outlines_json(found, sol))
         timings["render"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0
     log.debug("solve: timings %s", ", ".join(f"{k} {v:.3f} s" for k, v in timings.items()))
