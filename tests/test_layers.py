@@ -313,7 +313,7 @@ def test_what_the_puzzle_experiment_hands_the_job_reaches_no_cell_and_no_truth(m
     handed, stop = _hand_over(monkeypatch, "run_puzzle")
     with pytest.raises(stop):
         run_puzzle(2, 2, seed=1)
-    assert len(handed) == 3 and _reachable(handed, _forbidden()) == []
+    assert len(handed) == 4 and _reachable(handed, _forbidden()) == []
 
 
 def test_what_the_controller_holds_reaches_no_cell_and_no_truth(cell):

@@ -18,6 +18,9 @@ from jigsawbot.paper import FIT_TOLERANCE_M
 def assemble(
     grid: str = typer.Option(None, "--grid", help="Assemble a whole R x C puzzle (e.g. 3x3) scattered on the table; without it, the paper's two pieces."),
     cut: str = typer.Option("regular", "--cut", help="With --grid: the cut style, 'regular' or parts of irregular, varied-tabs, wavy joined by '+' (the generator's styles)."),
+    pieces: Path = typer.Option(None, "--pieces", help="Assemble real pieces: a `jigsawbot solve --out` folder (its solution.json and outlines.json); the cell builds the solved layout's pieces from their traced outlines."),
+    block: tuple[int, int, int, int] = typer.Option((0, 0, 0, 0), "--block", help="With --pieces: first row, first column, rows, columns of the solved layout to build (default: all of it)."),
+    piece_size_mm: float = typer.Option(40.0, "--piece-size-mm", callback=finite(0.0), help="With --pieces: the median piece's size (square root of its area), mm."),
     seed: int = typer.Option(0, min=0, help="Seed of the puzzle, the placement and the sensors, >= 0 (same seed, same run)."),
     rot_error: float = typer.Option(0.0, "--rot-error", callback=finite(), help="Rotation error added to the vision solution, degrees (eq. 25)."),
     trans_error: float = typer.Option(0.0, "--trans-error", callback=finite(0.0), help="Translation error added to the handle target, mm (>= 0; its direction is drawn from the seed)."),
@@ -47,6 +50,14 @@ def assemble(
         raise ConfigError(f"--cut: {exc}") from None
     if cut != "regular" and grid is None:
         raise ConfigError("--cut needs --grid: the two-piece cell is the paper's regular cut")
+    traced = None
+    if pieces is not None:
+        if grid is not None or cut != "regular":
+            raise ConfigError("give --pieces or --grid/--cut, not both: --pieces builds the solved layout of real pieces")
+        traced = _traced_puzzle(pieces, block, piece_size_mm, clearance_mm)
+        grid = f"{traced.config.rows}x{traced.config.cols}"
+    elif block != (0, 0, 0, 0) or piece_size_mm != 40.0:
+        raise ConfigError("--block and --piece-size-mm need --pieces")
     rows_cols = None
     if grid is not None:
         from jigsawbot.experiments.puzzle_run import parse_grid
@@ -54,7 +65,7 @@ def assemble(
         rows_cols = parse_grid(grid)
     ensure_output_dir(out)  # before the simulator and controller are even imported
     if rows_cols is not None:
-        _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out, video, as_json, cut)
+        _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out, video, as_json, cut, traced)
     from jigsawbot.experiments.run import run_assembly
 
     with interrupt_note(f"the assembly did not finish; {out}/result.json is not from this run "
@@ -75,7 +86,33 @@ def assemble(
     raise typer.Exit(0 if result["success"] else 1)
 
 
-def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out: Path, video: bool, as_json: bool, cut: str) -> None:
+def _traced_puzzle(folder: Path, block, piece_size_mm: float, clearance_mm: float):
+    """The puzzle of a `solve` output folder's block, or one clear error."""
+    from jigsawbot.errors import GeometryError
+    from jigsawbot.experiments.outputs import read_json_object
+    from jigsawbot.geometry.traced import Block, puzzle_from_solve
+
+    if not folder.is_dir():
+        raise ConfigError(f"--pieces {folder}: not a folder (give the --out folder of `jigsawbot solve`)")
+    docs = {}
+    for name in ("solution.json", "outlines.json"):
+        if not (folder / name).is_file():
+            raise ConfigError(f"--pieces {folder}: no {name} (rerun `jigsawbot solve --out {folder}` with this jigsawbot)")
+        docs[name] = read_json_object(folder / name)
+    if not 5.0 <= piece_size_mm <= 100.0:
+        raise ConfigError(f"--piece-size-mm {piece_size_mm:g}: the cell's gripper and camera take pieces of 5 to 100 mm")
+    r0, c0, r, c = block
+    try:
+        return puzzle_from_solve(docs["solution.json"], docs["outlines.json"], None if r == 0 and c == 0 else Block(r0, c0, r, c),
+                                 piece_size_m=piece_size_mm * 1e-3, clearance_m=clearance_mm * 1e-3)
+    except GeometryError as exc:
+        raise ConfigError(f"--pieces {folder}: the traced pieces do not make a puzzle the cell can build: {exc}") from None
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ConfigError(f"--pieces {folder}: solution.json / outlines.json are not as `jigsawbot solve` writes them ({type(exc).__name__}: {exc})") from None
+
+
+def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out: Path, video: bool, as_json: bool, cut: str,
+                     traced=None) -> None:
     from jigsawbot.experiments.puzzle_run import run_puzzle
 
     rows, cols = rows_cols
@@ -83,7 +120,8 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
                         "(files stamped with another run_id, or none, are from an earlier run)"):
         result = run_puzzle(rows, cols, seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error,
                             clearance_mm=clearance_mm, out_dir=out, video=video,
-                            progress_level=job_progress_level(as_json), progress_bar=show_progress(), cut=cut)
+                            progress_level=job_progress_level(as_json), progress_bar=show_progress(), cut=cut,
+                            puzzle=traced)
     internal = result.get("failure_reason") == "internal_error"
     if as_json:
         typer.echo(json.dumps(result, default=float))

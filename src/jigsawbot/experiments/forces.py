@@ -162,16 +162,10 @@ def read_run_log(path: Path | str) -> RunLog:
     run's `result.json`. Both lists are optional; anything else in the file is kept in
     `RunLog.result`. Raises `RunDataError` for a file that is not JSON or holds entries
     of the wrong shape."""
+    from jigsawbot.experiments.outputs import read_json
+
     path = Path(path)
-    try:
-        result = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RunDataError(f"{path}: no such file") from None
-    except UnicodeDecodeError as exc:
-        raise RunDataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
-    except json.JSONDecodeError as exc:
-        raise RunDataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
-    return run_log_from_result(result, path)
+    return run_log_from_result(read_json(path), path)
 
 
 def run_log_from_result(result, path: Path | str = "result") -> RunLog:

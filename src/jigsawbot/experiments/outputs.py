@@ -226,3 +226,31 @@ class RunWriter:
         result["versions"] = versions()
         result["files"] = sorted({*self.files, name})
         return self.json(name, result)
+
+
+def read_json(path: Path | str):
+    """A JSON file's value, or `RunDataError` naming what is wrong (missing, a folder, not
+    UTF-8, not JSON)."""
+    from jigsawbot.experiments.errors import RunDataError
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunDataError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise RunDataError(f"{path}: is a folder, not a JSON file") from None
+    except UnicodeDecodeError as exc:
+        raise RunDataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise RunDataError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+
+
+def read_json_object(path: Path | str) -> dict:
+    """`read_json` of a file that must hold one object."""
+    from jigsawbot.experiments.errors import RunDataError
+
+    data = read_json(path)
+    if not isinstance(data, dict):
+        raise RunDataError(f"{path}: holds a JSON {type(data).__name__}, not an object")
+    return data

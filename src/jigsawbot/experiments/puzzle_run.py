@@ -47,15 +47,24 @@ def parse_grid(text: str) -> tuple[int, int]:
     return r, c
 
 
-def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, cut: str = "regular"):
-    """Every piece of an R x C puzzle of cut style `cut` (`PuzzleConfig.style`), scattered
-    at random on a `config_for_grid` cell."""
+def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, cut: str = "regular",
+                      puzzle=None):
+    """Every piece of an R x C puzzle of cut style `cut` (`PuzzleConfig.style`), or of
+    the given `puzzle` (a traced one, say: `jigsawbot.geometry.traced`), scattered at
+    random (from `seed`) on a `config_for_grid` cell."""
     from jigsawbot.sim.cell import build_cell
     from jigsawbot.sim.config import config_for_grid
 
-    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm), style=cut))
+    if puzzle is None:
+        puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm), style=cut))
+    rows, cols = puzzle.config.rows, puzzle.config.cols
     n = rows * cols
-    config = config_for_grid(rows, cols, piece_size_m=puzzle.config.piece_size_m)
+    size = puzzle.config.piece_size_m
+    if puzzle.source:  # traced pieces: their rows and columns need not be piece_size_m apart
+        solved = np.vstack([p.solved_pose.apply(p.outline_points()) for p in puzzle.pieces])
+        span = solved.max(axis=0) - solved.min(axis=0)
+        size = max(size, float(span[0]) / cols, float(span[1]) / rows)
+    config = config_for_grid(rows, cols, piece_size_m=size)
     return build_cell(puzzle=puzzle, config=config, seed=seed, pieces=list(range(n)), handles=[True] * n)
 
 
@@ -93,11 +102,13 @@ def run_puzzle(
     progress_level: int = logging.INFO,
     progress_bar: bool = False,
     cut: str = "regular",
+    puzzle=None,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict. The job's progress lines are logged on
-    `jigsawbot.assembly` at `progress_level`; `progress_bar` shows a bar on stderr of the
+    `jigsawbot.assembly` at `progress_level`. `puzzle`: assemble this one (its rows and
+    columns) instead of generating one of style `cut`. `progress_bar` shows a bar on stderr of the
     pieces done (in place by the job's own account, failed), its ETA and the last failure."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
@@ -105,7 +116,9 @@ def run_puzzle(
 
     wall0 = time.perf_counter()
     config = _job_config(seed, rot_error_deg, trans_error_mm, None)
-    cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut)
+    cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut, puzzle)
+    if puzzle is not None:
+        cut = puzzle.config.style
     out = Path(out_dir) if out_dir is not None else None
     writer = None
     if video:
@@ -160,6 +173,8 @@ def run_puzzle(
         "grid": f"{rows}x{cols}", "cut": cut, "seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm,
         "clearance_mm": clearance_mm,
     }
+    if cell.puzzle.source:  # a traced puzzle: which photographed piece each one is
+        result["traced_from"] = {str(v): k for k, v in cell.puzzle.source.items()}
     result.update(score_puzzle(cell, truth, done, names_by_view, watcher))
     result["peak_horizontal_force_n"] = job.motion.peak_horizontal_force_n
     result["sim_time_s"] = cell.time_s

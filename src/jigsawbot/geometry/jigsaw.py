@@ -49,6 +49,11 @@ class SideKind(str, Enum):
         return {self, other} == {SideKind.TAB, SideKind.BLANK}
 
 
+TRACED = "traced"
+"""The style of a puzzle made from real pieces' traced outlines (`jigsawbot.geometry.traced`),
+never generated."""
+
+
 @dataclass(frozen=True)
 class PuzzleConfig:
     """A puzzle to generate. Defaults are the paper profile (Section 2.2)."""
@@ -103,14 +108,15 @@ class PuzzleConfig:
             raise ConfigError(f"jitter must be within 0..0.13 (jigsaw.js range), got {self.jitter}")
         if self.samples_per_curve < 2:
             raise ConfigError(f"samples_per_curve must be >= 2, got {self.samples_per_curve}")
-        parse_style(self.style)
+        if self.style != TRACED:
+            parse_style(self.style)
         for name, hi in (("node_jitter", 0.3), ("size_spread", 0.4), ("tab_offset", 0.35), ("wave", 0.08)):
             if not 0.0 <= getattr(self, name) <= hi:
                 raise ConfigError(f"{name} must be within 0..{hi}, got {getattr(self, name)}")
 
     @property
     def style_parts(self) -> frozenset[str]:
-        return parse_style(self.style)
+        return frozenset({TRACED}) if self.style == TRACED else parse_style(self.style)
 
 
 @dataclass(frozen=True)
@@ -173,6 +179,8 @@ class Piece:
 class Puzzle:
     config: PuzzleConfig
     pieces: tuple[Piece, ...] = field(repr=False)
+    source: dict | None = field(default=None, repr=False, compare=False)
+    """For a traced puzzle: each `solve` piece id -> the piece's id here."""
 
     def piece(self, row: int, col: int) -> Piece:
         return self.pieces[row * self.config.cols + col]
@@ -266,6 +274,8 @@ def _edge_curve(
 
 def generate_puzzle(config: PuzzleConfig) -> Puzzle:
     """Generate the puzzle `config` describes; the same config gives the same puzzle."""
+    if config.style == TRACED:
+        raise ConfigError("a traced puzzle is made from `jigsawbot solve` output (jigsawbot.geometry.traced), not generated")
     if config.style != "regular":
         return _generate_styled(config)
     rng = np.random.default_rng(config.seed)
