@@ -398,7 +398,7 @@ def test_folders_that_cannot_be_used_are_named(tmp_path):
 
 
 @needs_photos
-@pytest.mark.parametrize("asked", ["2147483648", "1000"])
+@pytest.mark.parametrize("asked", ["2147483648", pytest.param("1000", marks=pytest.mark.slow)])
 def test_workers_are_capped_at_the_work_and_the_cores(tmp_path, asked):
     d2 = photos(tmp_path / "d2", [3, 2])
     cores = len(os.sched_getaffinity(0))
@@ -427,6 +427,7 @@ def _png_declaring(width: int, height: int) -> bytes:
     return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 100000)) + chunk(b"IEND", b"")
 
 
+@pytest.mark.slow
 @needs_photos
 def test_oversized_images_are_refused_from_their_header(tmp_path):
     d = photos(tmp_path / "d", [3, 2])
@@ -494,12 +495,20 @@ def test_forces_names_the_wrong_field(tmp_path, per_piece, top_phases, time_s, f
 # --- 14, 15, 21, 23: report reads and never repairs ---------------------------------------------
 
 
-@pytest.fixture
-def sweep_dir(tmp_path) -> Path:
+@pytest.fixture(scope="module")
+def _sweep_template(tmp_path_factory) -> Path:
+    """One small sweep folder made by the command, once for this module's tests."""
+    where = tmp_path_factory.mktemp("sweep-template")
     res = jigsawbot("sweep", "--rot-errors", "0:3:1", "--trials", "2", "--out", "sw", "--workers", "0", "--no-progress",
-                    "--trial", "_trials:threshold_trial", cwd=tmp_path, timeout=120)
+                    "--trial", "_trials:threshold_trial", cwd=where, timeout=120)
     assert res.returncode == 0, res.stderr
-    return tmp_path / "sw"
+    return where / "sw"
+
+
+@pytest.fixture
+def sweep_dir(tmp_path, _sweep_template) -> Path:
+    """A fresh copy of the template sweep folder, for a test to damage."""
+    return Path(shutil.copytree(_sweep_template, tmp_path / "sw"))
 
 
 def _summary_n(sweep: Path) -> int:
@@ -541,7 +550,7 @@ def test_sweep_repairs_only_a_half_written_line(sweep_dir):
     assert log.read_bytes() == whole
 
 
-@pytest.mark.parametrize("value", ["nan", "inf"])
+@pytest.mark.parametrize("value", ["nan", pytest.param("inf", marks=pytest.mark.slow)])
 def test_report_refuses_non_finite_errors(sweep_dir, value):
     log = sweep_dir / "trials.csv"
     lines = log.read_text().splitlines(keepends=True)
@@ -557,8 +566,8 @@ def test_report_refuses_non_finite_errors(sweep_dir, value):
 
 
 @pytest.mark.parametrize("content,fragment", [
-    (b"[1]", "sweep.json: expected a JSON object (as `jigsawbot sweep` writes), got list"),
-    (b'{"grid": 5}', "sweep.json: field grid = 5 has the wrong type"),
+    pytest.param(b"[1]", "sweep.json: expected a JSON object (as `jigsawbot sweep` writes), got list", marks=pytest.mark.slow),
+    pytest.param(b'{"grid": 5}', "sweep.json: field grid = 5 has the wrong type", marks=pytest.mark.slow),
     (b'{"command": "x\xff"}', "sweep.json: not UTF-8 text (byte 0xff at offset 14); a sweep.json written by `jigsawbot sweep` is UTF-8 JSON"),
 ], ids=["list", "grid=5", "not-utf8"])
 def test_report_names_what_is_wrong_with_sweep_json(sweep_dir, content, fragment):

@@ -53,6 +53,7 @@ def _adjacent_truth(sol, truth):
     return sum(p in adj for p in truth)
 
 
+@pytest.mark.slow  # long: a 3 x 4 solve per case (the fast set keeps the other 3 x 4 cases)
 def test_generated_puzzle_solved_with_unknown_grid(puzzle_3x4):
     data, features = puzzle_3x4
     sol = solve_layout(features, clearance=data.clearance_px)
@@ -102,6 +103,7 @@ def test_fewer_pieces_than_slots_leave_empty_slots(puzzle_3x4):
     assert sorted(p for row in sol.layout.grid for p in row if p is not None) == list(range(11))
 
 
+@pytest.mark.slow  # long: a 3 x 4 solve per case (the fast set keeps the other 3 x 4 cases)
 def test_workers_do_not_change_the_result(puzzle_3x4, monkeypatch):
     data, features = puzzle_3x4
     one = solve_layout(features, clearance=data.clearance_px)
@@ -110,6 +112,7 @@ def test_workers_do_not_change_the_result(puzzle_3x4, monkeypatch):
     assert np.array_equal(one.costs.score, two.costs.score) and one.layout == two.layout
 
 
+@pytest.mark.slow  # long: a 3 x 4 solve per case (the fast set keeps the other 3 x 4 cases)
 def test_beam_search_puts_removed_pieces_back(puzzle_3x4):
     from jigsawbot.solve.layout import _Solver
 
