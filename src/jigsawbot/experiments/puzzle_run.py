@@ -34,6 +34,10 @@ _PROBE = np.array([[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]])
 """Points of a piece's frame used to fit and compare poses (its centre and 10 mm along x, y)."""
 
 
+VIDEO_MAX_S = 110.0
+"""The longest a whole-puzzle video is meant to run (at 20 fps), seconds."""
+
+
 def parse_grid(text: str) -> tuple[int, int]:
     """'3x3' -> (3, 3), with a clear error for anything else."""
     from jigsawbot.errors import ConfigError
@@ -122,7 +126,10 @@ def run_puzzle(
     out = Path(out_dir) if out_dir is not None else None
     writer = None
     if video:
-        writer = start_video(cell, out, every_s=0.5)  # ten times real speed
+        # Ten times real speed, faster for big puzzles so that the video stays under two
+        # minutes: about 40 s of simulated time a piece, plus calibration and the scan.
+        expected_s = 60.0 + 40.0 * len(cell.piece_names)
+        writer = start_video(cell, out, every_s=max(0.5, expected_s / (VIDEO_MAX_S * 20.0)))
     truth = Truth(cell)  # scoring only: the job never sees it
     watcher = _Watcher(truth)
     cell.add_frame_hook(watcher, every_s=watcher.every_s)
