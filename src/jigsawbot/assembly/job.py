@@ -18,11 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from jigsawbot.assembly.insertion import AssemblyConfig, AssemblyLog, SeamInsertion
-from jigsawbot.assembly.perception import (
-    CentredView,
-    ScanReport,
-    plan_from_views,
-)
+from jigsawbot.assembly.perception import CentredView, ScanReport
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.assembly.vocabulary import Phase
 from jigsawbot.assembly.workcell import Workcell, perceive_all
@@ -36,6 +32,7 @@ from jigsawbot.hardware import Camera, CellDrawing, ForceSensors, Gripper, Robot
 from jigsawbot.vision.calibration import CalibrationResult
 from jigsawbot.vision.match import TableMatch
 from jigsawbot.vision.overlay import draw_features
+from jigsawbot.vision.table import plan_on_table
 
 
 @dataclass(frozen=True)
@@ -129,7 +126,8 @@ class TwoPieceJob:
         if len(movers) != 1 or len(still) != 1:
             raise VisionError(f"expected one piece with a handle and one without, saw {len(movers)} with and {len(still)} without")
         cell.motion.phase = Phase.MATCH
-        plan, tm = plan_from_views(still[0], movers[0], cam, clearance_m=cell.drawing.clearance_m)
+        plan, tm = plan_on_table(still[0].image, still[0].arm_xy, movers[0].image, movers[0].arm_xy, cam,
+                                 clearance_m=cell.drawing.clearance_m)
         result.plan, result.match = plan, tm
         best = tm.result.best
         result.moving_side_kind = tm.b.sides[best.side_b].kind.value

@@ -1,6 +1,8 @@
-"""The vision steps that move the robot (Section 3): the table scan on compressed
-images, centring the camera over each piece, and the views MATCH works on. The image
-processing itself is `jigsawbot.vision`; this module only decides where the camera goes.
+"""The vision steps that move the robot (Section 3): the camera's calibration, the table
+scan on compressed images, and centring the camera over each piece, which gives the views
+SHAPE, CORNER and MATCH work on. The image processing itself, and everything made from
+the views (`jigsawbot.vision.table`: the pieces and the `MatePlan` in table coordinates),
+is `jigsawbot.vision`; this module only decides where the camera goes.
 """
 
 from __future__ import annotations
@@ -10,17 +12,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import shapely
 
 from jigsawbot import paper
 from jigsawbot.assembly.motion import Motion
-from jigsawbot.assembly.plan import MatePlan
-from jigsawbot.errors import NoPieceFound, VisionError
-from jigsawbot.geometry import SideKind
+from jigsawbot.errors import NoPieceFound
 from jigsawbot.hardware import ArmPose, Camera, Robot
 from jigsawbot.vision.calibration import CalibrationResult, Observation, calibrate
 from jigsawbot.vision.handle import find_handle
-from jigsawbot.vision.match import PlaneFrame, TableMatch, match_on_table
+from jigsawbot.vision.pixels import field_of_view_m, pixel_area_m2
 from jigsawbot.vision.shape import extract_shape, find_blobs
 
 
@@ -105,23 +104,19 @@ class Perception:
         m = self.robot.measured()
         return m.x, m.y
 
-    def field_of_view_m(self) -> tuple[float, float]:
-        cols, rows = self.camera.resolution()
-        return cols * self.cam.projection, rows * self.cam.projection / self.cam.xscale
-
     def scan(self) -> ScanReport:
         """Sweep the work area with compressed images; report each piece once with its
         raw centre of gravity (Section 3.2). Pieces cut by an image border are counted
         from the image where they are whole."""
         cfg = self.config
-        fov_x, fov_y = self.field_of_view_m()
+        fov_x, fov_y = field_of_view_m(self.cam, self.camera.resolution())
         step_x, step_y = fov_x * (1 - cfg.overlap), fov_y * (1 - cfg.overlap)
         (x0, y0), (x1, y1) = cfg.area_min_m, cfg.area_max_m
         xs = np.linspace(x0, x1, max(1, math.ceil((x1 - x0) / step_x) + 1))
         ys = np.linspace(y0, y1, max(1, math.ceil((y1 - y0) / step_y) + 1))
         report = ScanReport()
         found: list[tuple[Sighting, bool]] = []  # (sighting, whole in its image)
-        px_area = self.cam.projection**2 / self.cam.xscale
+        px_area = pixel_area_m2(self.cam)
         for j, y in enumerate(ys):
             row = xs if j % 2 == 0 else xs[::-1]  # boustrophedon: no long return moves
             for x in row:
@@ -198,56 +193,6 @@ class Perception:
             raise NoPieceFound(f"could not centre the camera over the piece seen near {np.round(xy, 3).tolist()} m")
         has_handle = find_handle(image, shape) is not None
         return CentredView(image, arm, seen, has_handle)
-
-
-def isotropic_features(view: CentredView, cam: paper.CameraModel):
-    """SHAPE and CORNER on a centred view resampled to square pixels (rows scaled by
-    1 / XSCALE), so that every piece seen by the one camera shares one isotropic scale of
-    `cam.projection` metres a pixel: what the global solver compares across pieces. The
-    image is a top view (turned, not mirrored), so the shapes are the pieces' own."""
-    import cv2
-
-    from jigsawbot.vision.corner import find_corners
-
-    rows, cols = view.image.shape[:2]
-    square = cv2.resize(view.image, (cols, max(1, round(rows / cam.xscale))), interpolation=cv2.INTER_LINEAR)
-    return find_corners(extract_shape(square))
-
-
-def plan_from_views(stationary: CentredView, moving: CentredView, cam: paper.CameraModel, clearance_m: float) -> tuple[MatePlan, TableMatch]:
-    """MATCH on the two centred views, then everything the controller needs in table
-    coordinates (`MatePlan`)."""
-    tm = match_on_table(stationary.image, stationary.arm_xy, moving.image, moving.arm_xy, cam, clearance_m=clearance_m)
-    best = tm.result.best
-    side_a = tm.a.sides[best.side_a]
-    side_b = tm.b.sides[best.side_b]
-    if {side_a.kind, side_b.kind} != {SideKind.TAB, SideKind.BLANK}:
-        raise VisionError(
-            f"the best match pairs the moving piece's {side_b.kind.value} with the stationary piece's "
-            f"{side_a.kind.value}; a seam needs a tab and a blank"
-        )
-    frame_a = PlaneFrame(cam, stationary.arm_xy)
-    frame_b = PlaneFrame(cam, moving.arm_xy)
-    g1 = np.asarray(tm.g1_m, float)
-    p1 = frame_b.to_plane(np.asarray(side_b.centre_px)[None])[0]
-    p2 = frame_a.to_plane(np.asarray(side_a.centre_px)[None])[0]
-    side_pts = frame_b.to_plane(side_b.points_px)
-    u = (g1 - p1) / np.linalg.norm(g1 - p1)
-    tab_depth = float(np.max((p1 - side_pts) @ u))
-    outline = shapely.Polygon(frame_b.to_plane(tm.b.shape.contour_px))
-    plan = MatePlan(
-        handle_xy=g1,
-        moving_side_xy=p1,
-        stationary_side_xy=p2,
-        rotation_rad=float(tm.theta_rad),
-        handle_target_xy=np.asarray(tm.handle_target_m, float),
-        tab_depth_m=tab_depth,
-        moving_area_m2=float(outline.area),
-        moving_edge_distance_m=float(outline.exterior.distance(shapely.Point(*g1))),
-    )
-    return plan, tm
-
-
 
 
 def calibrate_camera(

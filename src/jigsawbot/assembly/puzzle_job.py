@@ -7,7 +7,7 @@ Steps (`PuzzleJob.run`, on a `jigsawbot.assembly.workcell.Workcell`):
 
 1. See: calibrate, scan, centre over each piece, SHAPE/CORNER in one isotropic scale
    (`workcell.perceive_all`); every piece's outline and sides in table coordinates
-   (`SeenPiece`).
+   (`jigsawbot.vision.table.SeenPiece`).
 2. Solve the layout (`solve_layout`) and plan the assembly (`plan_assembly`): the slots
    row by row from a corner, so each new piece meets one placed neighbour (the first row
    and column) or an L-shaped pocket of two; every planned pose chained from the
@@ -46,11 +46,10 @@ from jigsawbot.assembly.vocabulary import FailureReason, Phase, Strategy
 from jigsawbot.assembly.workcell import Workcell, perceive_all
 from jigsawbot.errors import ConfigError, HardwareError, JigsawbotError, VisionError
 from jigsawbot.frames import Pose2, rot2
-from jigsawbot.geometry import SideKind
 from jigsawbot.vision.calibration import CalibrationResult
-from jigsawbot.vision.corner import side_centre
 from jigsawbot.vision.match import PlaneFrame, cut_line, fit_reversed_sides
 from jigsawbot.vision.shape import trace_regions
+from jigsawbot.vision.table import SeenPiece, plan_for_move, seen_on_table
 from jigsawbot.vision.track import fit_outline
 
 if TYPE_CHECKING:
@@ -59,61 +58,6 @@ if TYPE_CHECKING:
 UP, LEFT, DOWN, RIGHT = 0, 1, 2, 3
 """Directions in the layout (`jigsawbot.solve.layout`): a piece's side k faces direction
 (k + rot) % 4."""
-
-
-@dataclass(frozen=True)
-class SeenPiece:
-    """A piece as the camera saw it, in table coordinates (m): its closed outline, its
-    four sides (counter-clockwise, as CORNER numbered them) with their kinds, and its
-    centre of gravity (where its handle stands)."""
-
-    index: int
-    outline_m: np.ndarray
-    sides_m: tuple[np.ndarray, ...]
-    kinds: tuple[SideKind, ...]
-    centroid_m: np.ndarray
-    polarity: str = "dark"
-    """How the piece shows against the table ("dark" or "light"), as SHAPE saw it."""
-
-    def moved(self, pose: Pose2) -> "SeenPiece":
-        """The same piece moved rigidly by `pose`."""
-        return SeenPiece(
-            self.index, pose.apply(self.outline_m), tuple(pose.apply(s) for s in self.sides_m), self.kinds,
-            pose.apply(self.centroid_m[None])[0], self.polarity,
-        )
-
-    def side_centre(self, k: int) -> np.ndarray:
-        """The arc-length centre of side k (the paper's P of eq. 4-5; `vision.corner.side_centre`)."""
-        return side_centre(self.sides_m[k])
-
-    def side_normal(self, k: int) -> np.ndarray:
-        """Unit outward normal of side k's chord (right of travel, counter-clockwise)."""
-        d = self.sides_m[k][-1] - self.sides_m[k][0]
-        d = d / max(np.linalg.norm(d), 1e-12)
-        return np.array([d[1], -d[0]])
-
-
-def seen_on_table(index: int, features, view, cam) -> SeenPiece:
-    """`features` (CORNER on the view resampled to square pixels, `isotropic_features`)
-    mapped to table coordinates: rows back to the camera's pixels, then eq. (2)-(3) with
-    the arm where the view was taken."""
-    rows_iso = features.shape.image_shape[0]
-    sv = view.image.shape[0] / rows_iso
-    frame = PlaneFrame(cam, view.arm_xy)
-
-    def table(points_px):
-        p = np.asarray(points_px, float).reshape(-1, 2).copy()
-        p[:, 1] = (p[:, 1] + 0.5) * sv - 0.5  # cv2.resize maps pixel centres about the -0.5 edge
-        return frame.to_plane(p)
-
-    return SeenPiece(
-        index,
-        table(features.shape.contour_px),
-        tuple(table(s.points_px) for s in features.sides),
-        tuple(s.kind for s in features.sides),
-        table(features.centroid_px)[0],
-        features.shape.polarity,
-    )
 
 
 @dataclass(frozen=True)
@@ -221,27 +165,6 @@ def plan_assembly(
         out.append(SlotPlan(slot, layout.grid[r][c_], rots[slot], nbs, whole.compose(poses[slot])))
         placed_before.add(slot)
     return out
-
-
-def mate_plan(moving: SeenPiece, pose: Pose2, side: int, stationary_side_xy) -> MatePlan:
-    """The controller's `MatePlan` for moving `moving` by `pose` (where it lies -> where
-    it goes), its seam along its side `side` against a stationary side centred at
-    `stationary_side_xy` (for a free placement, any side and its own landing point)."""
-    g1 = moving.centroid_m
-    p1 = moving.side_centre(side)
-    u = (g1 - p1) / max(np.linalg.norm(g1 - p1), 1e-12)
-    tab_depth = float(np.max((p1 - moving.sides_m[side]) @ u))
-    poly = shapely.Polygon(moving.outline_m)
-    return MatePlan(
-        handle_xy=g1,
-        moving_side_xy=p1,
-        stationary_side_xy=np.asarray(stationary_side_xy, float),
-        rotation_rad=float(pose.theta),
-        handle_target_xy=pose.apply(g1[None])[0],
-        tab_depth_m=max(0.0, tab_depth),
-        moving_area_m2=float(poly.area),
-        moving_edge_distance_m=float(poly.exterior.distance(shapely.Point(*g1))),
-    )
 
 
 @dataclass(frozen=True)
@@ -428,7 +351,7 @@ class PuzzleJob:
             solution = solve_layout(result.features, cfg.rows, cfg.cols, clearance=job.drawing.clearance_m / cam.projection,
                                     image_scales=False)
             result.solution = solution
-            self.staged = [seen_on_table(k, f, v, cam) for k, (f, v) in enumerate(zip(result.features, result.views))]
+            self.staged = [seen_on_table(k, f, v.image.shape[0], v.arm_xy, cam) for k, (f, v) in enumerate(zip(result.features, result.views))]
             d = job.drawing
             result.puzzle_plan = plan_assembly(self.staged, solution.layout, solution.rotation_deg, d.clearance_m, d.assembly_min_m, d.assembly_max_m)
         except JigsawbotError as exc:
@@ -533,7 +456,7 @@ class PuzzleJob:
         moving = self.staged[sp.piece]
         if not neighbours:
             # Free placement: the planned pose; its side 0 only orients the grasp.
-            return mate_plan(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None
+            return plan_for_move(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None
         self._reobserve(neighbours, rec, sp.slot)
         pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.cell.drawing.clearance_m)
         pose, _ = fit_reversed_sides(pairs)
@@ -543,7 +466,7 @@ class PuzzleJob:
         r, c = sp.slot
         stationary_slot = (r + STEP[primary][0], c + STEP[primary][1])
         p2 = self.placed[stationary_slot].side_centre(facing(self.rots[stationary_slot], (primary + 2) % 4))
-        plan = mate_plan(moving, pose, facing(sp.rot, primary), p2)
+        plan = plan_for_move(moving, pose, facing(sp.rot, primary), p2)
         # A second seam at right angles makes an L-shaped pocket; one opposite the first
         # (a deferred piece between two) is left to the fit of the target.
         second = [d for d in dirs[1:] if d != (primary + 2) % 4][:1]

@@ -26,12 +26,12 @@ from jigsawbot.assembly.perception import (
     ScanConfig,
     ScanReport,
     calibrate_camera,
-    isotropic_features,
 )
 from jigsawbot.assembly.vocabulary import Phase
 from jigsawbot.errors import CommunicationLost, ConfigError, HardwareError
 from jigsawbot.hardware import Camera, CellDrawing, ForceSensors, Gripper, Robot
 from jigsawbot.vision.calibration import CalibrationResult
+from jigsawbot.vision.table import square_features
 
 
 def _quiet(message: str) -> None:
@@ -156,4 +156,4 @@ def perceive_all(cell: Workcell, result, scan_downsample: int = 4, measure_speed
     scan, views and features."""
     found = cell.locate_pieces(scan_downsample, measure_speedup)
     result.calibration, result.scan, result.views = found.calibration, found.scan, found.views
-    result.features = [isotropic_features(v, found.calibration.camera) for v in found.views]
+    result.features = [square_features(v.image, found.calibration.camera) for v in found.views]

@@ -8,6 +8,11 @@
 * `match_features`, `match_images`, `match_on_table` (MATCH): 16 kind-gated side-pair
   scores, the best pair's rotation and translation; `paper_targets`: eq. (4)-(7).
 * `calibrate`: least-squares eq. (2)-(3) parameters from known arm displacements.
+* `pixels`: a pixel's size on the table and undoing XSCALE (square pixels), in one place
+  with one convention.
+* `table`: vision's answers in table coordinates: `SeenPiece` (`seen_on_table`,
+  `square_features`) and `MatePlan`, built in one place (`mate_plan`; `plan_on_table` for
+  two centred views, `plan_for_move` for a seen piece and its mating motion).
 
 Images are numpy arrays, pixel column u right and row v down; curves run
 counter-clockwise on the screen, which is counter-clockwise on the table for the arm
@@ -39,17 +44,20 @@ from jigsawbot.vision.shape import (
     normalise,
     to_gray_float,
 )
+from jigsawbot.vision.table import MatePlan, SeenPiece, mate_plan, plan_for_move, plan_on_table, seen_on_table, square_features
 
 __all__ = [
     "PAPER_CLEARANCE_M",
     "Blob",
     "CalibrationResult",
     "MatchResult",
+    "MatePlan",
     "Observation",
     "PaperTargets",
     "PieceFeatures",
     "PieceShape",
     "PlaneFrame",
+    "SeenPiece",
     "SideFeature",
     "Segmentation",
     "SideMatch",
@@ -61,10 +69,15 @@ __all__ = [
     "find_corners",
     "read_image",
     "DEFAULT_MAX_PIXELS",
+    "mate_plan",
     "match_features",
     "match_images",
     "match_on_table",
     "normalise",
     "paper_targets",
+    "plan_for_move",
+    "plan_on_table",
+    "seen_on_table",
+    "square_features",
     "to_gray_float",
 ]

@@ -37,6 +37,7 @@ from jigsawbot.errors import VisionError
 from jigsawbot.frames import Pose2
 from jigsawbot.paper import FIT_TOLERANCE_M, CameraModel, image_to_robot, robot_to_image, rotated_cog_target
 from jigsawbot.vision.corner import PieceFeatures, find_corners
+from jigsawbot.vision.pixels import to_camera_px, to_square_px
 from jigsawbot.vision.shape import PieceShape, extract_shape
 
 PAPER_CLEARANCE_M = FIT_TOLERANCE_M
@@ -340,20 +341,6 @@ def match_on_table(
     return TableMatch(a, b, res, res.theta_rad, res.g1, res.handle_target, res.best.b2mated)
 
 
-def isotropic_px(cam: CameraModel, points_px: np.ndarray) -> np.ndarray:
-    """Pixels with XSCALE undone (rows rescaled about the image centre) so that a rigid
-    motion on the table is a rigid motion of these coordinates."""
-    p = np.asarray(points_px, float).reshape(-1, 2).copy()
-    p[:, 1] = cam.center_y + (p[:, 1] - cam.center_y) / cam.xscale
-    return p
-
-
-def _from_isotropic_px(cam: CameraModel, points: np.ndarray) -> np.ndarray:
-    p = np.asarray(points, float).reshape(-1, 2).copy()
-    p[:, 1] = cam.center_y + (p[:, 1] - cam.center_y) * cam.xscale
-    return p
-
-
 @dataclass(frozen=True)
 class PaperTargets:
     """Eq. (4)-(7) for the moving piece's handle (its centre of gravity).
@@ -377,7 +364,8 @@ def paper_targets(b: PieceFeatures, result: MatchResult, cam: CameraModel, arm_x
     so A's measured P2 would place B off by up to a millimetre). It is called in
     isotropic pixels with xscale = 1: as printed, eq. (4) divides x terms by XSCALE while
     eq. (3) applies XSCALE to y, and the two cannot both hold, so the distortion is
-    undone first (`isotropic_px`) and eq. (4)-(5) is then an exact rigid rotation.
+    undone first (square pixels, `jigsawbot.vision.pixels.to_square_px` with the stretch
+    XSCALE) and eq. (4)-(5) is then an exact rigid rotation.
     Eq. (6)-(7) is `paper.image_to_robot` at the arm position.
     """
     if result.unit == "m":
@@ -393,8 +381,8 @@ def paper_targets(b: PieceFeatures, result: MatchResult, cam: CameraModel, arm_x
         iso = lambda p: np.asarray(p, float).reshape(-1, 2)  # noqa: E731  pixel mode: pixels are square
         back = iso
     else:
-        iso = lambda p: isotropic_px(cam, p)  # noqa: E731
-        back = lambda p: _from_isotropic_px(cam, p)  # noqa: E731
+        iso = lambda p: to_square_px(p, cam.xscale)  # noqa: E731
+        back = lambda p: to_camera_px(p, cam.xscale)  # noqa: E731
     g1, p1, p2 = iso(b.centroid_px)[0], iso(p1_px)[0], iso(p2_px)[0]
     g3 = rotated_cog_target(tuple(g1), tuple(p1), tuple(p2), result.theta_rad, xscale=1.0, leftx=0.0)
     g3_px = back(np.array(g3))[0]
