@@ -14,7 +14,9 @@ photo, with its own dings, blur and sub-pixel error. So each seam is made once:
    arc length, then bent linearly so that it runs from node to node. A side on the
    puzzle's own border keeps its traced shape (bent onto its nodes); a side on the
    block's edge that is not the puzzle's border is cut straight, node to node, as if
-   the block had been cut out of the puzzle.
+   the block had been cut out of the puzzle. Each seam is then smoothed a little and
+   simplified to within 0.1 mm (the tracing's pixel wiggle otherwise makes slivers and
+   twice the parts in the convex partition that the cell collides).
 4. Each piece's outline is its four seams, with half the clearance taken off every
    side (the generator's own `_build_piece`), and the whole is scaled so that the
    median piece's size (the square root of its area) is `piece_size_m`.
@@ -30,6 +32,8 @@ import math
 from collections import deque
 
 import numpy as np
+import shapely
+from scipy.ndimage import gaussian_filter1d
 from scipy.optimize import least_squares
 
 from jigsawbot.errors import ConfigError, GeometryError
@@ -40,6 +44,11 @@ from jigsawbot.units import mm
 
 SEAM_SAMPLES = 48
 """Points per seam after averaging (about 1 mm apart on a 40 mm piece's tabbed side)."""
+SMOOTH_SAMPLES = 1.0
+"""Gaussian smoothing of a seam along its samples (about 1 mm apart), scipy's."""
+SIMPLIFY_M = 1e-4
+"""Largest distance (0.1 mm, an eighth of the clearance) by which a seam's
+simplification may move it (Douglas-Peucker, shapely)."""
 
 _SIDE_STEP = {0: (-1, 0), 1: (0, 1), 2: (1, 0), 3: (0, -1)}  # puzzle (row up, col right)
 
@@ -192,6 +201,24 @@ def puzzle_from_solve(
         areas.append(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
     k_scale = piece_size_m / math.sqrt(float(np.median(areas)))
     frame = lambda p: to_frame.apply(np.asarray(p, float)) * k_scale  # noqa: E731
+    # A traced side wiggles by a pixel or so: kept as it is, its vertices make slivers
+    # in the convex partition (the collision geometry) and several times the parts. Each
+    # seam is simplified once (shared by its two pieces) to within `SIMPLIFY_M`.
+    tol_px = SIMPLIFY_M / k_scale
+    for (pr, pc), sides_here in raw.items():
+        for j in (1, 2, 0, 3):
+            seam = sides_here[j]
+            dr, dc = _SIDE_STEP[j]
+            other = (pr + dr, pc + dc)
+            if j in (0, 3) and other in slot:
+                continue  # that seam is simplified from its other piece (below / left owns it)
+            if len(seam) > 4:  # smoothed first (ends kept): the tracing's pixel wiggle, not the cut's shape
+                smooth = gaussian_filter1d(seam, SMOOTH_SAMPLES, axis=0, mode="nearest")
+                seam = _bend(smooth, seam[0], seam[-1])
+            thin = np.asarray(shapely.LineString(seam).simplify(tol_px, preserve_topology=True).coords)
+            sides_here[j] = thin
+            if other in slot:
+                raw[other][(j + 2) % 4] = thin[::-1]
 
     config = PuzzleConfig(rows=rows, cols=cols, piece_size_m=piece_size_m, clearance_m=clearance_m, thickness_m=thickness_m,
                           style="traced")
