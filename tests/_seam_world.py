@@ -41,11 +41,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from _fake_cell import FakeCamera, FakeRobot
+from _fake_cell import FakeRobot
 from jigsawbot.assembly.forces import SensorCalibration
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.errors import HardwareTimeout
 from jigsawbot.frames import rot2, wrap_angle
+from jigsawbot.paper import CameraModel, robot_to_image
 from jigsawbot.hardware import ArmPose, CameraMount, CellDrawing, FingerForces, ToolGeometry, gripper_rotation
 from jigsawbot.hardware.conformance import PressSite
 from jigsawbot.units import deg, mm
@@ -140,6 +141,7 @@ class SeamWorld:
         """M's centre on the table (its handle's axis), while it lies there."""
         self.piece_yaw = float(start_yaw_rad)
         self.held: tuple[np.ndarray, float] | None = None
+        self.last_grasp: tuple[np.ndarray, float] | None = None
         """While held: M's centre (bottom face) in the gripper frame and its yaw relative to the wrist's."""
         self.points_local = geometry.sample_points()
         self.released_tilt = 0.0
@@ -170,6 +172,45 @@ class SeamWorld:
         the mated yaw (rad): the score, from the world's own state."""
         uv = self.g.to_seam(self.piece_xy) - self.g.mated_centre_uv()
         return uv, wrap_angle(self.piece_yaw - self.g.beta_rad)
+
+    def moving_outline_xy(self) -> np.ndarray:
+        """M's outline on the table where it lies (m)."""
+        return self.piece_xy + np.array(self.g.outline()) @ rot2(self.piece_yaw).T
+
+    def stationary_outline_xy(self) -> np.ndarray:
+        """S's outline on the table, the notch included (m)."""
+        g = self.g
+        w = g.stationary_half_width_m
+        (a0, a1, b0, _), (c0, c1, d0, d1) = self._neck(), self._head()
+        uv = [(-w, -g.side_m), (w, -g.side_m), (w, 0.0), (a1, 0.0), (a1, b0), (c1, b0), (c1, d0), (c0, d0), (c0, b0),
+              (a0, b0), (a0, 0.0), (-w, 0.0)]
+        return g.to_world(np.array(uv))
+
+    def hold_at(self, robot: "SeamRobot", offset_uv=(0.0, 0.0), yaw_off_rad: float = 0.0, height_m: float = 0.0) -> ArmPose:
+        """Put M in the fingers (as a grasp at the drawing's height leaves it) with its
+        centre `offset_uv` from the mated pose, turned `yaw_off_rad` off it, its bottom
+        `height_m` above the table; the arm at rest there. Returns the arm pose."""
+        g = self.g
+        bf_t = g.gripper_length_m + g.grasp_height_m + g.thickness_m
+        self.held = self.last_grasp = (np.array([0.0, 0.0, -bf_t]), 0.0)
+        xy = g.to_world(g.mated_centre_uv() + np.asarray(offset_uv, float))
+        pose = ArmPose(float(xy[0]), float(xy[1]), height_m + bf_t, g.beta_rad + yaw_off_rad, 0.0, 0.0)
+        robot.setpoint = robot.servo = robot.encoders = pose
+        robot.opening = 2 * g.handle_radius_m - SeamGripper.PAD_GIVE_M
+        return pose
+
+    def held_point(self, arm: ArmPose, local_xyz) -> np.ndarray:
+        """A point of the held M (its own frame, m) with the arm at `arm`: (u, v, z), seam frame."""
+        centre, yaw = self.held if self.held is not None else self.last_grasp
+        c, s = math.cos(yaw), math.sin(yaw)
+        x, y, z = local_xyz
+        rot = np.array(gripper_rotation(arm.yaw, arm.pitch, arm.roll)).reshape(3, 3)
+        p = np.array([arm.x, arm.y, arm.z]) + rot @ (centre + np.array([c * x - s * y, s * x + c * y, z]))
+        return np.r_[self.g.to_seam(p[:2]), p[2]]
+
+    def tab_tip_local(self) -> tuple[float, float, float]:
+        """The middle of the tab's tip on M's bottom face (M's own frame)."""
+        return (0.0, -self.g.side_m / 2 - self.g.tab_depth_m, 0.0)
 
     def piece_now(self, arm: ArmPose) -> tuple[np.ndarray, float, float]:
         """Where M is now (held at the arm pose `arm`, or lying): its centre in the seam
@@ -453,7 +494,7 @@ class SeamGripper:
         # the fingers centre the handle along their closing axis, sliding the piece
         w.piece_xy = w.piece_xy - rot2(pose.yaw) @ np.array([local[0], 0.0])
         below = pose.z  # the link point's height above M's bottom face
-        w.held = (np.array([0.0, local[1], -below]), wrap_angle(w.piece_yaw - pose.yaw))
+        w.held = w.last_grasp = (np.array([0.0, local[1], -below]), wrap_angle(w.piece_yaw - pose.yaw))
         r.opening = 2 * w.g.handle_radius_m - self.PAD_GIVE_M
 
     def opening_m(self) -> float:
@@ -499,12 +540,42 @@ class SeamSensors:
         return self.NOISE_N
 
 
+class SeamCamera:
+    """The arm camera looking straight down from the wrist (no offset): the table light
+    and faintly shaded, the pieces lying on it dark (M while it lies; S). 256 x 256 pixels
+    of `CAMERA.projection` metres, so `CAMERA` is its exact eq. (2)-(3) model."""
+
+    CAMERA = CameraModel(projection=mm(0.35), xscale=1.0, x_offset=0.0, y_offset=0.0, center_x=127.5, center_y=127.5)
+
+    def __init__(self, robot: SeamRobot):
+        self.robot = robot
+
+    def capture(self, timeout_s: float | None = None) -> np.ndarray:
+        import cv2
+
+        w, arm = self.robot.world, self.robot.encoders
+        cols, rows = self.resolution()
+        yy, xx = np.mgrid[0:rows, 0:cols]
+        image = (180 + 12 * np.sin(xx / 40.0) * np.cos(yy / 55.0)).astype(np.uint8)
+        shapes = [w.stationary_outline_xy()]
+        if w.held is None:
+            shapes.append(w.moving_outline_xy())
+        for outline in shapes:
+            u, v = robot_to_image(self.CAMERA, outline[:, 0], outline[:, 1], arm.x, arm.y)
+            pts = np.round(np.stack([u, v], axis=1) * 16).astype(np.int32)
+            cv2.fillPoly(image, [pts], 60, lineType=cv2.LINE_AA, shift=4)
+        return image
+
+    def resolution(self) -> tuple[int, int]:
+        return 256, 256
+
+
 @dataclass
 class SeamCell:
     world: SeamWorld
     robot: SeamRobot
     gripper: SeamGripper
-    camera: FakeCamera
+    camera: SeamCamera
     sensors: SeamSensors
 
     def drawing(self) -> CellDrawing:
@@ -522,7 +593,19 @@ class SeamCell:
 def seam_cell(geometry: SeamGeometry = SeamGeometry(), seed: int = 0, yaw_limits=(-math.pi, math.pi), **world) -> SeamCell:
     w = SeamWorld(geometry, **world)
     robot = SeamRobot(w, yaw_limits)
-    return SeamCell(w, robot, SeamGripper(robot), FakeCamera(robot), SeamSensors(robot, seed))
+    return SeamCell(w, robot, SeamGripper(robot), SeamCamera(robot), SeamSensors(robot, seed))
 
 
-__all__ = ["SeamCell", "SeamGeometry", "SeamWorld", "deg", "seam_cell"]
+
+
+
+def motion_for(cell: SeamCell, config=None):
+    """The controller's motion layer on the cell, tared (as `Workcell` builds it)."""
+    from jigsawbot.assembly.config import AssemblyConfig
+    from jigsawbot.assembly.forces import ForceMonitor
+    from jigsawbot.assembly.motion import Motion
+
+    config = config or AssemblyConfig()
+    motion = Motion(cell.robot, ForceMonitor(cell.sensors, config.sensors), config.motion)
+    motion.tare()
+    return motion

@@ -1,0 +1,282 @@
+"""The insertion strategy on the scripted seam world (`tests/_seam_world.py`), no MuJoCo:
+the real controller (`SeamInsertion`, `FreePlacement`, the motion layer, the centring)
+against fake hardware whose finger forces come from penetration into a ledge, a wall and
+a notch. Scored from the fake world's own state, which the controller never sees."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from _seam_world import SeamCamera, motion_for, seam_cell
+
+from jigsawbot.assembly.centring import centre_in_clearance
+from jigsawbot.assembly.config import AssemblyConfig
+from jigsawbot.assembly.context import Context, Grasp, Seam
+from jigsawbot.assembly.insertion import FreePlacement, SeamInsertion
+from jigsawbot.hardware import ArmPose
+from jigsawbot.hardware.conformance import CHECKS, check_driver
+from jigsawbot.units import deg, mm
+
+FAST = AssemblyConfig(centre_in_clearance=False)
+"""For the tests of the transition: the final centring (and its alignment passes) is
+half of a run's time and is tested on its own below."""
+
+
+def _phases(log) -> list[str]:
+    return [p.name for p in log.phases]
+
+
+def _phase(log, name: str):
+    return next(p for p in log.phases if p.name == name)
+
+
+def _seen_shifted(plan, d_xy):
+    """The plan of a vision that saw the moving piece `d_xy` from where it lies."""
+    return dataclasses.replace(plan, handle_xy=plan.handle_xy + d_xy, moving_side_xy=plan.moving_side_xy + d_xy)
+
+
+def _insert(cell, plan, config=AssemblyConfig(), second_normal_xy=None):
+    motion = motion_for(cell, config)
+    ins = SeamInsertion(cell.robot, cell.gripper, cell.drawing(), config, motion)
+    return ins, ins.run(plan, second_normal_xy)
+
+
+def test_the_seam_world_keeps_the_hardware_contract():
+    cell = seam_cell()
+    assert check_driver(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.press_site()) == list(CHECKS)
+
+
+def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
+    """The paper's experiment on the fake: vision's rotation 3 degrees off (eq. 25, the
+    piece turned clockwise about P1), so the right elbow lands on Piece 1's top during the
+    push-in; the controller turns about J until it comes free, and the centring's
+    alignment passes take out the rest."""
+    cell = seam_cell()
+    _, yaw0 = cell.world.mate_error()
+    plan = cell.world.plan().with_errors(rotation_error_rad=-deg(3.0))
+    _, log = _insert(cell, plan)
+    assert log.failure_reason is None, log.message
+    names = _phases(log)
+    # raw positioning -> transition -> fine assembly, in the paper's order
+    order = ["pick", "approach", "tilt", "lower", "edge1", "edge2", "edges34", "back_to_edge1", "push_in", "rotate",
+             "push_in", "tilt_back", "set_down", "centre", "release"]
+    assert names == order, names
+    assert log.elbow_hit == "right" and log.rotation_error_removed is True
+    assert _phase(log, "push_in").outcome == "elbow_hit"
+    # the turn about J is counter-clockwise, and less than the error: the elbow comes free
+    # as soon as it is back over the seam
+    assert deg(1.0) < log.rotation_removed_rad < deg(3.0)
+    for event in ("end_of_raw_positioning", "edge1", "edge2", "edge3", "edge4", "edge1_again", "elbow_hit_right"):
+        assert event in log.contact_points
+    # the world's own score: the yaw error is gone, the piece mated within a tenth of a mm
+    uv, yaw = cell.world.mate_error()
+    assert abs(math.degrees(yaw)) < 0.3, math.degrees(yaw)
+    assert np.all(np.abs(uv) < mm(0.15)), uv * 1e3
+    assert cell.world.held is None and cell.world.released_tilt == 0.0
+    # the centring stood the piece off the seam by the clearance, and the alignment turned
+    # it by what the rotation about J left (3 deg minus alpha), the other way round
+    centre = _phase(log, "centre")
+    left_deg = 3.0 - math.degrees(log.rotation_removed_rad)
+    assert centre.detail["standoff_mm"] == pytest.approx(0.762)
+    assert centre.detail["align_deg"] == pytest.approx(left_deg, abs=0.3)
+
+
+def test_without_the_alignment_the_rotation_the_elbow_left_stays():
+    """The same run with the centring's alignment off: the yaw error left after the
+    rotation about J remains (so it is the alignment that removed it above)."""
+    cell = seam_cell()
+    plan = cell.world.plan().with_errors(rotation_error_rad=-deg(3.0))
+    _, log = _insert(cell, plan, AssemblyConfig(align_rotation=False))
+    assert log.failure_reason is None and log.elbow_hit == "right"
+    _, yaw = cell.world.mate_error()
+    left = -deg(3.0) + log.rotation_removed_rad
+    assert math.degrees(yaw) == pytest.approx(math.degrees(left), abs=0.1)
+    assert abs(math.degrees(yaw)) > 0.5
+
+
+def test_a_piece_offset_across_the_seam_is_realigned_at_edge_1():
+    """Vision 1.2 mm off across P1G1 (more than the 0.76 mm clearance): the tilted tab's
+    corner rides on Piece 1 beside the notch and edge 1 comes at the seam, far later than
+    the overshoot puts it. The realignment tries +0.8 mm (worse: still late), then -0.8 mm,
+    which brings the tab over the notch."""
+    cell = seam_cell()
+    plan = cell.world.plan()
+    plan = plan.with_errors(translation_error_xy=tuple(mm(1.2) * plan.x_obj()))
+    ins, log = _insert(cell, plan, FAST)
+    assert log.failure_reason is None, log.message
+    edge1 = _phase(log, "edge1")
+    assert edge1.detail["realigned_mm"] == pytest.approx(-0.8)
+    # The first slide ran on from where the tab's tip landed to Piece 1's edge (v = 0)
+    # before it dropped; the one after the shift dropped into the notch in time.
+    landed = ArmPose(*log.contact_points["end_of_raw_positioning"], ins.seam.grasp.yaw_mate_rad, FAST.tilt_rad)
+    tip_v = cell.world.held_point(landed, cell.world.tab_tip_local())[1]
+    assert tip_v + edge1.detail["late_slide_mm"] * 1e-3 == pytest.approx(0.0, abs=mm(0.4))
+    assert edge1.detail["slide_mm"] < FAST.overshoot_m * 1e3 + FAST.late_edge1_m * 1e3
+    assert "recover_edge1" not in _phases(log) and not any(e["name"].startswith("retry") for e in log.events)
+    uv, yaw = cell.world.mate_error()
+    assert abs(uv[0]) < mm(0.2) and abs(yaw) < 1e-9  # centred across by edges 3 and 4
+
+
+def test_edge_1_not_found_along_the_seam_is_recovered_by_scanning_across():
+    """Vision 5 mm short along P1G1 and 2.5 mm off across: the tab lands beside the notch,
+    and a slide of at most 6 mm (`max_slide_m`) drops off nothing. The paper's proposal:
+    scan across (first +X_obj, which stays on Piece 1, then -X_obj, which finds the
+    notch), back onto Piece 1, slide again."""
+    cell = seam_cell()
+    plan = cell.world.plan()
+    plan = plan.with_errors(translation_error_xy=tuple(mm(2.5) * plan.x_obj() + mm(5.0) * plan.y_obj()))
+    config = AssemblyConfig(centre_in_clearance=False, max_slide_m=mm(6.0), retry_offsets_m=())
+    _, log = _insert(cell, plan, config)
+    assert log.failure_reason is None, log.message
+    names = _phases(log)
+    assert names[names.index("edge1"):names.index("edge2")] == ["edge1", "recover_edge1"]
+    assert _phase(log, "edge1").outcome == "not_found"
+    recovered = _phase(log, "recover_edge1")
+    assert recovered.outcome == "ok" and recovered.detail["side"] == -1.0
+    uv, _ = cell.world.mate_error()
+    assert abs(uv[0]) < mm(0.2)
+
+
+def test_edge_1_found_nowhere_fails_after_the_retries():
+    """The same landing with the recovery's scan too short to reach the notch and no retry:
+    `edge1_not_found`, and the arm backs away with the piece still held."""
+    cell = seam_cell()
+    plan = cell.world.plan()
+    plan = plan.with_errors(translation_error_xy=tuple(mm(2.5) * plan.x_obj() + mm(5.0) * plan.y_obj()))
+    config = AssemblyConfig(centre_in_clearance=False, max_slide_m=mm(6.0), max_edge_search_m=mm(1.0), retry_offsets_m=())
+    ins, log = _insert(cell, plan, config)
+    assert log.failure_reason == "edge1_not_found"
+    assert "gave up after 1 attempts" in log.message
+    assert _phase(log, "recover_edge1").outcome == "failed"
+    assert ins.seam is not None and cell.world.held is not None  # still held: the job puts it back
+    assert cell.robot.contact_world.tolist() == [0.0, 0.0, 0.0]  # backed away, touching nothing
+
+
+def test_a_handle_beside_where_vision_saw_it_is_a_missed_grasp():
+    cell = seam_cell()
+    plan = cell.world.plan()
+    # 8 mm off along the grip's y: the fingers come down either side of nothing and close
+    off = plan.handle_xy + mm(8.0) * np.array([-math.sin(plan.beta_now_rad), math.cos(plan.beta_now_rad)])
+    _, log = _insert(cell, _seen_shifted(plan, off - plan.handle_xy))
+    assert log.failure_reason == "grasp_missed"
+    assert "closed to 0.5 mm, not on the handle" in log.message
+    assert _phases(log) == ["pick"] and _phase(log, "pick").outcome == "failed"
+    assert cell.world.held is None and cell.gripper.opening_m() == pytest.approx(cell.world.g.max_opening_m)
+    np.testing.assert_allclose(cell.world.piece_xy, plan.handle_xy)  # nothing moved it
+
+
+def test_a_finger_landing_on_the_handle_is_a_blocked_grasp():
+    cell = seam_cell()
+    plan = cell.world.plan()
+    # 22 mm off along the closing axis: one finger comes down on top of the handle
+    x_grip = np.array([math.cos(plan.beta_now_rad), math.sin(plan.beta_now_rad)])
+    ins, log = _insert(cell, _seen_shifted(plan, mm(22.0) * x_grip))
+    assert log.failure_reason == "grasp_blocked"
+    assert _phases(log) == ["pick"]
+    assert cell.world.held is None and cell.gripper.opening_m() == pytest.approx(cell.world.g.max_opening_m)
+    # it stopped on the handle's top (25 mm above the table), 19 mm short of the grasp height
+    lowest_tips = min(row[10] for row in ins.ctx.motion.history.rows) - cell.world.g.gripper_length_m
+    handle_top = cell.world.g.thickness_m + cell.world.g.handle_length_m
+    assert handle_top - mm(0.5) < lowest_tips < handle_top
+
+
+def test_a_mate_beyond_the_wrist_yaw_limits_is_refused_before_moving():
+    cell = seam_cell(yaw_limits=(-0.2, 0.2))
+    plan = cell.world.plan()  # the grasp is at -0.4 rad, the mate at 0.35 rad
+    start = cell.robot.commanded()
+    _, log = _insert(cell, plan)
+    assert log.failure_reason == "yaw_out_of_range"
+    assert "[-0.20, 0.20] rad" in log.message
+    # nothing but the retreat after a failure: straight up by `retreat_lift_m`
+    end = cell.robot.commanded()
+    assert (end.x, end.y, end.yaw) == (start.x, start.y, start.yaw)
+    assert end.z == pytest.approx(start.z + AssemblyConfig().retreat_lift_m)
+    assert cell.world.held is None
+
+
+def _held_context(cell, config):
+    motion = motion_for(cell, config)
+    plan = cell.world.plan()
+    yaw = cell.world.g.beta_rad
+    ctx = Context(cell.robot, cell.gripper, motion, cell.world.g.tool(), cell.world.g.clearance_m, config)
+    return ctx, Seam(plan, Grasp(yaw - plan.rotation_rad, yaw, 1.0), ctx.tool)
+
+
+@pytest.mark.parametrize("align", [True, False])
+def test_centre_in_clearance_stands_the_piece_off_the_seam_and_centres_it(align):
+    """The piece set down 0.3 mm too close to the seam, 0.5 mm off across it and turned by
+    0.8 deg: the centring lifts it to hover, touches the seam, stands off by the
+    clearance, centres it between the notch's side walls; with `align_rotation` it also
+    turns it parallel to the seam."""
+    cell = seam_cell()
+    cell.world.hold_at(cell.robot, offset_uv=(mm(0.5), -mm(0.3)), yaw_off_rad=deg(0.8))
+    config = AssemblyConfig(align_rotation=align)
+    ctx, seam = _held_context(cell, config)
+    centre_in_clearance(ctx, seam)
+    rec = ctx.log.phases[-1]
+    assert rec.name == "centre" and rec.outcome == "ok"
+    uv, z, yaw = cell.world.piece_now(cell.robot.measured())
+    assert z == pytest.approx(0.0, abs=1e-9)  # back down on the table
+    if align:
+        assert abs(math.degrees(yaw)) < 0.25, math.degrees(yaw)
+        assert rec.detail["align_deg"] == pytest.approx(-0.8, abs=0.25)
+        mated = cell.world.g.mated_centre_uv()
+        assert np.all(np.abs(uv - mated) < mm(0.15)), (uv - mated) * 1e3
+    else:
+        assert "align_deg" not in rec.detail and math.degrees(yaw) == pytest.approx(0.8)
+        # a turned piece touches the seam at one corner: standing off from that corner
+        # leaves its centre off by the turn over half a side, still nearer than before
+        assert abs((uv - cell.world.g.mated_centre_uv())[0]) < mm(0.2)
+    assert rec.detail["standoff_mm"] == pytest.approx(0.762)
+
+
+def test_free_placement_sets_the_piece_down_where_and_as_it_was_asked():
+    """`FreePlacement` (the first piece of a puzzle; the put-back after a failure): pick,
+    carry at the safe height, turn, lower until the table pushes back, release."""
+    cell = seam_cell()
+    plan = cell.world.plan()
+    goal = np.array([0.12, 0.30])
+    plan = dataclasses.replace(plan, handle_target_xy=goal)
+    config = AssemblyConfig()
+    ins = FreePlacement(cell.robot, cell.gripper, cell.drawing(), config, motion_for(cell, config))
+    log = ins.run(plan)
+    assert log.failure_reason is None, log.message
+    assert _phases(log) == ["pick", "carry", "set_down", "release"]
+    np.testing.assert_allclose(cell.world.piece_xy, goal, atol=1e-6)
+    assert cell.world.piece_yaw == pytest.approx(ins.seam.grasp.yaw_mate_rad)
+    assert _phase(log, "set_down").detail["height_mm"] == pytest.approx(0.0, abs=0.3)
+
+
+def test_free_placement_onto_another_piece_is_not_seated():
+    """Asked to set the piece down where Piece 1 lies: it comes to rest a piece's
+    thickness up, which `set_down` reports as `not_seated` instead of letting go."""
+    cell = seam_cell()
+    plan = cell.world.plan()
+    on_s = cell.world.g.to_world([0.0, -mm(25.0)])
+    plan = dataclasses.replace(plan, handle_target_xy=on_s)
+    config = AssemblyConfig()
+    ins = FreePlacement(cell.robot, cell.gripper, cell.drawing(), config, motion_for(cell, config))
+    log = ins.run(plan)
+    assert log.failure_reason == "not_seated"
+    assert "4.0 mm above the table" in log.message
+    assert cell.world.held is not None  # not let go on top of Piece 1
+
+
+def test_the_seam_camera_is_its_own_camera_model():
+    """The camera the put-back re-observes with: a piece's outline drawn where eq. (2)-(3)
+    with `SeamCamera.CAMERA` maps it (checked on the dark pixels' centroid)."""
+    from jigsawbot.paper import image_to_robot
+
+    cell = seam_cell()
+    cell.robot.setpoint = cell.robot.servo = cell.robot.encoders = ArmPose(0.17, 0.09, 0.15)
+    image = cell.camera.capture()
+    rows, cols = np.nonzero(image < 120)
+    x, y = image_to_robot(SeamCamera.CAMERA, cols.mean(), rows.mean(), 0.17, 0.09)
+    outline = cell.world.moving_outline_xy()
+    import shapely
+
+    c = shapely.Polygon(outline).centroid
+    assert math.hypot(x - c.x, y - c.y) < mm(0.3)
