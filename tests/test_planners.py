@@ -1,6 +1,8 @@
 """The controller's pure planners, without MuJoCo or images: the whole puzzle's placement
 plan (order, neighbours, poses from the side fits, the fit into the assembly area), the
-layout's directions, and the wrist yaws of a grasp."""
+layout's directions, the wrist yaws of a grasp, and the whole-puzzle job's order of work
+(the deferral of a piece whose neighbours were set aside) with its seeing and nesting
+stubbed."""
 
 import math
 from types import SimpleNamespace
@@ -79,3 +81,76 @@ def test_grasp_yaws_keep_both_yaws_in_the_axis_limits():
     with pytest.raises(AssemblyFailed) as exc:
         grasp_yaws(_ctx(-0.1, 0.1), SimpleNamespace(beta_rad=1.5, rotation_rad=0.0))
     assert exc.value.reason == "yaw_out_of_range"
+
+
+# --- the whole-puzzle job's order: the deferral ---------------------------------------------
+
+
+def _job_with_stub_seeing(monkeypatch, grid, fails):
+    """A `PuzzleJob` whose seeing, solving and nesting are stubbed (square pieces laid out
+    as `grid`, an insertion that fails for the slots in `fails`), so that its own order of
+    work runs: the plan, the queue, the deferral. Returns the job, its progress lines and
+    the nestings it asked for, each as (slot, the placed neighbours it found)."""
+    from jigsawbot.assembly import puzzle_job as pj
+    from jigsawbot.assembly.config import AssemblyConfig
+    from jigsawbot.assembly.job import JobConfig
+    from jigsawbot.hardware import CameraMount, CellDrawing, ToolGeometry
+
+    n = sum(v is not None for row in grid for v in row)
+    pieces = [_square(k, 0.30 + 0.05 * (k % 3), 0.10 + 0.06 * (k // 3)) for k in range(n)]
+
+    def perceive_all(cell, result, *args):
+        result.features, result.views = list(range(n)), list(range(n))
+        result.calibration = SimpleNamespace(camera=SimpleNamespace(projection=1e-4))
+
+    monkeypatch.setattr(pj, "perceive_all", perceive_all)
+    monkeypatch.setattr(pj, "seen_on_table", lambda k, f, v, cam: pieces[k])
+    import jigsawbot.solve
+
+    solution = SimpleNamespace(layout=SimpleNamespace(**vars(_layout(grid)), unplaced=[]), rotation_deg=[0.0] * n)
+    monkeypatch.setattr(jigsawbot.solve, "solve_layout", lambda *a, **k: solution)
+    tool = ToolGeometry(0.06, 0.021, 0.005, 0.006, 0.004, 0.04)
+    drawing = CellDrawing(tool, (0.05, 0.05), (0.25, 0.05), (0.5, 0.4), CameraMount(1e-4, 1.0, 0.0, 0.0), CLEARANCE,
+                          assembly_min_m=(0.0, 0.0), assembly_max_m=(0.2, 0.2))
+    said: list[str] = []
+    cell = SimpleNamespace(progress=said.append, drawing=drawing, motion=SimpleNamespace(tare=lambda: None, phase=None))
+    job = pj.PuzzleJob(cell, JobConfig(assembly=AssemblyConfig()), pj.PuzzleJobConfig(len(grid), len(grid[0])))
+    nested = []
+
+    def place_one(sp, k, total):
+        found = pj.placed_neighbours(sp.slot, job.placed)
+        nested.append((sp.slot, found))
+        ok = sp.slot not in fails
+        if ok:
+            job.placed[sp.slot] = job.staged[sp.piece].moved(sp.pose)
+        return pj.PieceRecord(sp.piece, sp.slot, tuple(nb for _, nb in found), pj.Strategy.ONE_NEIGHBOUR, ok,
+                              None if ok else pj.FailureReason.EDGE2_NOT_FOUND)
+
+    monkeypatch.setattr(job, "_place_one", place_one)
+    return job, said, nested
+
+
+def test_a_piece_whose_neighbours_were_set_aside_waits_for_another_neighbour(monkeypatch):
+    """2 x 3, the piece of slot (0, 1) fails: (0, 2) has no placed neighbour when its turn
+    comes, so it waits; once (1, 2) is in, it is nested against that one (below it)."""
+    job, said, nested = _job_with_stub_seeing(monkeypatch, [[0, 1, 2], [3, 4, 5]], fails={(0, 1)})
+    result = job.run()
+    assert result.failure_reason is None, result.message
+    assert [slot for slot, _ in nested] == [(0, 0), (0, 1), (1, 0), (1, 1), (1, 2), (0, 2)]
+    assert dict(nested)[(0, 2)] == [(DOWN, (1, 2))]
+    assert dict(nested)[(1, 1)] == [(LEFT, (1, 0))]  # (0, 1) above it was set aside
+    assert "slot 0,2: no placed neighbour yet, deferred" in said
+    assert sum("deferred" in line for line in said) == 1
+    assert [(r.slot, r.success) for r in result.pieces] == [
+        ((0, 0), True), ((0, 1), False), ((1, 0), True), ((1, 1), True), ((1, 2), True), ((0, 2), True)]
+
+
+def test_a_piece_cut_off_by_set_aside_neighbours_is_reported_not_set_down_free(monkeypatch):
+    """1 x 3, the middle piece fails: the last has no neighbour at its turn nor after
+    waiting, so it is reported `no_placed_neighbour` and never nested (nor set down free)."""
+    job, said, nested = _job_with_stub_seeing(monkeypatch, [[0, 1, 2]], fails={(0, 1)})
+    result = job.run()
+    assert [slot for slot, _ in nested] == [(0, 0), (0, 1)]
+    last = result.pieces[-1]
+    assert (last.slot, last.success, last.failure_reason, last.strategy) == ((0, 2), False, "no_placed_neighbour", "none")
+    assert "slot 0,2: no placed neighbour yet, deferred" in said
