@@ -579,10 +579,12 @@ class SeamCell:
     sensors: SeamSensors
 
     def drawing(self) -> CellDrawing:
+        """The cell's drawing: the tool, the clearance, and an assembly area around S."""
         g = self.world.g
         return CellDrawing(
             tool=g.tool(), calibration_target_xy_m=(0.05, 0.05), staging_min_m=(0.0, 0.0), staging_max_m=(0.5, 0.4),
-            camera=CameraMount(0.0005, 1.0, 0.0, 0.0), clearance_m=g.clearance_m,
+            camera=CameraMount(SeamCamera.CAMERA.projection, 1.0, 0.0, 0.0), clearance_m=g.clearance_m,
+            assembly_min_m=(0.20, 0.15), assembly_max_m=(0.32, 0.28),
         )
 
     def press_site(self) -> PressSite:

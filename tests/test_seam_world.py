@@ -16,6 +16,7 @@ from jigsawbot.assembly.centring import centre_in_clearance
 from jigsawbot.assembly.config import AssemblyConfig
 from jigsawbot.assembly.context import Context, Grasp, Seam
 from jigsawbot.assembly.insertion import FreePlacement, SeamInsertion
+from jigsawbot.frames import rot2
 from jigsawbot.hardware import ArmPose
 from jigsawbot.hardware.conformance import CHECKS, check_driver
 from jigsawbot.units import deg, mm
@@ -280,3 +281,84 @@ def test_the_seam_camera_is_its_own_camera_model():
 
     c = shapely.Polygon(outline).centroid
     assert math.hypot(x - c.x, y - c.y) < mm(0.3)
+
+
+# --- the whole-puzzle job's put-back after a failed insertion -------------------------------
+
+
+def _dense(outline: np.ndarray, per_side: int = 20) -> np.ndarray:
+    return np.concatenate([np.linspace(a, b, per_side, endpoint=False) for a, b in zip(outline, np.roll(outline, -1, axis=0))])
+
+
+def _puzzle_job_on(cell, look=None, seen_turned_rad: float = 0.0):
+    """A `PuzzleJob` on the seam cell with M as its one staged piece, seen where it lies
+    but turned by `seen_turned_rad` about its centre (a vision error), and a `look` that
+    brings the arm camera over a table point."""
+    from types import SimpleNamespace
+
+    from jigsawbot.assembly.job import JobConfig
+    from jigsawbot.assembly.puzzle_job import PuzzleJob, PuzzleJobConfig, SeenPiece
+    from jigsawbot.geometry import SideKind
+
+    motion = motion_for(cell)
+
+    def look_over(xy):
+        motion.move(ArmPose(float(xy[0]), float(xy[1]), 0.15, 0.0, 0.0, 0.0))
+        return cell.camera.capture(), (float(xy[0]), float(xy[1]))
+
+    stub = SimpleNamespace(robot=cell.robot, gripper=cell.gripper, drawing=cell.drawing(), motion=motion,
+                           progress=lambda line: None, look=look or look_over)
+    job = PuzzleJob(stub, JobConfig(), PuzzleJobConfig(1, 2))
+    c = cell.world.piece_xy
+    outline = c + (cell.world.moving_outline_xy() - c) @ rot2(seen_turned_rad).T
+    sides = tuple(np.array([outline[i], outline[(i + 1) % len(outline)]]) for i in range(4))
+    job.staged = [SeenPiece(0, _dense(outline), sides, (SideKind.FLAT,) * 4, c.copy())]
+    job.cam = SeamCamera.CAMERA
+    return job, motion
+
+
+def _failed_insertion(cell, job, motion):
+    """An insertion that fails with the piece held: vision 15 mm short along P1G1, so the
+    tab lands on the table beside Piece 1 (`landed_off_piece`), tilted, and no retry."""
+    plan = cell.world.plan()
+    plan = plan.with_errors(translation_error_xy=tuple(mm(15.0) * plan.y_obj()))
+    config = dataclasses.replace(job.assembly, retry_offsets_m=())
+    ins = SeamInsertion(cell.robot, cell.gripper, cell.drawing(), config, motion)
+    log = ins.run(plan)
+    assert log.failure_reason == "landed_off_piece" and cell.world.held is not None
+    assert cell.robot.measured().pitch != 0.0  # still tilted, low over the table
+    return ins
+
+
+def test_a_piece_whose_insertion_failed_is_put_back_and_seen_again_where_it_lies():
+    from jigsawbot.assembly.puzzle_job import SlotPlan
+    from jigsawbot.frames import Pose2
+
+    cell = seam_cell()
+    staged_xy, staged_yaw = cell.world.piece_xy.copy(), cell.world.piece_yaw
+    truth = _dense(cell.world.moving_outline_xy())
+    job, motion = _puzzle_job_on(cell, seen_turned_rad=deg(2.0))
+    believed = job.staged[0].outline_m.copy()
+    assert np.max(np.linalg.norm(believed - truth, axis=1)) > mm(0.8)
+    ins = _failed_insertion(cell, job, motion)
+    job._put_back(SlotPlan((0, 1), 0, 0, ((0, 0),), Pose2()), ins)
+    # set down on its staging place as it was picked, and let go
+    assert cell.world.held is None and cell.world.released_tilt == 0.0
+    np.testing.assert_allclose(cell.world.piece_xy, staged_xy, atol=mm(0.05))
+    assert cell.world.piece_yaw == pytest.approx(staged_yaw, abs=1e-6)
+    # ... and re-observed there: the job's belief (2 deg off) now fits where it lies
+    np.testing.assert_allclose(job.staged[0].centroid_m, cell.world.piece_xy, atol=mm(0.3))
+    assert np.max(np.linalg.norm(job.staged[0].outline_m - truth, axis=1)) < mm(0.3)
+
+
+def test_a_put_back_piece_not_seen_again_is_a_failed_reobservation():
+    from jigsawbot.assembly.puzzle_job import ReobserveFailed, SlotPlan
+    from jigsawbot.frames import Pose2
+
+    cell = seam_cell()
+    blank = np.full((256, 256), 180, np.uint8)
+    job, motion = _puzzle_job_on(cell, look=lambda xy: (blank, (float(xy[0]), float(xy[1]))))
+    ins = _failed_insertion(cell, job, motion)
+    with pytest.raises(ReobserveFailed, match="not found on its staging place"):
+        job._put_back(SlotPlan((0, 1), 0, 0, ((0, 0),), Pose2()), ins)
+    assert cell.world.held is None  # set down and let go before looking
