@@ -113,22 +113,23 @@ class SeamGeometry:
                 (h, -h), (h, h), (-h, h)]
 
     def sample_points(self, fine_m: float = mm(0.5), seam_m: float = mm(1.0), coarse_m: float = mm(5.0)) -> np.ndarray:
-        """M's outline sampled at its bottom face, mid-height and top face: (N, 3), piece
-        frame. The tab finely, the rest of the seam side less so, at all three heights;
-        the other sides coarsely and at the bottom only (only the table meets them)."""
+        """M's outline sampled: (N, 3), piece frame. The tab finely at its bottom face,
+        mid-height and top face (its tip's face meets the notch's end wall at any height);
+        the rest of the seam side less finely, and the other sides coarsely, at the bottom
+        face only (they meet Piece 1's side wall below its top, or the table)."""
         v = self.outline()
         h = self.side_m / 2
-        seam_pts, far_pts = [], []
+        tab_pts, other_pts = [], []
         for a, b in zip(v, v[1:] + v[:1]):
             a, b = np.array(a), np.array(b)
-            tab = max(a[1], b[1]) < -h + 1e-9 and not (a[1] == b[1] == -h)
             on_seam = max(a[1], b[1]) < -h + 1e-9
+            tab = on_seam and not (a[1] == b[1] == -h)
             step = fine_m if tab else seam_m if on_seam else coarse_m
             n = max(1, math.ceil(np.linalg.norm(b - a) / step))
-            (seam_pts if on_seam else far_pts).extend(a + (b - a) * (k / n) for k in range(n))
-        seam, far = np.array(seam_pts), np.array(far_pts)
-        layers = [np.column_stack((seam, np.full(len(seam), z))) for z in (0.0, self.thickness_m / 2, self.thickness_m)]
-        return np.concatenate([*layers, np.column_stack((far, np.zeros(len(far))))])
+            (tab_pts if tab else other_pts).extend(a + (b - a) * (k / n) for k in range(n))
+        tab, other = np.array(tab_pts), np.array(other_pts)
+        layers = [np.column_stack((tab, np.full(len(tab), z))) for z in (0.0, self.thickness_m / 2, self.thickness_m)]
+        return np.concatenate([*layers, np.column_stack((other, np.zeros(len(other))))])
 
 
 class SeamWorld:
@@ -274,7 +275,9 @@ class SeamWorld:
             inside = self._in_stationary(uv)
             if inside.any():
                 idx = low[inside]
-                self._push_out(out, idx, world, before, uv[inside], t, self._stationary_escape, self._seam_rot)
+                came_from = g.to_seam(before[idx, :2])
+                self._push_out(out, idx, world, before, uv[inside], t, lambda p: self._stationary_escape(p, came_from),
+                               self._seam_rot)
         # the moving piece lying on the table, and its handle: only the fingers can meet them
         if self.held is None:
             f = world[:n_fingers]
@@ -299,7 +302,7 @@ class SeamWorld:
         out[up, 2] = np.maximum(out[up, 2], top - world[up, 2])
         if not from_above.all():
             side = idx[~from_above]
-            out[side, :2] = escape(local[~from_above]) @ frame.T
+            out[side, :2] = escape(local)[~from_above] @ frame.T
 
     @property
     def _seam_rot(self) -> np.ndarray:
@@ -324,16 +327,24 @@ class SeamWorld:
         return (u > u0) & (u < u1) & (v > v0) & (v < v1)
 
     @staticmethod
-    def _nearest(cands_u, cands_v) -> np.ndarray:
-        """Of several candidate moves per point (lists of u and v components), the shortest: (N, 2)."""
+    def _nearest(cands_u, cands_v, towards=None) -> np.ndarray:
+        """Of several candidate moves per point (lists of u and v components), the shortest,
+        or with `towards` ((N, 2), each point's offset to where it came from) the one
+        that ends nearest to where it came from: (N, 2)."""
         du, dv = np.array(cands_u), np.array(cands_v)  # (K, N)
-        best = np.argmin(du * du + dv * dv, axis=0)
+        if towards is None:
+            best = np.argmin(du * du + dv * dv, axis=0)
+        else:
+            best = np.argmin((du - towards[:, 0]) ** 2 + (dv - towards[:, 1]) ** 2, axis=0)
         cols = np.arange(du.shape[1])
         return np.column_stack((du[best, cols], dv[best, cols]))
 
-    def _stationary_escape(self, uv: np.ndarray) -> np.ndarray:
-        """Smallest horizontal move (seam frame) out of S's footprint: across one of the
-        slab's sides, or into the notch (the nearest point of its neck or head)."""
+    def _stationary_escape(self, uv: np.ndarray, came_from: np.ndarray) -> np.ndarray:
+        """The horizontal move (seam frame) out of S's footprint, across one of the slab's
+        sides or into the notch (the nearest point of its neck or head): the one that ends
+        nearest to where the point came from, i.e. back out through the face it crossed
+        (the nearest way out would send a point of M's seam side, pressed into S's side,
+        sideways into the notch's mouth)."""
         g = self.g
         u, v = uv[:, 0], uv[:, 1]
         zero = np.zeros_like(u)
@@ -341,6 +352,7 @@ class SeamWorld:
         return self._nearest(
             [-g.stationary_half_width_m - u, g.stationary_half_width_m - u, zero, zero, np.clip(u, a0, a1) - u, np.clip(u, c0, c1) - u],
             [zero, zero, -g.side_m - v, -v, np.clip(v, b0, b1) - v, np.clip(v, d0, d1) - v],
+            came_from - uv,
         )
 
     def _square_escape(self, local: np.ndarray) -> np.ndarray:
@@ -445,7 +457,13 @@ class SeamRobot(FakeRobot):
         scale = np.divide(force, sums, out=np.zeros(3), where=np.abs(sums) > 1e-15)
         per_point = share * scale
         grip = rot @ np.array([0.0, 0.0, -(self.world.g.gripper_length_m - mm(8.0))])
-        self.contact_torque = np.cross(offsets[pushed] - grip, per_point).sum(axis=0)
+        r = offsets[pushed] - grip
+        f = per_point
+        self.contact_torque = np.array([
+            float(r[:, 1] @ f[:, 2] - r[:, 2] @ f[:, 1]),
+            float(r[:, 2] @ f[:, 0] - r[:, 0] @ f[:, 2]),
+            float(r[:, 0] @ f[:, 1] - r[:, 1] @ f[:, 0]),
+        ])  # the sum of r x f
 
     def tip_push_n(self) -> float:  # `FakeRobot`'s helper: not used by this world
         return float(self.contact_world[2])

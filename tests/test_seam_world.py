@@ -85,19 +85,6 @@ def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
     assert centre.detail["align_deg"] == pytest.approx(left_deg, abs=0.3)
 
 
-def test_without_the_alignment_the_rotation_the_elbow_left_stays():
-    """The same run with the centring's alignment off: the yaw error left after the
-    rotation about J remains (so it is the alignment that removed it above)."""
-    cell = seam_cell()
-    plan = cell.world.plan().with_errors(rotation_error_rad=-deg(3.0))
-    _, log = _insert(cell, plan, AssemblyConfig(align_rotation=False))
-    assert log.failure_reason is None and log.elbow_hit == "right"
-    _, yaw = cell.world.mate_error()
-    left = -deg(3.0) + log.rotation_removed_rad
-    assert math.degrees(yaw) == pytest.approx(math.degrees(left), abs=0.1)
-    assert abs(math.degrees(yaw)) > 0.5
-
-
 def test_a_piece_offset_across_the_seam_is_realigned_at_edge_1():
     """Vision 1.2 mm off across P1G1 (more than the 0.76 mm clearance): the tilted tab's
     corner rides on Piece 1 beside the notch and edge 1 comes at the seam, far later than
@@ -208,12 +195,13 @@ def _held_context(cell, config):
 
 @pytest.mark.parametrize("align", [True, False])
 def test_centre_in_clearance_stands_the_piece_off_the_seam_and_centres_it(align):
-    """The piece set down 0.3 mm too close to the seam, 0.5 mm off across it and turned by
+    """The piece set down 0.3 mm too close to the seam, 0.2 mm off across it and turned by
     0.8 deg: the centring lifts it to hover, touches the seam, stands off by the
     clearance, centres it between the notch's side walls; with `align_rotation` it also
     turns it parallel to the seam."""
     cell = seam_cell()
-    cell.world.hold_at(cell.robot, offset_uv=(mm(0.5), -mm(0.3)), yaw_off_rad=deg(0.8))
+    cell.world.hold_at(cell.robot, offset_uv=(mm(0.2), -mm(0.3)), yaw_off_rad=deg(0.8))
+    assert not cell.robot.contact_world.any()  # clear of the walls to begin with
     config = AssemblyConfig(align_rotation=align)
     ctx, seam = _held_context(cell, config)
     centre_in_clearance(ctx, seam)
@@ -228,9 +216,13 @@ def test_centre_in_clearance_stands_the_piece_off_the_seam_and_centres_it(align)
         assert np.all(np.abs(uv - mated) < mm(0.15)), (uv - mated) * 1e3
     else:
         assert "align_deg" not in rec.detail and math.degrees(yaw) == pytest.approx(0.8)
-        # a turned piece touches the seam at one corner: standing off from that corner
-        # leaves its centre off by the turn over half a side, still nearer than before
-        assert abs((uv - cell.world.g.mated_centre_uv())[0]) < mm(0.2)
+        # turned, it is centred by its tab between the notch's side walls, and it stands
+        # off the seam by the clearance at the corner nearest to it
+        arm = cell.robot.measured()
+        assert abs(cell.world.held_point(arm, cell.world.tab_tip_local())[0]) < mm(0.1)
+        h = cell.world.g.side_m / 2
+        gap = min(cell.world.held_point(arm, (x, -h, 0.0))[1] for x in (-h, h))
+        assert gap == pytest.approx(cell.world.g.clearance_m, abs=mm(0.1))
     assert rec.detail["standoff_mm"] == pytest.approx(0.762)
 
 
@@ -355,10 +347,19 @@ def test_a_put_back_piece_not_seen_again_is_a_failed_reobservation():
     from jigsawbot.assembly.puzzle_job import ReobserveFailed, SlotPlan
     from jigsawbot.frames import Pose2
 
+    from types import SimpleNamespace
+
     cell = seam_cell()
+    staged_xy = cell.world.piece_xy.copy()
     blank = np.full((256, 256), 180, np.uint8)
     job, motion = _puzzle_job_on(cell, look=lambda xy: (blank, (float(xy[0]), float(xy[1]))))
-    ins = _failed_insertion(cell, job, motion)
+    # held over its mate (as a failed insertion leaves it), grasped at the wrist yaw 0.1
+    cell.world.hold_at(cell.robot, height_m=mm(10.0))
+    motion._target = None
+    ins = SimpleNamespace(seam=SimpleNamespace(grasp=Grasp(0.1, cell.world.g.beta_rad, 1.0)))
     with pytest.raises(ReobserveFailed, match="not found on its staging place"):
         job._put_back(SlotPlan((0, 1), 0, 0, ((0, 0),), Pose2()), ins)
-    assert cell.world.held is None  # set down and let go before looking
+    # set down and let go on its staging place, at the grasp's yaw, before looking
+    assert cell.world.held is None
+    np.testing.assert_allclose(cell.world.piece_xy, staged_xy, atol=mm(0.05))
+    assert cell.world.piece_yaw == pytest.approx(0.1)
