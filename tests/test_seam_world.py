@@ -85,6 +85,19 @@ def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
     assert centre.detail["align_deg"] == pytest.approx(left_deg, abs=0.3)
 
 
+def test_the_mirror_error_lands_the_left_elbow_and_is_turned_back_clockwise():
+    """Vision 3 deg off the other way: the left elbow lands, the turn about J is clockwise;
+    without the final centring the yaw left is what that turn did not take out."""
+    cell = seam_cell()
+    plan = cell.world.plan().with_errors(rotation_error_rad=deg(3.0))
+    _, log = _insert(cell, plan, FAST)
+    assert log.failure_reason is None, log.message
+    assert log.elbow_hit == "left" and log.rotation_error_removed is True
+    assert -deg(3.0) < log.rotation_removed_rad < -deg(1.0)
+    _, yaw = cell.world.mate_error()
+    assert yaw == pytest.approx(deg(3.0) + log.rotation_removed_rad, abs=deg(0.05))
+
+
 def test_a_piece_offset_across_the_seam_is_realigned_at_edge_1():
     """Vision 1.2 mm off across P1G1 (more than the 0.76 mm clearance): the tilted tab's
     corner rides on Piece 1 beside the notch and edge 1 comes at the seam, far later than
