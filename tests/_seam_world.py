@@ -80,6 +80,9 @@ class SeamGeometry:
     grasp_height_m: float = mm(6.0)
     max_opening_m: float = mm(40.0)
     stationary_half_width_m: float = mm(35.0)
+    second_neighbour: bool = False
+    """An L-shaped pocket: a second placed piece S2 (flat sides) beside M's mated place on
+    its +u side, `clearance_m` off, its side at right angles to the first seam."""
     """S reaches this far either side of the notch (wider than M, so that a turned M's
     elbow lands on it)."""
 
@@ -278,6 +281,14 @@ class SeamWorld:
                 came_from = g.to_seam(before[idx, :2])
                 self._push_out(out, idx, world, before, uv[inside], t, lambda p: self._stationary_escape(p, came_from),
                                self._seam_rot)
+            if g.second_neighbour:
+                box = self._second_box()
+                in2 = self._in_box(uv[:, 0], uv[:, 1], *box)
+                if in2.any():
+                    idx = low[in2]
+                    came_from = g.to_seam(before[idx, :2])
+                    self._push_out(out, idx, world, before, uv[in2], t, lambda p: self._box_escape(p, came_from, box),
+                                   self._seam_rot)
         # the moving piece lying on the table, and its handle: only the fingers can meet them
         if self.held is None:
             f = world[:n_fingers]
@@ -354,6 +365,18 @@ class SeamWorld:
             [zero, zero, -g.side_m - v, -v, np.clip(v, b0, b1) - v, np.clip(v, d0, d1) - v],
             came_from - uv,
         )
+
+    def _second_box(self):
+        g = self.g
+        u0 = g.side_m / 2 + g.clearance_m
+        return (u0, u0 + mm(40.0), g.clearance_m, g.clearance_m + g.side_m)
+
+    def _box_escape(self, uv: np.ndarray, came_from: np.ndarray, box) -> np.ndarray:
+        """Out of a box's footprint, back through the face crossed (as `_stationary_escape`)."""
+        u0, u1, v0, v1 = box
+        u, v = uv[:, 0], uv[:, 1]
+        zero = np.zeros_like(u)
+        return self._nearest([u0 - u, u1 - u, zero, zero], [zero, zero, v0 - v, v1 - v], came_from - uv)
 
     def _square_escape(self, local: np.ndarray) -> np.ndarray:
         h = self.g.side_m / 2

@@ -98,6 +98,28 @@ def test_the_mirror_error_lands_the_left_elbow_and_is_turned_back_clockwise():
     assert yaw == pytest.approx(deg(3.0) + log.rotation_removed_rad, abs=deg(0.05))
 
 
+def test_into_an_l_shaped_pocket_the_second_seam_is_the_reference_across():
+    """A second placed piece beside the mate at right angles (an L-shaped pocket), and the
+    3 deg error: after the elbow hit the yaw is aligned on the first seam while still
+    tilted, and the final centring stands the piece off the second neighbour by the
+    clearance instead of centring it between the notch's side walls."""
+    from _seam_world import SeamGeometry
+
+    cell = seam_cell(SeamGeometry(second_neighbour=True))
+    plan = cell.world.plan().with_errors(rotation_error_rad=-deg(3.0))
+    _, log = _insert(cell, plan, second_normal_xy=tuple(plan.x_obj()))
+    assert log.failure_reason is None, log.message
+    names = _phases(log)
+    assert names.index("push_in") < names.index("align_tilted") < names.index("tilt_back")
+    assert log.elbow_hit == "right"
+    left_deg = 3.0 - math.degrees(log.rotation_removed_rad)
+    assert _phase(log, "align_tilted").detail["turned_deg"] == pytest.approx(left_deg, abs=0.2)
+    centre = _phase(log, "centre")
+    assert centre.detail["shift_n21_mm"] == pytest.approx(-0.762) and not any(k.startswith("shift_x") for k in centre.detail)
+    uv, yaw = cell.world.mate_error()
+    assert np.all(np.abs(uv) < mm(0.15)) and abs(math.degrees(yaw)) < 0.2, (uv * 1e3, math.degrees(yaw))
+
+
 def test_a_piece_offset_across_the_seam_is_realigned_at_edge_1():
     """Vision 1.2 mm off across P1G1 (more than the 0.76 mm clearance): the tilted tab's
     corner rides on Piece 1 beside the notch and edge 1 comes at the seam, far later than
