@@ -6,11 +6,14 @@ The world, in the seam frame (u across the seam along X_obj, v along Y_obj, orig
 stationary piece's side centre P2, z up from the table):
 
 * the **table**, z = 0 everywhere;
-* the **stationary piece** S, a slab of thickness t over u in [-A/2, A/2], v in [-A, 0]:
+* the **stationary piece** S, a slab of thickness t over u in [-W, W] (wider than M, so
+  that a turned M's elbow lands on it), v in [-A, 0]:
   its top is the *ledge* the tilted piece lands and slides on, its side at v = 0 the
   *wall* the nested piece is centred against, and a keyhole *notch* (the blank) cut into
   it: a neck |u| < Wn/2 from v = 0 down to the shoulder, a wider head |u| < Wh/2 down to
   the notch's end wall;
+* optionally a **second neighbour** S2 (`SeamGeometry.second_neighbour`), a flat-sided
+  slab beside M's mated place across the seam's direction: an L-shaped pocket;
 * the **moving piece** M, a square of side A with a matching tab (neck, then a wider
   head) on its seam side, `clearance_m` smaller all round than the notch, carrying a
   handle (a cylinder) at its centre. It lies on the table until the fingers close on the
@@ -19,15 +22,21 @@ stationary piece's side centre P2, z up from the table):
 
 The arm is a position servo of finite stiffness against a rigid world (eq. 12): every
 tick the set-point ramps towards the command at the axes' speed limits; the tool (the two
-finger tips, and the held piece's outline sampled at three heights) is then pushed out of
-whatever it penetrates, up if the point came from above a top, sideways out of the
-footprint if it came from the side (frictionless contacts). The encoders read where the
-tool came to rest; the contact force is the servo's pull k (measured - set-point), shared
+finger tips, and the held piece's outline: the tab at three heights, the rest at its
+bottom face) is then pushed out of whatever it penetrates, sideways first and then up:
+up if the point came from above a top, sideways out of the footprint if it came from the
+side (frictionless contacts). The encoders read where the
+tool came to rest (a point pushed sideways leaves back through the face it crossed; only
+the bottom face and the finger tips rest on a top, a side face coming down onto a top's
+edge slides off it); the contact force is the servo's pull k (measured - set-point), shared
 among the penetrating points in proportion to their penetration. The finger sensors read
 that force in the gripper frame, each finger half of it, plus the two torques the grip
 transmits: about the gripper's y axis (an off-axis upward push: a tip difference) and
 about its z axis (a twist in the table plane: a side difference). Raw readings, with the
 paper's gains, a constant offset and seeded noise, as `SensorCalibration` expects.
+
+The arm camera (`SeamCamera`) draws the pieces lying on the table, dark on a light table,
+through an exact eq. (2)-(3) model, for the re-observations of the whole-puzzle job.
 
 `SeamWorld.plan()` is what a perfect vision would hand the controller (`MatePlan`);
 `MatePlan.with_errors` scripts the paper's vision errors. `SeamWorld.mate_error()` scores

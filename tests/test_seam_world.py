@@ -85,13 +85,16 @@ def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
     assert centre.detail["align_deg"] == pytest.approx(left_deg, abs=0.3)
 
 
-def test_the_mirror_error_lands_the_left_elbow_and_is_turned_back_clockwise():
-    """Vision 3 deg off the other way: the left elbow lands, the turn about J is clockwise;
-    without the final centring the yaw left is what that turn did not take out."""
-    cell = seam_cell()
+def test_the_mirror_error_with_the_half_turned_wrist_lands_the_left_elbow():
+    """Vision 3 deg off the other way, and wrist limits that leave only the half-turned
+    grasp (s = -1: finger 1 on -X_obj, pitch and tool points change sign): the left elbow
+    lands, the turn about J is clockwise; without the final centring the yaw left is what
+    that turn did not take out."""
+    cell = seam_cell(yaw_limits=(-0.3, 3.6))  # the grasp at -0.4 rad is out of reach
     plan = cell.world.plan().with_errors(rotation_error_rad=deg(3.0))
-    _, log = _insert(cell, plan, FAST)
+    ins, log = _insert(cell, plan, FAST)
     assert log.failure_reason is None, log.message
+    assert ins.seam.s == -1.0 and ins.seam.grasp.yaw_mate_rad == pytest.approx(plan.beta_rad + math.pi)
     assert log.elbow_hit == "left" and log.rotation_error_removed is True
     assert -deg(3.0) < log.rotation_removed_rad < -deg(1.0)
     _, yaw = cell.world.mate_error()
