@@ -415,6 +415,7 @@ class SeamRobot(FakeRobot):
         self.contact_torque = np.zeros(3)
         self.ticks = 0
         self._last_key = None
+        self.rot = np.eye(3)
 
     def limits(self):
         lo, hi = super().limits()
@@ -447,18 +448,18 @@ class SeamRobot(FakeRobot):
         if key == self._last_key:
             return  # the servo held still, the world is static: the tool rests where it did
         self._last_key = key
-        rot = np.array(gripper_rotation(*servo[3:])).reshape(3, 3)
+        rot = self.rot = np.array(gripper_rotation(*servo[3:])).reshape(3, 3)
         at = servo[:3].copy()
-        offsets = local @ rot.T
         n_f = N_FINGER_POINTS
         # broad phase: the tool well clear of every solid
-        zmin = at[2] + offsets[:, 2].min()
+        zmin = at[2] + (local @ rot[2]).min()
         if zmin > self.world.g.thickness_m + self.world.g.handle_length_m + 0.005 or (
                 self.world.held is not None and zmin > self.world.g.thickness_m + 0.005):
             self.encoders = self.servo
             self.contact_world = np.zeros(3)
             self.contact_torque = np.zeros(3)
             return
+        offsets = local @ rot.T
         prev = self.encoders.as_array()
         prev_rot = np.array(gripper_rotation(*prev[3:])).reshape(3, 3)
         before = prev[:3] + local @ prev_rot.T
@@ -570,17 +571,14 @@ class SeamSensors:
 
     def true_forces(self) -> np.ndarray:
         r = self.robot
-        p = r.encoders
-        rot = np.array(gripper_rotation(p.yaw, p.pitch, p.roll)).reshape(3, 3)
-        f = rot.T @ r.contact_world
-        tau = rot.T @ r.contact_torque
-        tip_diff = -tau[1] / self.lever  # an upward push on the +x side loads finger 1's tip
-        side_diff = tau[2] / self.lever  # a counter-clockwise twist pushes finger 1 towards +y
-        out = np.empty((2, 3))
-        out[:, 0] = f[2] / 2 + np.array([-0.5, 0.5]) * tip_diff
-        out[:, 1] = f[1] / 2 + np.array([-0.5, 0.5]) * side_diff
-        out[:, 2] = f[0] / 2
-        return out
+        if not (r.contact_world.any() or r.contact_torque.any()):
+            return np.zeros((2, 3))
+        rot = r.rot  # the wrist's angles are the servo's: the axes are stiff in rotation
+        fx, fy, fz = rot.T @ r.contact_world
+        _, ty, tz = rot.T @ r.contact_torque
+        tip = 0.5 * -ty / self.lever  # an upward push on the +x side loads finger 1's tip
+        side = 0.5 * tz / self.lever  # a counter-clockwise twist pushes finger 1 towards +y
+        return np.array([[fz / 2 - tip, fy / 2 - side, fx / 2], [fz / 2 + tip, fy / 2 + side, fx / 2]])
 
     def read(self) -> FingerForces:
         values = self.true_forces() * self.gains + self.offset + self.rng.normal(0.0, self.NOISE_N, size=(2, 3))

@@ -85,6 +85,7 @@ def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
     assert centre.detail["align_deg"] == pytest.approx(left_deg, abs=0.3)
 
 
+@pytest.mark.slow
 def test_the_mirror_error_with_the_half_turned_wrist_lands_the_left_elbow():
     """Vision 3 deg off the other way, and wrist limits that leave only the half-turned
     grasp (s = -1: finger 1 on -X_obj, pitch and tool points change sign): the left elbow
@@ -101,6 +102,7 @@ def test_the_mirror_error_with_the_half_turned_wrist_lands_the_left_elbow():
     assert yaw == pytest.approx(deg(3.0) + log.rotation_removed_rad, abs=deg(0.05))
 
 
+@pytest.mark.slow
 def test_into_an_l_shaped_pocket_the_second_seam_is_the_reference_across():
     """A second placed piece beside the mate at right angles (an L-shaped pocket), and the
     3 deg error: after the elbow hit the yaw is aligned on the first seam while still
