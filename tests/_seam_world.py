@@ -164,9 +164,16 @@ class SeamWorld:
     # -- what perfect vision would say --------------------------------------------------
 
     def plan(self) -> MatePlan:
+        from jigsawbot.vision.corner import side_centre
+
         g = self.g
         h = g.side_m / 2
-        p1 = self.piece_xy + rot2(self.piece_yaw) @ np.array([0.0, -h])
+        # P1 as vision finds it: the arc-length centre of the seam side (its straight parts
+        # and the tab), so a little way out into the tab; the tab reaches beyond it
+        side = np.array(self.g.outline()[:10])
+        p1_local = side_centre(side)
+        p1 = self.piece_xy + rot2(self.piece_yaw) @ p1_local
+        tab_depth = float(p1_local[1] - side[:, 1].min())
         mated_yaw = g.beta_rad  # M's +y along +v at the mate
         area = g.side_m ** 2 + g.neck_w_m * g.neck_l_m + g.head_w_m * g.head_l_m
         return MatePlan(
@@ -175,7 +182,7 @@ class SeamWorld:
             stationary_side_xy=g.to_world([0.0, 0.0]),
             rotation_rad=wrap_angle(mated_yaw - self.piece_yaw),
             handle_target_xy=g.to_world(g.mated_centre_uv()),
-            tab_depth_m=g.tab_depth_m,
+            tab_depth_m=tab_depth,
             moving_area_m2=area,
             moving_edge_distance_m=h,
         )

@@ -154,3 +154,34 @@ def test_a_piece_cut_off_by_set_aside_neighbours_is_reported_not_set_down_free(m
     last = result.pieces[-1]
     assert (last.slot, last.success, last.failure_reason, last.strategy) == ((0, 2), False, "no_placed_neighbour", "none")
     assert "slot 0,2: no placed neighbour yet, deferred" in said
+
+
+def test_mate_plan_is_the_seam_in_table_coordinates():
+    """`mate_plan`: the paper's G1, P1, theta and G3 for a piece moved by a planned pose,
+    the convexity's depth beyond P1 (0 for a flat side, the bulge for a tab), area and l."""
+    from jigsawbot.assembly.puzzle_job import mate_plan
+    from jigsawbot.frames import Pose2
+
+    square = _square(0, 0.30, 0.10)
+    pose = Pose2(0.05, -0.02, 0.4)
+    plan = mate_plan(square, pose, 0, (0.0, 0.0))
+    np.testing.assert_allclose(plan.handle_xy, [0.30, 0.10])
+    np.testing.assert_allclose(plan.moving_side_xy, [0.30, 0.10 - A / 2], atol=1e-12)  # side 0 runs along the bottom
+    np.testing.assert_allclose(plan.handle_target_xy, pose.apply(np.array([[0.30, 0.10]]))[0])
+    assert plan.rotation_rad == 0.4 and plan.tab_depth_m == 0.0
+    assert plan.moving_area_m2 == pytest.approx(A * A, rel=1e-9)
+    assert plan.moving_edge_distance_m == pytest.approx(A / 2)
+    # the object frame at the mate: Y_obj from P1 to G1, turned with the piece
+    assert plan.beta_rad == pytest.approx(0.4)
+    # a tab: side 0 bulging 6 mm out at its middle
+    sides = list(square.sides_m)
+    bulge = sides[0].copy()
+    bulge[len(bulge) // 2, 1] -= 0.006
+    tabbed = SeenPiece(0, square.outline_m, (bulge, *sides[1:]), square.kinds, square.centroid_m)
+    # P1 is the side's arc-length centre (`vision.corner.side_centre`), pulled out into the
+    # tab by it: the tab reaches beyond P1 by what is left of the bulge
+    bumped = mate_plan(tabbed, pose, 0, (0.0, 0.0))
+    apex_y = 0.10 - A / 2 - 0.006
+    assert 0.10 - A / 2 - 0.006 < bumped.moving_side_xy[1] < 0.10 - A / 2
+    assert bumped.tab_depth_m == pytest.approx(bumped.moving_side_xy[1] - apex_y, abs=2e-5)
+    assert bumped.a_m == pytest.approx(0.10 - bumped.moving_side_xy[1], abs=2e-5)
