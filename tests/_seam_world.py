@@ -58,7 +58,7 @@ from jigsawbot.frames import rot2, wrap_angle
 from jigsawbot.paper import CameraModel, robot_to_image
 from jigsawbot.hardware import ArmPose, CameraMount, CellDrawing, FingerForces, ToolGeometry, gripper_rotation
 from jigsawbot.hardware.conformance import PressSite
-from jigsawbot.units import deg, mm
+from jigsawbot.units import mm
 
 STIFFNESS_N_PER_M = 2000.0  # the servo's, as `MotionConfig.arm_stiffness_n_per_m`
 TICK_S = 0.005

@@ -7,18 +7,24 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from _seam_world import SeamCamera, motion_for, seam_cell
+import shapely
+from _seam_world import SeamCamera, SeamGeometry, motion_for, seam_cell
 
 from jigsawbot.assembly.centring import centre_in_clearance
 from jigsawbot.assembly.config import AssemblyConfig
 from jigsawbot.assembly.context import Context, Grasp, Seam
 from jigsawbot.assembly.insertion import FreePlacement, SeamInsertion
-from jigsawbot.frames import rot2
+from jigsawbot.assembly.job import JobConfig
+from jigsawbot.assembly.puzzle_job import PuzzleJob, PuzzleJobConfig, ReobserveFailed, SeenPiece, SlotPlan
+from jigsawbot.frames import Pose2, rot2
+from jigsawbot.geometry import SideKind
 from jigsawbot.hardware import ArmPose
 from jigsawbot.hardware.conformance import CHECKS, check_driver
+from jigsawbot.paper import image_to_robot
 from jigsawbot.units import deg, mm
 
 FAST = AssemblyConfig(centre_in_clearance=False)
@@ -56,7 +62,6 @@ def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
     push-in; the controller turns about J until it comes free, and the centring's
     alignment passes take out the rest."""
     cell = seam_cell()
-    _, yaw0 = cell.world.mate_error()
     plan = cell.world.plan().with_errors(rotation_error_rad=-deg(3.0))
     _, log = _insert(cell, plan)
     assert log.failure_reason is None, log.message
@@ -78,7 +83,7 @@ def test_an_elbow_hit_is_seen_on_the_right_and_its_rotation_removed():
     assert np.all(np.abs(uv) < mm(0.15)), uv * 1e3
     assert cell.world.held is None and cell.world.released_tilt == 0.0
     # the centring stood the piece off the seam by the clearance, and the alignment turned
-    # it by what the rotation about J left (3 deg minus alpha), the other way round
+    # it counter-clockwise by what the rotation about J left (3 deg minus alpha)
     centre = _phase(log, "centre")
     left_deg = 3.0 - math.degrees(log.rotation_removed_rad)
     assert centre.detail["standoff_mm"] == pytest.approx(0.762)
@@ -108,8 +113,6 @@ def test_into_an_l_shaped_pocket_the_second_seam_is_the_reference_across():
     3 deg error: after the elbow hit the yaw is aligned on the first seam while still
     tilted, and the final centring stands the piece off the second neighbour by the
     clearance instead of centring it between the notch's side walls."""
-    from _seam_world import SeamGeometry
-
     cell = seam_cell(SeamGeometry(second_neighbour=True))
     plan = cell.world.plan().with_errors(rotation_error_rad=-deg(3.0))
     _, log = _insert(cell, plan, second_normal_xy=tuple(plan.x_obj()))
@@ -168,7 +171,7 @@ def test_edge_1_not_found_along_the_seam_is_recovered_by_scanning_across():
     assert abs(uv[0]) < mm(0.2)
 
 
-def test_edge_1_found_nowhere_fails_after_the_retries():
+def test_edge_1_found_nowhere_is_edge1_not_found_with_the_piece_still_held():
     """The same landing with the recovery's scan too short to reach the notch and no retry:
     `edge1_not_found`, and the arm backs away with the piece still held."""
     cell = seam_cell()
@@ -301,16 +304,12 @@ def test_free_placement_onto_another_piece_is_not_seated():
 def test_the_seam_camera_is_its_own_camera_model():
     """The camera the put-back re-observes with: a piece's outline drawn where eq. (2)-(3)
     with `SeamCamera.CAMERA` maps it (checked on the dark pixels' centroid)."""
-    from jigsawbot.paper import image_to_robot
-
     cell = seam_cell()
     cell.robot.setpoint = cell.robot.servo = cell.robot.encoders = ArmPose(0.17, 0.09, 0.15)
     image = cell.camera.capture()
     rows, cols = np.nonzero(image < 120)
     x, y = image_to_robot(SeamCamera.CAMERA, cols.mean(), rows.mean(), 0.17, 0.09)
     outline = cell.world.moving_outline_xy()
-    import shapely
-
     c = shapely.Polygon(outline).centroid
     assert math.hypot(x - c.x, y - c.y) < mm(0.3)
 
@@ -326,12 +325,6 @@ def _puzzle_job_on(cell, look=None, seen_turned_rad: float = 0.0):
     """A `PuzzleJob` on the seam cell with M as its one staged piece, seen where it lies
     but turned by `seen_turned_rad` about its centre (a vision error), and a `look` that
     brings the arm camera over a table point."""
-    from types import SimpleNamespace
-
-    from jigsawbot.assembly.job import JobConfig
-    from jigsawbot.assembly.puzzle_job import PuzzleJob, PuzzleJobConfig, SeenPiece
-    from jigsawbot.geometry import SideKind
-
     motion = motion_for(cell)
 
     def look_over(xy):
@@ -363,9 +356,6 @@ def _failed_insertion(cell, job, motion):
 
 
 def test_a_piece_whose_insertion_failed_is_put_back_and_seen_again_where_it_lies():
-    from jigsawbot.assembly.puzzle_job import SlotPlan
-    from jigsawbot.frames import Pose2
-
     cell = seam_cell()
     staged_xy, staged_yaw = cell.world.piece_xy.copy(), cell.world.piece_yaw
     truth = _dense(cell.world.moving_outline_xy())
@@ -384,18 +374,12 @@ def test_a_piece_whose_insertion_failed_is_put_back_and_seen_again_where_it_lies
 
 
 def test_a_put_back_piece_not_seen_again_is_a_failed_reobservation():
-    from jigsawbot.assembly.puzzle_job import ReobserveFailed, SlotPlan
-    from jigsawbot.frames import Pose2
-
-    from types import SimpleNamespace
-
     cell = seam_cell()
     staged_xy = cell.world.piece_xy.copy()
     blank = np.full((256, 256), 180, np.uint8)
     job, motion = _puzzle_job_on(cell, look=lambda xy: (blank, (float(xy[0]), float(xy[1]))))
     # held over its mate (as a failed insertion leaves it), grasped at the wrist yaw 0.1
     cell.world.hold_at(cell.robot, height_m=mm(10.0))
-    motion._target = None
     ins = SimpleNamespace(seam=SimpleNamespace(grasp=Grasp(0.1, cell.world.g.beta_rad, 1.0)))
     with pytest.raises(ReobserveFailed, match="not found on its staging place"):
         job._put_back(SlotPlan((0, 1), 0, 0, ((0, 0),), Pose2()), ins)
