@@ -158,6 +158,7 @@ class SeamWorld:
         """While held: M's centre (bottom face) in the gripper frame and its yaw relative to the wrist's."""
         self.points_local = geometry.sample_points()
         self.released_tilt = 0.0
+        """The wrist's pitch when the fingers last let M go (0: set down level)."""
         self._tool_key, self._tool = None, None
         self._cs = (math.cos(geometry.beta_rad), math.sin(geometry.beta_rad))
 
@@ -505,9 +506,6 @@ class SeamRobot(FakeRobot):
             float(r[:, 0] @ f[:, 1] - r[:, 1] @ f[:, 0]),
         ])  # the sum of r x f
 
-    def tip_push_n(self) -> float:  # `FakeRobot`'s helper: not used by this world
-        return float(self.contact_world[2])
-
 
 class SeamGripper:
     """Two fingers that close on the handle when the handle is between them at the grasp
@@ -529,7 +527,6 @@ class SeamGripper:
             w.piece_xy = world_c[:2]
             w.piece_yaw = wrap_angle(pose.yaw + yaw)
             w.released_tilt = pose.pitch
-            w.released_height_m = float(world_c[2])
             w.held = None
         self.robot.wait(0.2)
         self.robot.opening = w.g.max_opening_m
