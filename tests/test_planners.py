@@ -100,11 +100,12 @@ def _job_with_stub_seeing(monkeypatch, grid, fails):
     pieces = [_square(k, 0.30 + 0.05 * (k % 3), 0.10 + 0.06 * (k // 3)) for k in range(n)]
 
     def perceive_all(cell, result, *args):
-        result.features, result.views = list(range(n)), list(range(n))
+        view = SimpleNamespace(image=np.zeros((256, 256)), arm_xy=(0.0, 0.0))
+        result.features, result.views = list(range(n)), [view] * n
         result.calibration = SimpleNamespace(camera=SimpleNamespace(projection=1e-4))
 
     monkeypatch.setattr(pj, "perceive_all", perceive_all)
-    monkeypatch.setattr(pj, "seen_on_table", lambda k, f, v, cam: pieces[k])
+    monkeypatch.setattr(pj, "seen_on_table", lambda k, f, rows, arm_xy, cam: pieces[k])
     import jigsawbot.solve
 
     solution = SimpleNamespace(layout=SimpleNamespace(**vars(_layout(grid)), unplaced=[]), rotation_deg=[0.0] * n)
@@ -157,10 +158,11 @@ def test_a_piece_cut_off_by_set_aside_neighbours_is_reported_not_set_down_free(m
 
 
 def test_mate_plan_is_the_seam_in_table_coordinates():
-    """`mate_plan`: the paper's G1, P1, theta and G3 for a piece moved by a planned pose,
-    the convexity's depth beyond P1 (0 for a flat side, the bulge for a tab), area and l."""
-    from jigsawbot.assembly.puzzle_job import mate_plan
+    """`plan_for_move` (the puzzle job's route to vision's one `mate_plan` builder): the
+    paper's G1, P1, theta and G3 for a piece moved by a planned pose, the convexity's
+    depth beyond P1 (0 for a flat side, the bulge for a tab), area and l."""
     from jigsawbot.frames import Pose2
+    from jigsawbot.vision.table import plan_for_move as mate_plan
 
     square = _square(0, 0.30, 0.10)
     pose = Pose2(0.05, -0.02, 0.4)
