@@ -8,9 +8,9 @@ import math
 import numpy as np
 
 from jigsawbot import paper
-from jigsawbot.assembly.centring import centre_in_clearance
+from jigsawbot.assembly.centring import centre_in_clearance_steps
 from jigsawbot.assembly.context import Context, Seam
-from jigsawbot.assembly.motion import pose_offset, tool_point_in_world
+from jigsawbot.assembly.motion import Steps, pose_offset, tool_point_in_world
 from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
@@ -19,6 +19,11 @@ from jigsawbot.units import deg, mm
 
 
 def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
+    """`fine_assembly_steps`, run to its end."""
+    ctx.motion.run(fine_assembly_steps(ctx, seam, centre))
+
+
+def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None]:
     """Back to edge 1, push in (13)-(16) with elbow-hit detection and rotation about J
     (17)-(20), tilt back (21)-(24), then down onto the table.
 
@@ -36,7 +41,7 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
     theta = cfg.tilt_rad
 
     rec = ctx.begin(Phase.BACK_TO_EDGE1)
-    back = ctx.motion.move(ctx.offset_xy(centre, -cfg.max_edge_search_m * y_obj), until=ctx.touch_against(-y_obj))
+    back = yield from ctx.motion.move_steps(ctx.offset_xy(centre, -cfg.max_edge_search_m * y_obj), until=ctx.touch_against(-y_obj))
     if not back.stopped_by_condition:
         ctx.end(rec, "not_found")
         raise AssemblyFailed(FailureReason.EDGE1_LOST, "moving back along G1P1 found no wall at edge 1")
@@ -53,11 +58,11 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
     # hinge ends at its goal height, and slide along Y_obj first for the rest.
     t_push = max(0.0, (hinge_now[2] - hinge_goal_z) / math.cos(theta))
     along = (hinge_goal_xy - hinge_now[:2]) @ y_obj - t_push * math.sin(theta)
-    ctx.motion.move(ctx.offset_xy(here, along * y_obj), speed_m_s=cfg.motion.contact_speed_m_s, until=ctx.touch_against(-y_obj) if along < 0 else None)
+    yield from ctx.motion.move_steps(ctx.offset_xy(here, along * y_obj), speed_m_s=cfg.motion.contact_speed_m_s, until=ctx.touch_against(-y_obj) if along < 0 else None)
     here = ctx.motion.target
     target = paper.push_in_target(here.x, here.y, here.z, t_push, theta, beta)
     # Eq. (16): the pitch stays theta (s * theta in the wrist's own sign).
-    push = ctx.motion.move(
+    push = yield from ctx.motion.move_steps(
         ArmPose(target.x, target.y, target.z, here.yaw, here.pitch, here.roll), until=ctx.pushed_up(), comply=cfg.compliance
     )
     # The push ends with the tip still clear of the table, so being stopped short of
@@ -72,20 +77,20 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
         ctx.event(f"elbow_hit_{ctx.log.elbow_hit}", push)
         ctx.end(rec, "elbow_hit", side=ctx.log.elbow_hit)
         for side in sides:
-            if _remove_rotation_error(ctx, seam, side):
+            if (yield from _remove_rotation_error_steps(ctx, seam, side)):
                 ctx.log.elbow_hit = side
                 break
         rec = ctx.begin(Phase.PUSH_IN)
         here = ctx.motion.target
         remaining = max(0.0, (here.z - target.z) / math.cos(theta))
         t2 = paper.push_in_target(here.x, here.y, here.z, remaining, theta, beta + ctx.log.rotation_removed_rad)
-        push = ctx.motion.move(
+        push = yield from ctx.motion.move_steps(
             ArmPose(t2.x, t2.y, t2.z, here.yaw, here.pitch, here.roll), until=ctx.pushed_up(), comply=cfg.compliance
         )
     ctx.end(rec, "blocked" if push.stopped_by_condition else "ok", t_push_mm=t_push * 1e3)
 
     if seam.second_normal_xy is not None:
-        _align_tilted(ctx, seam)
+        yield from _align_tilted_steps(ctx, seam)
     rec = ctx.begin(Phase.TILT_BACK)
     here = ctx.motion.target
     # Eq. (21)-(24) about J = P1 on the bottom face (l = a; its depth below the link is
@@ -94,13 +99,13 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
         here.x, here.y, here.z, theta, plan.a_m, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
         theta, ctx.log.rotation_removed_rad, beta,
     )
-    ctx.motion.rotate_about(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance)
+    yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance)
     end = ctx.motion.target
     ctx.end(rec, target=[expected.x, expected.y, expected.z], reached=[end.x, end.y, end.z])
 
     rec = ctx.begin(Phase.SET_DOWN)
     here = ctx.motion.target
-    down = ctx.motion.move(pose_offset(here, dz=-(hinge_goal_z + mm(2.0))), until=ctx.touch_up(), comply=cfg.compliance)
+    down = yield from ctx.motion.move_steps(pose_offset(here, dz=-(hinge_goal_z + mm(2.0))), until=ctx.touch_up(), comply=cfg.compliance)
     if not down.stopped_by_condition:
         ctx.end(rec, "no_table")
         raise AssemblyFailed(FailureReason.NO_TABLE_CONTACT, "lowering the horizontal piece found no support")
@@ -111,10 +116,10 @@ def fine_assembly(ctx: Context, seam: Seam, centre: ArmPose) -> None:
     ctx.end(rec, height_above_goal_mm=above * 1e3)
 
     if cfg.centre_in_clearance:
-        centre_in_clearance(ctx, seam)
+        yield from centre_in_clearance_steps(ctx, seam)
 
 
-def _remove_rotation_error(ctx: Context, seam: Seam, side: str) -> bool:
+def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str) -> Steps[bool]:
     """Eq. (17)-(20): rotate about the contact point J until the elbow comes free. A
     right (+X_obj) elbow on Piece 1 means that side reaches too far along -Y_obj; a
     counter-clockwise alpha moves it back along +Y_obj. Returns whether the elbow
@@ -128,7 +133,7 @@ def _remove_rotation_error(ctx: Context, seam: Seam, side: str) -> bool:
     lost = ctx.lost_up()
     # Turning the wrong way drives the elbow harder into Piece 1: stop at once.
     harder = lambda f, m, c: ctx.up_force(f, m) > pressed + ctx.contact_n
-    r = ctx.motion.rotate_about(
+    r = yield from ctx.motion.rotate_about_steps(
         seam.tip_top(), yaw=here.yaw + sign * cfg.max_alpha_rad, until=lambda f, m, c: lost(f, m, c) or harder(f, m, c)
     )
     freed_now = r.stopped_by_condition and lost(r.force, r.measured, r.commanded)
@@ -147,12 +152,12 @@ def _remove_rotation_error(ctx: Context, seam: Seam, side: str) -> bool:
     if freed:
         ctx.log.rotation_removed_rad = alpha
     else:
-        ctx.motion.rotate_about(seam.tip_top(), yaw=here.yaw)
+        yield from ctx.motion.rotate_about_steps(seam.tip_top(), yaw=here.yaw)
     ctx.end(rec, "ok" if freed else "not_freed", side=side, alpha_deg=math.degrees(alpha))
     return freed
 
 
-def _align_tilted(ctx: Context, seam: Seam) -> None:
+def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
     """Beyond the paper, in an L-shaped pocket: align the yaw on the first seam while the
     piece is still tilted. Once it is down, the second seam's interlock holds a turned
     piece (the yaw alignment then feels no twist); tilted by theta, the second side's
@@ -163,17 +168,17 @@ def _align_tilted(ctx: Context, seam: Seam) -> None:
     y_obj = seam.plan.y_obj()
     rec = ctx.begin(Phase.ALIGN_TILTED)
     start = ctx.motion.target
-    touch = ctx.motion.move(ctx.offset_xy(start, -mm(2.0) * y_obj), until=ctx.touch_against(-y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+    touch = yield from ctx.motion.move_steps(ctx.offset_xy(start, -mm(2.0) * y_obj), until=ctx.touch_against(-y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
     if not touch.stopped_by_condition:
-        ctx.motion.move(start, speed_m_s=cfg.motion.contact_speed_m_s)
+        yield from ctx.motion.move_steps(start, speed_m_s=cfg.motion.contact_speed_m_s)
         ctx.end(rec, "no_seam_contact")
         return
     lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
-    ctx.motion.move(ctx.offset_xy(ctx.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
-    turned = ctx.motion.yaw_comply(
+    yield from ctx.motion.move_steps(ctx.offset_xy(ctx.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+    turned = yield from ctx.motion.yaw_comply_steps(
         seam.p1_bottom(), gain_rad_per_n_s=deg(4.0), deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
         max_rate_rad_s=deg(2.0), duration_s=3.0,
     )
     back = ctx.motion.target
-    ctx.motion.move(ArmPose(start.x, start.y, back.z, back.yaw, back.pitch, back.roll), speed_m_s=cfg.motion.contact_speed_m_s)
+    yield from ctx.motion.move_steps(ArmPose(start.x, start.y, back.z, back.yaw, back.pitch, back.roll), speed_m_s=cfg.motion.contact_speed_m_s)
     ctx.end(rec, turned_deg=math.degrees(turned))

@@ -13,19 +13,61 @@ from __future__ import annotations
 
 import numpy as np
 
-from jigsawbot.assembly.approach import raw_positioning, transition
+from jigsawbot.assembly.approach import raw_positioning_steps, transition_steps
 from jigsawbot.assembly.config import AssemblyConfig
 from jigsawbot.assembly.context import Context, Seam
-from jigsawbot.assembly.fine import fine_assembly
+from jigsawbot.assembly.fine import fine_assembly_steps
 from jigsawbot.assembly.grasp import pick, release
 from jigsawbot.assembly.log import AssemblyLog
-from jigsawbot.assembly.motion import Motion, pose_offset
+from jigsawbot.assembly.motion import Motion, MoveResult, Steps, pose_offset
 from jigsawbot.assembly.plan import MatePlan
 from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed, JigsawbotError, SafetyStop
 from jigsawbot.hardware import ArmPose, CellDrawing, Gripper, Robot
 
-__all__ = ["AssemblyConfig", "AssemblyLog", "FreePlacement", "SeamInsertion"]
+__all__ = ["AssemblyConfig", "AssemblyLog", "FreePlacement", "SeamInsertion", "nest_steps"]
+
+
+def nest_steps(ctx: Context, seam: Seam, positioned: MoveResult | None = None) -> Steps[None]:
+    """Raw positioning, transition and fine assembly, tried again from the top when a
+    search comes up empty: each retry aims the approach off to one side of P1G1 and
+    then the other, further each time (`retry_offsets_m`), for a piece that vision
+    placed beside its mate. A protective stop is not retried. `positioned`: the first
+    attempt's raw positioning is done already and ended on this contact (the
+    environment's episodes start there)."""
+    offsets = (0.0, *ctx.config.retry_offsets_m)
+    if seam.second_normal_xy is not None:
+        # In an L-shaped pocket a search aimed towards the second neighbour would
+        # drive into it: only the retries that aim away from it.
+        towards = float(seam.plan.x_obj() @ np.asarray(seam.second_normal_xy))
+        offsets = tuple(o for o in offsets if o * towards <= 0.0)
+    for attempt, lateral in enumerate(offsets):
+        try:
+            if attempt == 0 and positioned is not None:
+                contact = positioned
+            else:
+                contact = yield from raw_positioning_steps(ctx, seam, lateral_m=lateral)
+            centre = yield from transition_steps(ctx, seam, contact)
+            yield from fine_assembly_steps(ctx, seam, centre)
+            return
+        except AssemblyFailed as exc:
+            ctx.end_running(exc.reason)
+            if attempt == len(offsets) - 1:
+                raise AssemblyFailed(exc.reason, f"{exc} (gave up after {len(offsets)} attempts)") from exc
+            ctx.log.events.append({"name": f"retry_{attempt + 1}", "time_s": ctx.robot.time_s()})
+            yield from lift_clear_steps(ctx)
+
+
+def lift_clear_steps(ctx: Context) -> Steps[None]:
+    """Back up to the safe height, level, ready for a new approach."""
+    rec = ctx.begin(Phase.RETREAT)
+    here = ctx.motion.target
+    cfg = ctx.config
+    yield from ctx.motion.move_steps(pose_offset(here, dz=cfg.retry_lift_m), speed_m_s=cfg.motion.contact_speed_m_s * cfg.retry_lift_speed_factor)
+    up = ctx.motion.target
+    yield from ctx.motion.move_steps(ArmPose(up.x, up.y, max(up.z, ctx.safe_link_z()), up.yaw, 0.0, 0.0))
+    yield from ctx.motion.tare_steps()
+    ctx.end(rec)
 
 
 class SeamInsertion:
@@ -60,45 +102,8 @@ class SeamInsertion:
         return ctx.log
 
     def _place(self, seam: Seam) -> None:
-        """Between the pick and the release: nest the piece along its seam."""
-        self._nest_with_retries(seam)
-
-    def _nest_with_retries(self, seam: Seam) -> None:
-        """Raw positioning, transition and fine assembly, tried again from the top when a
-        search comes up empty: each retry aims the approach off to one side of P1G1 and
-        then the other, further each time (`retry_offsets_m`), for a piece that vision
-        placed beside its mate. A protective stop is not retried."""
-        ctx = self.ctx
-        offsets = (0.0, *ctx.config.retry_offsets_m)
-        if seam.second_normal_xy is not None:
-            # In an L-shaped pocket a search aimed towards the second neighbour would
-            # drive into it: only the retries that aim away from it.
-            towards = float(seam.plan.x_obj() @ np.asarray(seam.second_normal_xy))
-            offsets = tuple(o for o in offsets if o * towards <= 0.0)
-        for attempt, lateral in enumerate(offsets):
-            try:
-                contact = raw_positioning(ctx, seam, lateral_m=lateral)
-                centre = transition(ctx, seam, contact)
-                fine_assembly(ctx, seam, centre)
-                return
-            except AssemblyFailed as exc:
-                ctx.end_running(exc.reason)
-                if attempt == len(offsets) - 1:
-                    raise AssemblyFailed(exc.reason, f"{exc} (gave up after {len(offsets)} attempts)") from exc
-                ctx.log.events.append({"name": f"retry_{attempt + 1}", "time_s": ctx.robot.time_s()})
-                self._lift_clear()
-
-    def _lift_clear(self) -> None:
-        """Back up to the safe height, level, ready for a new approach."""
-        ctx = self.ctx
-        rec = ctx.begin(Phase.RETREAT)
-        here = ctx.motion.target
-        cfg = ctx.config
-        ctx.motion.move(pose_offset(here, dz=cfg.retry_lift_m), speed_m_s=cfg.motion.contact_speed_m_s * cfg.retry_lift_speed_factor)
-        up = ctx.motion.target
-        ctx.motion.move(ArmPose(up.x, up.y, max(up.z, ctx.safe_link_z()), up.yaw, 0.0, 0.0))
-        ctx.motion.tare()
-        ctx.end(rec)
+        """Between the pick and the release: nest the piece along its seam (`nest_steps`)."""
+        self.ctx.motion.run(nest_steps(self.ctx, seam))
 
     def _safe_retreat(self) -> None:
         motion = self.ctx.motion

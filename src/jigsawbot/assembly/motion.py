@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Generator, TypeVar
 
 import numpy as np
 
@@ -84,6 +84,11 @@ class GraspWatch:
     min_opening_m: float
     max_opening_m: float
 
+
+T = TypeVar("T")
+Steps = Generator[None, None, T]
+"""A move written as control ticks: it yields once a tick, after sending the tick's
+set-point and before reading the sensors, and returns its result (`Motion.run`)."""
 
 Condition = Callable[[GripperForce, ArmPose, ArmPose], bool]
 """A guarded move's stop condition: (filtered force, measured pose, commanded pose) -> stop?"""
@@ -192,8 +197,36 @@ class Motion:
 
     # -- sensing -------------------------------------------------------------------------
 
+    # -- steps and the blocking API ---------------------------------------------------------
+    #
+    # Every move is written once, as a generator of control ticks (`*_steps`): it sends
+    # its set-point, yields once for the tick's wait, then reads the sensors. `run`
+    # drives one to its end, answering each yield with `Robot.wait` of one control
+    # period: the blocking calls (`move`, `tare`, ...) are `run` of their steps. A policy
+    # that acts through an environment drives the same steps one tick per env step
+    # instead (`jigsawbot.envs.expert`).
+
+    def run(self, steps: Steps[T]) -> T:
+        """Drive `steps` to its end, one `Robot.wait` of a control period per yield, and
+        return its value."""
+        wait, period = self.robot.wait, self.config.control_period_s
+        send = steps.send
+        try:
+            while True:
+                send(None)
+                wait(period)
+        except StopIteration as stop:
+            return stop.value
+
     def _tick(self) -> GripperForce:
-        self.robot.wait(self.config.control_period_s)
+        return self.run(self._tick_steps())
+
+    def _tick_steps(self) -> Steps[GripperForce]:
+        yield  # the control period passes
+        return self._read()
+
+    def _read(self) -> GripperForce:
+        """The sensors at the end of a tick: the force (filtered), the encoders, the history."""
         force = self.monitor.sample()
         self._measured = measured = self.robot.measured()
         self.history.append(force.time_s, self.phase, self.monitor.last_compensated_list, measured)
@@ -202,18 +235,26 @@ class Motion:
 
     def hold(self, duration_s: float) -> list:
         """Hold the current set-point; return the raw readings taken meanwhile."""
+        return self.run(self.hold_steps(duration_s))
+
+    def hold_steps(self, duration_s: float) -> Steps[list]:
         raws = []
         for _ in range(max(1, round(duration_s / self.config.control_period_s))):
-            self._tick()
+            yield
+            self._read()
             raws.append(self.monitor.last_raw)
         return raws
 
     def tare(self, duration_s: float = 0.15) -> None:
         """Offset compensation: settle, then take the mean reading as zero."""
-        self.hold(0.05)
-        self.monitor.tare(self.hold(duration_s))
+        self.run(self.tare_steps(duration_s))
+
+    def tare_steps(self, duration_s: float = 0.15) -> Steps[None]:
+        yield from self.hold_steps(0.05)
+        self.monitor.tare((yield from self.hold_steps(duration_s)))
         for _ in range(self.monitor.calibration.window):
-            self._tick()
+            yield
+            self._read()
 
     def reaction_force_z_n(self) -> float:
         """Eq. (12) on the z axis: the arm's position error as a force (positive when the
@@ -223,7 +264,11 @@ class Motion:
 
     # -- moves -----------------------------------------------------------------------------
 
-    def move(
+    def move(self, target: ArmPose, **kwargs) -> MoveResult:
+        """`move_steps`, run to its end."""
+        return self.run(self.move_steps(target, **kwargs))
+
+    def move_steps(
         self,
         target: ArmPose,
         *,
@@ -232,7 +277,7 @@ class Motion:
         until: Condition | None = None,
         settle: bool = True,
         comply: Compliance | None = None,
-    ) -> MoveResult:
+    ) -> Steps[MoveResult]:
         """Stream set-points from the current set-point to `target` at constant speed.
 
         With `until`, the move is guarded: it ends as soon as the condition holds and the
@@ -254,9 +299,13 @@ class Motion:
                 s = s * s * (3 - 2 * s)  # smoothstep: no velocity jumps on free moves
             return pose_lerp(start, target, s)
 
-        return self._stream(path, n, until, comply, settle)
+        return (yield from self._stream_steps(path, n, until, comply, settle))
 
-    def rotate_about(
+    def rotate_about(self, point_in_gripper: np.ndarray, **kwargs) -> MoveResult:
+        """`rotate_about_steps`, run to its end."""
+        return self.run(self.rotate_about_steps(point_in_gripper, **kwargs))
+
+    def rotate_about_steps(
         self,
         point_in_gripper: np.ndarray,
         *,
@@ -265,7 +314,7 @@ class Motion:
         angular_speed_rad_s: float | None = None,
         until: Condition | None = None,
         comply: Compliance | None = None,
-    ) -> MoveResult:
+    ) -> Steps[MoveResult]:
         """Turn the wrist to (`yaw`, `pitch`) while the link point moves so that a point
         fixed to the tool (e.g. the contact point J, in the gripper frame) stays where it
         is: the rigid rotations of eq. (8)-(11), (17)-(20) and (21)-(24), streamed along
@@ -283,9 +332,13 @@ class Motion:
             angles = ArmPose(yaw=start.yaw + (yaw_end - start.yaw) * s, pitch=start.pitch + (pitch_end - start.pitch) * s, roll=start.roll)
             return ArmPose(*link_for_tool_point(pivot, point_in_gripper, angles), angles.yaw, angles.pitch, angles.roll)
 
-        return self._stream(path, n, until, comply, settle=False)
+        return (yield from self._stream_steps(path, n, until, comply, settle=False))
 
-    def yaw_comply(
+    def yaw_comply(self, pivot_in_gripper: np.ndarray, **kwargs) -> float:
+        """`yaw_comply_steps`, run to its end."""
+        return self.run(self.yaw_comply_steps(pivot_in_gripper, **kwargs))
+
+    def yaw_comply_steps(
         self,
         pivot_in_gripper: np.ndarray,
         *,
@@ -294,7 +347,7 @@ class Motion:
         max_rate_rad_s: float,
         duration_s: float,
         settle_s: float = 0.3,
-    ) -> float:
+    ) -> Steps[float]:
         """Hold the set-point's position but let the wrist yaw give way to the twist the
         fingers feel (their side-force difference, `GripperForce.side_difference_n`),
         turning about a point fixed to the tool. Ends when the twist has stayed inside
@@ -304,8 +357,11 @@ class Motion:
         pivot = tool_point_in_world(start, pivot_in_gripper)
         yaw, quiet = start.yaw, 0.0
         for _ in range(max(1, round(duration_s / cfg.control_period_s))):
-            force = self._tick()
-            self._watch(force, start)
+            yield
+            force = self._read()
+            stop = self._check(force)
+            if stop is not None:
+                yield from self._stop_steps(start, *stop)
             twist = force.side_difference_n
             if abs(twist) <= deadband_n:
                 quiet += cfg.control_period_s
@@ -319,7 +375,7 @@ class Motion:
             self.command(ArmPose(*link_for_tool_point(pivot, pivot_in_gripper, angles), yaw, start.pitch, start.roll))
         return yaw - start.yaw
 
-    def _stream(self, path, n: int, until: Condition | None, comply: Compliance | None, settle: bool) -> MoveResult:
+    def _stream_steps(self, path, n: int, until: Condition | None, comply: Compliance | None, settle: bool) -> Steps[MoveResult]:
         """Send path(i / n) for i = 1..n, one per control tick, watching the protective
         stop and the guard; a compliant stream adds the accumulated give-way offset."""
         cfg = self.config
@@ -331,8 +387,11 @@ class Motion:
             nominal = path(i / n)
             setpoint = pose_offset(nominal, *shift.tolist()) if comply is not None else nominal
             self.command(setpoint)
-            force = self._tick()
-            self._watch(force, start)
+            yield
+            force = self._read()
+            stop = self._check(force)
+            if stop is not None:
+                yield from self._stop_steps(start, *stop)
             measured = self._measured
             if until is not None and until(force, measured, setpoint):
                 return MoveResult(True, measured, setpoint, force, self.robot.time_s())
@@ -340,8 +399,11 @@ class Motion:
                 shift = shift + comply.step(force.in_world(measured), cfg.control_period_s)
         if settle:
             for _ in range(round(0.05 / cfg.control_period_s)):
-                force = self._tick()
-                self._watch(force, start)
+                yield
+                force = self._read()
+                stop = self._check(force)
+                if stop is not None:
+                    yield from self._stop_steps(start, *stop)
                 measured = self._measured
                 if until is not None and until(force, measured, setpoint):
                     return MoveResult(True, measured, setpoint, force, self.robot.time_s())
@@ -352,6 +414,12 @@ class Motion:
     def _watch(self, force: GripperForce, move_start: ArmPose) -> None:
         """The protective stop: over a limit, halt, retreat towards where the move
         started by `backoff_m`, and raise."""
+        stop = self._check(force)
+        if stop is not None:
+            self.run(self._stop_steps(move_start, *stop))
+
+    def _check(self, force: GripperForce) -> tuple[str, str] | None:
+        """The peaks, and the protective stop's test: (reason, what) over a limit, else None."""
         wx, wy, wz = force.in_world_xyz(self._measured if self._measured is not None else self.robot.measured())
         horizontal = math.hypot(wx, wy)
         total = math.hypot(horizontal, wz)
@@ -361,31 +429,33 @@ class Motion:
             w.force_n = max(w.force_n, total)
             w.horizontal_force_n = max(w.horizontal_force_n, horizontal)
         if not self.protect:
-            return
+            return None
         cfg = self.config
         if self.monitor.fault is not None:
-            reason, what = FailureReason.SENSOR_FAULT, self.monitor.fault
-        elif total > cfg.max_force_n:
-            reason, what = FailureReason.FORCE_LIMIT, f"force {total:.2f} N over the {cfg.max_force_n:.1f} N limit"
-        elif horizontal > cfg.max_horizontal_force_n:
-            reason, what = (
+            return FailureReason.SENSOR_FAULT, self.monitor.fault
+        if total > cfg.max_force_n:
+            return FailureReason.FORCE_LIMIT, f"force {total:.2f} N over the {cfg.max_force_n:.1f} N limit"
+        if horizontal > cfg.max_horizontal_force_n:
+            return (
                 FailureReason.HORIZONTAL_FORCE_LIMIT,
                 f"horizontal force {horizontal:.2f} N over the {cfg.max_horizontal_force_n:.1f} N magnet envelope",
             )
-        elif self.grasp is not None and not self._holding():
-            reason, what = FailureReason.GRASP_LOST, f"the fingers opened to {self._opening_m * 1e3:.1f} mm, off the handle"
+        if self.grasp is not None and not self._holding():
             self.grasp = None  # nothing held any more: nothing left to watch
-        else:
-            return
-        self._back_off(move_start, reason)
-        raise SafetyStop(reason, f"protective stop in phase '{self.phase}': {what}; backed off {cfg.backoff_m * 1e3:.1f} mm")
+            return FailureReason.GRASP_LOST, f"the fingers opened to {self._opening_m * 1e3:.1f} mm, off the handle"
+        return None
+
+    def _stop_steps(self, move_start: ArmPose, reason: str, what: str) -> Steps[None]:
+        """The protective stop's halt and back-off, then `SafetyStop`."""
+        yield from self._back_off_steps(move_start, reason)
+        raise SafetyStop(reason, f"protective stop in phase '{self.phase}': {what}; backed off {self.config.backoff_m * 1e3:.1f} mm")
 
     def _holding(self) -> bool:
         g = self.grasp
         self._opening_m = opening = g.gripper.opening_m()
         return g.min_opening_m <= opening <= g.max_opening_m
 
-    def _back_off(self, towards: ArmPose, reason: str) -> None:
+    def _back_off_steps(self, towards: ArmPose, reason: str) -> Steps[None]:
         """The robot's protective stop (halt where the arm is, latched), cleared on purpose
         for the retreat towards `towards` by `backoff_m`."""
         here = self.robot.measured()
@@ -398,11 +468,12 @@ class Motion:
         self.protect = False
         try:
             self.command(here)
-            self.hold(0.02)
+            yield from self.hold_steps(0.02)
             n = max(1, math.ceil(np.linalg.norm(step) / self.config.contact_speed_m_s / self.config.control_period_s))
             for i in range(1, n + 1):
                 self.command(pose_lerp(here, retreat, i / n))
-                self._tick()
+                yield
+                self._read()
         finally:
             self.protect = True
 
