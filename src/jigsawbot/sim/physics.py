@@ -171,12 +171,13 @@ class CellPhysics:
     _SNAPSHOT_SKIP = frozenset({"model", "data", "config", "_frames", "_hooks", "_before_step", "_opt"})
 
     def snapshot(self) -> tuple:
-        """The whole state a later `restore` returns to: MuJoCo's full physics state
-        (`mj_getState`), the sleep state (which that leaves out), the model fields the
-        magnets and the parking write, and this object's own per-tick state. Hooks are
-        not part of it."""
+        """The whole state a later `restore` returns to: MuJoCo's full physics state and
+        its inputs (`mj_getState` of `mjSTATE_INTEGRATION`: with the controls, such as
+        the finger motors' force, and the applied forces), the sleep state (which that
+        leaves out), the model fields the magnets and the parking write, and this
+        object's own per-tick state. Hooks are not part of it."""
         m, d = self.model, self.data
-        sig = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        sig = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(m, sig))
         mujoco.mj_getState(m, d, state, sig)
         sleep = {n: getattr(d, n).copy() for n in ("tree_asleep", "tree_awake", "body_awake")}
@@ -190,7 +191,9 @@ class CellPhysics:
         state, sleep, model, own = snapshot
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)  # no scratch from the steps since the snapshot
-        mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        # INTEGRATION, not FULLPHYSICS alone: `mj_resetData` zeroes the controls, and a
+        # restore without them let go of the finger motors' grasp force.
+        mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
         for n, v in sleep.items():
             getattr(d, n)[...] = v
         for n, v in model.items():
