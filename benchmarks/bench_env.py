@@ -28,7 +28,7 @@ def _episode(env, seed: int, actions, before_step=None) -> tuple[float, list[int
     """Run `actions` after reset(seed); returns the seconds inside `step` and the physics
     steps each tick took."""
     env.reset(seed=seed)
-    physics = env.unwrapped._ep.cell.physics
+    physics = env.unwrapped.cell.physics
     wall, steps = 0.0, []
     for a in actions:
         if before_step is not None:
@@ -75,7 +75,7 @@ def main() -> int:
         if steps_again != steps:
             print("bench_env: the replayed episode took other physics steps than the timed one", file=sys.stderr)
             return 1
-        physics = env.unwrapped._ep.cell.physics
+        physics = env.unwrapped.cell.physics
         m, d = physics.model, physics.data
         raw_s = 0.0
         for snap, n in zip(snaps, steps):

@@ -7,9 +7,11 @@ scan, centring, MATCH, pick, raw positioning) and keeps a snapshot of the cell
 (`CellPhysics.snapshot`, MuJoCo's `mj_getState`) and of the controller's objects; later
 resets restore that snapshot instead of running it again.
 
-What the agent sees is what the controller sees (force channels, encoders, the plan its
-vision made, the arm camera). Reward, termination and the success flag come from truth,
-on this side only.
+What the agent sees is what the controller sees (force channels, encoders, the set-point
+it sent, the plan its vision made, the arm camera). Reward, termination and the success
+flag come from truth, on this side only. What the controller knows before any episode
+(the cell's drawing, the sensors' datasheet, the job's configuration) is `datasheet`:
+the scripted expert (`jigsawbot.envs.expert`) uses it, as the controller does.
 """
 
 from __future__ import annotations
@@ -24,19 +26,21 @@ import numpy as np
 from gymnasium import spaces
 
 from jigsawbot.assembly.approach import raw_positioning
+from jigsawbot.assembly.config import AssemblyConfig
 from jigsawbot.assembly.context import Seam
+from jigsawbot.assembly.forces import SensorCalibration
 from jigsawbot.assembly.grasp import pick
 from jigsawbot.assembly.insertion import SeamInsertion
 from jigsawbot.assembly.job import AssemblyJob, TwoPieceJob, TwoPieceResult
-from jigsawbot.assembly.motion import Compliance, pose_offset
+from jigsawbot.assembly.motion import MotionConfig, pose_offset
 from jigsawbot.errors import ConfigError, HardwareError, JigsawbotError, SafetyStop
 from jigsawbot.experiments.run import (
     SUCCESS_PIECE1_MOVED_MM,
     SUCCESS_POSITION_MM,
     SUCCESS_ROTATION_DEG,
     SUCCESS_TILT_DEG,
-    _job_config,
     build_two_piece_cell,
+    job_config,
 )
 from jigsawbot.frames import wrap_angle
 from jigsawbot.units import deg
@@ -45,8 +49,23 @@ MAX_STEP_M = 5e-5
 """Largest tool move per tick along x, y, z: 10 mm/s, twice the paper's contact speed."""
 MAX_STEP_RAD = deg(0.02)
 """Largest yaw or pitch per tick: 4 deg/s, the controller's contact wrist speed."""
-GOAL_SIZE = 7
+GOAL_SIZE = 9
 CACHED_CELLS = 4
+
+
+@dataclass(frozen=True)
+class Datasheet:
+    """What the controller knows of the cell before any episode, as it is handed it:
+    the cell's drawing (tool dimensions, the puzzle's thickness and designed fit
+    clearance), the force sensors' calibration and noise, the job's configuration.
+    Nothing in it is an episode's truth."""
+
+    drawing: object  # jigsawbot.hardware.CellDrawing
+    calibration: SensorCalibration
+    force_channel_noise_n: float
+    """Noise of one channel of the observation's `forces` (N, unfiltered)."""
+    assembly: AssemblyConfig
+    motion: MotionConfig
 
 
 @dataclass
@@ -57,6 +76,7 @@ class _Episode:
     truth: object
     state: object  # CellPhysics.snapshot()
     controller: tuple  # (ctx, seam, camera) as they were, deep-copied on each restore
+    datasheet: Datasheet
     failure: str | None = None
 
 
@@ -80,10 +100,9 @@ class SeamInsertionEnv(gymnasium.Env):
         self._episodes: OrderedDict = OrderedDict()
         self._ep: _Episode | None = None
         self._ctx = self._seam = self._camera = None
-        self._comply = Compliance()
         self._ticks = 0
         box = lambda bound, n: spaces.Box(-bound, bound, (n,), np.float64)  # noqa: E731
-        obs = {"forces": box(1e3, 6), "arm_pose": box(10.0, 6), "goal": box(10.0, GOAL_SIZE)}
+        obs = {"forces": box(1e3, 6), "arm_pose": box(10.0, 6), "setpoint": box(10.0, 6), "goal": box(10.0, GOAL_SIZE)}
         if self.image:
             from jigsawbot.sim.config import CameraConfig
 
@@ -99,7 +118,7 @@ class SeamInsertionEnv(gymnasium.Env):
         from jigsawbot.sim.truth import Truth
 
         cell = build_two_piece_cell(cell_seed)
-        config = _job_config(cell_seed, rot, trans, None)
+        config = job_config(cell_seed, rot, trans, None)
         job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), config)
         session = job.cell
         result = TwoPieceResult()
@@ -113,7 +132,10 @@ class SeamInsertionEnv(gymnasium.Env):
             raw_positioning(ctx, seam)
         except (HardwareError, JigsawbotError) as exc:
             failure = getattr(exc, "reason", type(exc).__name__)
-        ep = _Episode(cell, Truth(cell), cell.physics.snapshot(), (ctx, seam, session.camera), failure)
+        monitor = ctx.motion.monitor
+        datasheet = Datasheet(session.drawing, monitor.calibration, monitor.noise_n * math.sqrt(monitor.calibration.window),
+                              config.assembly, ctx.motion.config)
+        ep = _Episode(cell, Truth(cell), cell.physics.snapshot(), (ctx, seam, session.camera), datasheet, failure)
         return ep
 
     def _episode(self, key) -> _Episode:
@@ -143,6 +165,21 @@ class SeamInsertionEnv(gymnasium.Env):
         self._done = ep.failure is not None
         return self._observation(), {}
 
+    @property
+    def datasheet(self) -> Datasheet:
+        """The controller's knowledge of the current episode's cell (after `reset`)."""
+        if self._ep is None:
+            raise ConfigError("call reset() before reading the datasheet")
+        return self._ep.datasheet
+
+    @property
+    def cell(self):
+        """The simulated cell of the current episode, for analysis and tests (its truth is
+        the simulator's: a policy acts on the observation)."""
+        if self._ep is None:
+            raise ConfigError("call reset() first")
+        return self._ep.cell
+
     # -- stepping ------------------------------------------------------------------------
 
     def step(self, action):
@@ -154,9 +191,12 @@ class SeamInsertionEnv(gymnasium.Env):
         motion = self._ctx.motion
         stopped = False
         try:
-            # One tick: a very fast move is streamed as a single set-point.
+            # One tick: a very fast move is streamed as a single set-point. (No
+            # `Compliance` here: its give-way builds up over a move's ticks, and a move
+            # of one tick would drop it. Compliance is the policy's: the expert's
+            # compliant moves give way in the set-points they send.)
             motion.move(pose_offset(motion.target, dx=a[0], dy=a[1], dz=a[2], dyaw=a[3], dpitch=a[4]),
-                        speed_m_s=1e3, angular_speed_rad_s=1e3, settle=False, comply=self._comply)
+                        speed_m_s=1e3, angular_speed_rad_s=1e3, settle=False)
         except (SafetyStop, HardwareError):
             stopped = True
         self._ticks += 1
@@ -179,7 +219,8 @@ class SeamInsertionEnv(gymnasium.Env):
         motion, seam = self._ctx.motion, self._seam
         forces = np.asarray(motion.monitor.last_compensated_list, float) if motion.monitor.last_compensated_list is not None else np.zeros(6)
         pose = self._ctx.robot.measured()
-        obs = {"forces": forces.copy(), "arm_pose": pose.as_array().astype(float), "goal": self._goal(pose, seam)}
+        obs = {"forces": forces.copy(), "arm_pose": pose.as_array().astype(float),
+               "setpoint": motion.target.as_array().astype(float), "goal": self._goal(pose, seam)}
         if self.image:
             obs["image"] = self._camera.capture()
         return obs
@@ -187,7 +228,9 @@ class SeamInsertionEnv(gymnasium.Env):
     @staticmethod
     def _goal(pose, seam) -> np.ndarray:
         """The plan in the tool frame: the handle's target (x, y), the yaw still to turn,
-        the mate's seam centre (x, y) and the seam's inward direction Y_obj (x, y)."""
+        the mate's seam centre (x, y), the seam's inward direction Y_obj (x, y), then the
+        plan's a (from the moving piece's seam to its handle, m) and the convexity's
+        depth beyond the seam (m; about 0 for a blank)."""
         if seam is None:
             return np.zeros(GOAL_SIZE)
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
@@ -199,6 +242,7 @@ class SeamInsertionEnv(gymnasium.Env):
             [wrap_angle(seam.grasp.yaw_mate_rad - pose.yaw)],
             to_tool @ (plan.stationary_side_xy - here),
             to_tool @ plan.y_obj(),
+            [plan.a_m, plan.tab_depth_m],
         ])
 
     def render(self):

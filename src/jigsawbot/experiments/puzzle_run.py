@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from jigsawbot.experiments.run import (
-    DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, _job_config, job_progress, start_video,
+    DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, job_config, job_progress, start_video,
 )
 from jigsawbot.frames import Pose2, wrap_angle
 from jigsawbot.geometry import PuzzleConfig, generate_puzzle
@@ -98,7 +98,7 @@ def run_puzzle(
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
-    config = _job_config(seed, rot_error_deg, trans_error_mm, None)
+    config = job_config(seed, rot_error_deg, trans_error_mm, None)
     cell = build_puzzle_cell(rows, cols, seed, clearance_mm)
     out = Path(out_dir) if out_dir is not None else None
     writer = None

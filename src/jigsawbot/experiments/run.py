@@ -78,8 +78,10 @@ def start_video(cell, out: Path | None, every_s: float):
     return writer
 
 
-def _job_config(seed: int, rot_error_deg: float, trans_error_mm: float, assembly: AssemblyConfig | None) -> JobConfig:
-    """The job's configuration with the injected error (refused first if the cell cannot hold it)."""
+def job_config(seed: int, rot_error_deg: float, trans_error_mm: float, assembly: AssemblyConfig | None = None) -> JobConfig:
+    """The job's configuration with the injected error (refused first if the cell cannot
+    hold it): the rotation `rot_error_deg` (eq. 25) and a translation of `trans_error_mm`
+    in a direction drawn from `seed`, as `jigsawbot assemble` and the sweeps inject them."""
     from jigsawbot.experiments.grid import check_injected_errors
 
     check_injected_errors(rot_error_deg, trans_error_mm, "rot_error_deg", "trans_error_mm")
@@ -114,7 +116,7 @@ def run_assembly(
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
-    config = _job_config(seed, rot_error_deg, trans_error_mm, assembly)
+    config = job_config(seed, rot_error_deg, trans_error_mm, assembly)
     cell = build_two_piece_cell(seed, clearance_mm, obstacles)
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
