@@ -132,7 +132,7 @@ def test_expert_nests_seed_1_through_the_env(env):
     try:
         success, ticks, expert = _expert_episode(env, 0)
         assert success, (ticks, expert.failure, [p.name for p in expert.ctx.log.phases])
-        assert expert.clipped_ticks == 0  # every set-point it sent was inside the action bound
+        assert expert.catch_up_ticks == 0  # every set-point it sent was inside the action bound
         phases = [str(p.name) for p in expert.ctx.log.phases]
         assert phases[:3] == ["edge1", "edge2", "edges34"]  # it started where raw positioning ended
         assert _reachable([expert], _forbidden()) == []

@@ -225,6 +225,12 @@ class Motion:
         yield  # the control period passes
         return self._read()
 
+    def read_sensors(self) -> GripperForce:
+        """Read the sensors once outside a move (a tick that passed while no move was
+        running: for a motion layer that takes over an arm in the middle of a task, or
+        waits for it to catch up): the force filter and the history get the reading."""
+        return self._read()
+
     def _read(self) -> GripperForce:
         """The sensors at the end of a tick: the force (filtered), the encoders, the history."""
         force = self.monitor.sample()

@@ -149,7 +149,6 @@ class ScriptedExpert:
         self.motion_config = within_bound(datasheet.motion, max_step_m, max_step_rad)
         self.config: AssemblyConfig = dataclasses.replace(datasheet.assembly, motion=self.motion_config)
         self._steps = None
-        self.clipped_ticks = 0
 
     @classmethod
     def for_env(cls, env) -> "ScriptedExpert":
@@ -159,6 +158,7 @@ class ScriptedExpert:
         return cls(env.unwrapped.datasheet, seam.MAX_STEP_M, seam.MAX_STEP_RAD)
 
     def reset(self, obs: dict) -> None:
+        self.close()
         ds = self.datasheet
         self.arm = arm = ObservedArm(self.motion_config.control_period_s)
         self.forces = forces = ObservedForces(arm, ds.force_channel_noise_n)
@@ -166,17 +166,22 @@ class ScriptedExpert:
         forces.observe(obs)
         self.motion = motion = Motion(arm, ForceMonitor(forces, ds.calibration), self.motion_config)
         motion.command(arm.commanded())
-        motion._read()  # the reading the episode starts on: the filter's first sample
+        force = motion.read_sensors()  # the reading the episode starts on
         self.ctx = ctx = Context(arm, None, motion, ds.drawing.tool, ds.drawing.clearance_m, self.config)
+        self.finished = False
+        self.failure: str | None = None
+        self.catch_up_ticks = 0
+        self._started = False
+        if not np.any(np.asarray(obs["goal"], float)[5:7]):
+            # No plan: the env's set-up stopped short of the seam, the episode ends at once.
+            self.finished, self.failure = True, "no_plan"
+            self._steps = iter(())
+            return
         plan, grasp = plan_from_observation(obs)
         self.seam = seam = Seam(plan, grasp, ds.drawing.tool)
         # The episode starts where raw positioning ended: on Piece 1's top, just touched.
-        contact = MoveResult(True, arm.measured(), arm.commanded(), motion._last_force, arm.time_s())
+        contact = MoveResult(True, arm.measured(), arm.commanded(), force, arm.time_s())
         self._steps = nest_steps(ctx, seam, positioned=contact)
-        self._started = False
-        self.finished = False
-        self.failure: str | None = None
-        self.clipped_ticks = 0
 
     def act(self, obs: dict) -> np.ndarray:
         if self._steps is None:
@@ -185,24 +190,30 @@ class ScriptedExpert:
             self.arm.observe(obs)
             self.forces.observe(obs)
         self._started = True
-        if not self.finished:
+        if self.finished:
+            pass
+        elif np.abs(self._step_to_target(obs)).max() > 1e-5:  # float32 actions round to ~1e-7
+            # The last set-point was further than the env's bound: the env's is short of
+            # it. Hold the strategy for this tick while it catches up (its force filter
+            # still gets the reading; the env's own protective stop watches the tick).
+            self.motion.read_sensors()
+            self.catch_up_ticks += 1
+        else:
             try:
                 self._steps.send(None)  # the strategy reads this tick and sends the next set-point
             except StopIteration:
                 self.finished = True
             except (AssemblyFailed, SafetyStop) as exc:
                 self.finished, self.failure = True, exc.reason
-        return self._action(obs)
+        return np.clip(self._step_to_target(obs), -1.0, 1.0).astype(np.float32)
 
-    def _action(self, obs: dict) -> np.ndarray:
+    def _step_to_target(self, obs: dict) -> np.ndarray:
+        """The move from the env's set-point to the strategy's, in action units."""
         want = self.arm.commanded().as_array()
-        now = np.asarray(obs["setpoint"], float)
-        a = (want[:5] - now[:5]) / self.scale
-        if np.abs(a).max() > 1.0 + 1e-9:
-            self.clipped_ticks += 1
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        return (want[:5] - np.asarray(obs["setpoint"], float)[:5]) / self.scale
 
     def close(self) -> None:
-        if self._steps is not None:
-            self._steps.close()
-            self._steps = None
+        close = getattr(self._steps, "close", None)
+        if close is not None:
+            close()
+        self._steps = None

@@ -173,6 +173,15 @@ class SeamInsertionEnv(gymnasium.Env):
         return self._ep.datasheet
 
     @property
+    def episode_failure(self) -> str | None:
+        """Why the set-up of the current episode's cell stopped short of the seam (the
+        job's own failure reason: perception, pick or raw positioning), or None. Such an
+        episode ends at its first step, unsuccessful."""
+        if self._ep is None:
+            raise ConfigError("call reset() first")
+        return self._ep.failure
+
+    @property
     def cell(self):
         """The simulated cell of the current episode, for analysis and tests (its truth is
         the simulator's: a policy acts on the observation)."""
