@@ -139,7 +139,7 @@ def main() -> int:
     finally:
         env.close()
     report = {
-        "command": "python benchmarks/eval_expert.py " + " ".join(sys.argv[1:]),
+        "command": "python " + " ".join(sys.argv),  # as invoked, relative to where it ran
         "what": "seam-phase success of `assemble` and of the scripted expert through jigsawbot/SeamInsertion-v0, same seeds and injected errors",
         "seeds": args.seeds, "rot_errors_deg": args.rot_errors, "trans_error_mm": 0.0,
         "max_ticks": args.max_ticks, "hold_ticks": args.hold,

@@ -13,11 +13,13 @@ action bound).
 
 What the expert knows besides the observation is the cell's datasheet
 (`SeamInsertionEnv.datasheet`: the drawing, the sensors' noise, the job's configuration),
-as the controller does. The plan comes from the observation's `goal` and `setpoint`.
-Thresholds are the controller's: multiples of the force noise, as in `Context`.
+as the controller does. The plan comes from the observation's `goal`, the set-point the
+strategy starts from from its `setpoint`. Thresholds are the controller's: multiples of
+the force noise, as in `Context`.
 
 The env bounds a tick's move (`MAX_STEP_M`, `MAX_STEP_RAD`); the scripted contact moves
-stay inside it, and the free moves of a retry are slowed to it (`within_bound`).
+stay inside it, the free moves of a retry are slowed to it (`within_bound`), and a
+set-point still further than the bound is caught up before the strategy goes on.
 """
 
 from __future__ import annotations
@@ -157,7 +159,8 @@ class ScriptedExpert:
 
         return cls(env.unwrapped.datasheet, seam.MAX_STEP_M, seam.MAX_STEP_RAD)
 
-    def reset(self, obs: dict) -> None:
+    def reset(self, obs: dict) -> "ScriptedExpert":
+        """Start on an episode's first observation; returns the expert (a policy: call it)."""
         self.close()
         ds = self.datasheet
         self.arm = arm = ObservedArm(self.motion_config.control_period_s)
@@ -176,14 +179,19 @@ class ScriptedExpert:
             # No plan: the env's set-up stopped short of the seam, the episode ends at once.
             self.finished, self.failure = True, "no_plan"
             self._steps = iter(())
-            return
+            return self
         plan, grasp = plan_from_observation(obs)
         self.seam = seam = Seam(plan, grasp, ds.drawing.tool)
         # The episode starts where raw positioning ended: on Piece 1's top, just touched.
         contact = MoveResult(True, arm.measured(), arm.commanded(), force, arm.time_s())
         self._steps = nest_steps(ctx, seam, positioned=contact)
+        return self
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        return self.act(obs)
 
     def act(self, obs: dict) -> np.ndarray:
+        """The action for this step, from the observation the last step returned."""
         if self._steps is None:
             raise ConfigError("call reset(obs) before act(obs)")
         if self._started:
