@@ -195,9 +195,7 @@ class Motion:
         self._target = pose
         self.robot.command(pose)
 
-    # -- sensing -------------------------------------------------------------------------
-
-    # -- steps and the blocking API ---------------------------------------------------------
+    # -- ticks and sensing: the steps and the blocking API ----------------------------------
     #
     # Every move is written once, as a generator of control ticks (`*_steps`): it sends
     # its set-point, yields once for the tick's wait, then reads the sensors. `run`
