@@ -9,6 +9,8 @@ public methods: neither reaches into the other, nor into the session's internals
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,12 +26,12 @@ from jigsawbot.assembly.perception import (
     ScanConfig,
     ScanReport,
     calibrate_camera,
-    isotropic_features,
 )
 from jigsawbot.assembly.vocabulary import Phase
 from jigsawbot.errors import CommunicationLost, ConfigError, HardwareError
 from jigsawbot.hardware import Camera, CellDrawing, ForceSensors, Gripper, Robot
 from jigsawbot.vision.calibration import CalibrationResult
+from jigsawbot.vision.table import square_features
 
 
 def _quiet(message: str) -> None:
@@ -129,6 +131,19 @@ class Workcell:
         except HardwareError as again:
             result.message += f" (stopping the arm failed too: {again})"
 
+    def back_off(self, rise_m: float, wait_s: float = 1.0) -> str:
+        """After an internal error: stop the arm, then raise it by `rise_m` (within its
+        limits) where it stands, best effort. Returns what happened, in words."""
+        try:
+            self.robot.stop()
+            now = self.robot.measured()
+            upper = self.robot.limits()[1]
+            self.robot.command(dataclasses.replace(now, z=min(now.z + rise_m, upper.z)))
+            self.robot.wait(wait_s)
+            return f"the arm stopped and backed off {rise_m * 1e3:.0f} mm"
+        except Exception as again:  # noqa: BLE001 - the run's files matter more than the arm's last move
+            return f"backing the arm off failed too ({type(again).__name__}: {again})"
+
     def look(self, xy) -> tuple[np.ndarray, tuple[float, float]]:
         """`look_at(xy)`, then one image: (image, arm x, y it was taken from)."""
         arm = self.look_at(xy)
@@ -141,4 +156,4 @@ def perceive_all(cell: Workcell, result, scan_downsample: int = 4, measure_speed
     scan, views and features."""
     found = cell.locate_pieces(scan_downsample, measure_speedup)
     result.calibration, result.scan, result.views = found.calibration, found.scan, found.views
-    result.features = [isotropic_features(v, found.calibration.camera) for v in found.views]
+    result.features = [square_features(v.image, found.calibration.camera) for v in found.views]

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jigsawbot.experiments.progress import log_above
+from jigsawbot.experiments.progress import progress_bar as progress_bar_for
 from jigsawbot.experiments.run import (
     DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, job_config, job_progress, start_video,
 )
@@ -30,6 +32,10 @@ SUCCESS_NEIGHBOUR_PUSH_MM = 1.0
 
 _PROBE = np.array([[0.0, 0.0], [0.01, 0.0], [0.0, 0.01]])
 """Points of a piece's frame used to fit and compare poses (its centre and 10 mm along x, y)."""
+
+
+VIDEO_MAX_S = 110.0
+"""The longest a whole-puzzle video is meant to run (at 20 fps), seconds."""
 
 
 def parse_grid(text: str) -> tuple[int, int]:
@@ -45,14 +51,24 @@ def parse_grid(text: str) -> tuple[int, int]:
     return r, c
 
 
-def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM):
-    """Every piece of an R x C puzzle, scattered at random on a `config_for_grid` cell."""
+def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, cut: str = "regular",
+                      puzzle=None):
+    """Every piece of an R x C puzzle of cut style `cut` (`PuzzleConfig.style`), or of
+    the given `puzzle` (a traced one, say: `jigsawbot.geometry.traced`), scattered at
+    random (from `seed`) on a `config_for_grid` cell."""
     from jigsawbot.sim.cell import build_cell
     from jigsawbot.sim.config import config_for_grid
 
-    puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm)))
+    if puzzle is None:
+        puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=seed, clearance_m=mm(clearance_mm), style=cut))
+    rows, cols = puzzle.config.rows, puzzle.config.cols
     n = rows * cols
-    config = config_for_grid(rows, cols, piece_size_m=puzzle.config.piece_size_m)
+    size = puzzle.config.piece_size_m
+    if puzzle.source:  # traced pieces: their rows and columns need not be piece_size_m apart
+        solved = np.vstack([p.solved_pose.apply(p.outline_points()) for p in puzzle.pieces])
+        span = solved.max(axis=0) - solved.min(axis=0)
+        size = max(size, float(span[0]) / cols, float(span[1]) / rows)
+    config = config_for_grid(rows, cols, piece_size_m=size)
     return build_cell(puzzle=puzzle, config=config, seed=seed, pieces=list(range(n)), handles=[True] * n)
 
 
@@ -88,22 +104,32 @@ def run_puzzle(
     out_dir: Path | str | None = None,
     video: bool = False,
     progress_level: int = logging.INFO,
+    progress_bar: bool = False,
+    cut: str = "regular",
+    puzzle=None,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict. The job's progress lines are logged on
-    `jigsawbot.assembly` at `progress_level`."""
+    `jigsawbot.assembly` at `progress_level`. `puzzle`: assemble this one (its rows and
+    columns) instead of generating one of style `cut`. `progress_bar` shows a bar on stderr of the
+    pieces done (in place by the job's own account, failed), its ETA and the last failure."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
     config = job_config(seed, rot_error_deg, trans_error_mm, None)
-    cell = build_puzzle_cell(rows, cols, seed, clearance_mm)
+    cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut, puzzle)
+    if puzzle is not None:
+        cut = puzzle.config.style
     out = Path(out_dir) if out_dir is not None else None
     writer = None
     if video:
-        writer = start_video(cell, out, every_s=0.5)  # ten times real speed
+        # Ten times real speed, faster for big puzzles so that the video stays under two
+        # minutes: about 40 s of simulated time a piece, plus calibration and the scan.
+        expected_s = 60.0 + 40.0 * len(cell.piece_names)
+        writer = start_video(cell, out, every_s=max(0.5, expected_s / (VIDEO_MAX_S * 20.0)))
     truth = Truth(cell)  # scoring only: the job never sees it
     watcher = _Watcher(truth)
     cell.add_frame_hook(watcher, every_s=watcher.every_s)
@@ -130,14 +156,32 @@ def run_puzzle(
             watcher.placed(names_by_view[view])
 
     cell.physics.add_before_step(take_notes)
-    done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed)
+    bar = progress_bar_for(rows * cols, progress_bar, desc="assemble", unit="piece")
+    tally = {"placed": 0, "failed": 0}
+
+    def on_record(rec, total: int) -> None:
+        if bar.total != total:
+            bar.total = total
+        tally["placed" if rec.success else "failed"] += 1
+        if not rec.success:
+            tally["last failure"] = f"slot {rec.slot[0]},{rec.slot[1]}: {rec.failure_reason}"
+        bar.set_postfix(tally, refresh=False)
+        bar.update(1)
+
+    try:
+        with log_above(progress_bar):
+            done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed, on_record)
+    finally:
+        bar.close()
     take_notes()
     for k, v in enumerate(done.views):
         names_by_view.setdefault(k, name_at(v.centroid_xy))
     result: dict = {
-        "grid": f"{rows}x{cols}", "seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm,
+        "grid": f"{rows}x{cols}", "cut": cut, "seed": seed, "rot_error_deg": rot_error_deg, "trans_error_mm": trans_error_mm,
         "clearance_mm": clearance_mm,
     }
+    if cell.puzzle.source:  # a traced puzzle: which photographed piece each one is
+        result["traced_from"] = {str(v): k for k, v in cell.puzzle.source.items()}
     result.update(score_puzzle(cell, truth, done, names_by_view, watcher))
     result["peak_horizontal_force_n"] = job.motion.peak_horizontal_force_n
     result["sim_time_s"] = cell.time_s
