@@ -124,3 +124,17 @@ def test_assemble_in_the_cell_prints_its_result_file(tmp_path, monkeypatch, caps
     assert result["success"] and result["peak_horizontal_force_n"] < 3.0  # within the magnets' hold
     assert result["position_error_mm"] < 1.0 and abs(result["rotation_error_deg"]) < 1.0
     assert lines[-1] == "force history and images in out/example-assembly/"
+
+
+@pytest.mark.slow
+def test_gym_doc_example_runs(capsys):
+    """The example of docs/gym.md, as it stands: the scripted expert and a random policy
+    through jigsawbot/SeamInsertion-v0 (about 30 s)."""
+    pytest.importorskip("gymnasium")
+    import re
+
+    doc = (EXAMPLES.parent / "docs" / "gym.md").read_text(encoding="utf-8")
+    block = re.search(r"## The expert and a random policy\n\n```python\n(.*?)```", doc, re.S).group(1)
+    exec(compile(block, "docs/gym.md", "exec"), {"__name__": "__main__"})
+    out = capsys.readouterr().out
+    assert re.search(r"expert: 3/3, random: [0-3]/3", out), out

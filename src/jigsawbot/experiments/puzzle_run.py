@@ -21,7 +21,7 @@ import numpy as np
 from jigsawbot.experiments.progress import log_above
 from jigsawbot.experiments.progress import progress_bar as progress_bar_for
 from jigsawbot.experiments.run import (
-    DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, _job_config, job_progress, start_video,
+    DEFAULT_CLEARANCE_MM, SUCCESS_POSITION_MM, SUCCESS_ROTATION_DEG, SUCCESS_TILT_DEG, job_config, job_progress, start_video,
 )
 from jigsawbot.frames import Pose2, wrap_angle
 from jigsawbot.geometry import PuzzleConfig, generate_puzzle
@@ -119,7 +119,7 @@ def run_puzzle(
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
-    config = _job_config(seed, rot_error_deg, trans_error_mm, None)
+    config = job_config(seed, rot_error_deg, trans_error_mm, None)
     cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut, puzzle)
     if puzzle is not None:
         cut = puzzle.config.style
