@@ -17,7 +17,7 @@ Per (seed, rotation error), the same injection as `assemble` and the sweeps
   time limit, and counts as a failure unless the env said success.
 
 The two successes differ in one way: the env ends an episode, unsuccessful, when the
-stationary piece slips on the table (the issue's episode end), while `assemble`'s success
+stationary piece slips on the table (the env ends the episode there), while `assemble`'s success
 looks only at how far that piece moved (1 mm). The summary also gives assemble's
 successes without a slip.
 
