@@ -92,6 +92,8 @@ def _check_puzzle(result, rows, cols):
     assert result["success"], result["failure_reason"]
     assert result["max_position_error_mm"] <= 0.5 and result["max_rotation_error_deg"] <= 0.5
     assert result["max_neighbour_displacement_mm"] <= 1.0
+    for key, n_lines in (("median_position_error_mm_by_row", rows), ("median_position_error_mm_by_col", cols)):
+        assert len(result[key]) == n_lines and all(0 <= v <= result["max_position_error_mm"] for v in result[key])
     strategies = {p["strategy"] for p in result["per_piece"]}
     assert strategies == {"free", "one_neighbour", "l_pocket"}
     for p in result["per_piece"]:

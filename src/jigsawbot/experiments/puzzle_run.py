@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import statistics
 import time
 from pathlib import Path
 
@@ -295,6 +296,17 @@ def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Wat
     out["max_rotation_error_deg"] = max((p["rotation_error_deg"] for p in per_piece if p["rotation_error_deg"] is not None), default=None)
     out["max_tilt_error_deg"] = max((p["tilt_error_deg"] for p in per_piece if p["tilt_error_deg"] is not None), default=None)
     out["max_neighbour_displacement_mm"] = 1e3 * max(watcher.worst_m.values(), default=0.0)
+    # Does error grow across the block? The median position error of the placed pieces
+    # by their true row and by their true column.
+    by_row: dict[int, list[float]] = {}
+    by_col: dict[int, list[float]] = {}
+    for p in per_piece:
+        if p["id"] is not None and p["position_error_mm"] is not None:
+            true = puzzle.pieces[p["id"]]
+            by_row.setdefault(true.row, []).append(p["position_error_mm"])
+            by_col.setdefault(true.col, []).append(p["position_error_mm"])
+    out["median_position_error_mm_by_row"] = [statistics.median(by_row[r]) if r in by_row else None for r in range(puzzle.config.rows)]
+    out["median_position_error_mm_by_col"] = [statistics.median(by_col[c]) if c in by_col else None for c in range(puzzle.config.cols)]
     # Seams: each true neighbour pair of placed pieces, how far b sits from where a says.
     seams = []
     placed_ids = {ids[r.piece]: names_by_view[r.piece] for r in placed}
