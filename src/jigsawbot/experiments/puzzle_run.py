@@ -157,12 +157,13 @@ def run_puzzle(
             watcher.placed(names_by_view[view])
 
     cell.physics.add_before_step(take_notes)
-    bar = progress_bar_for(rows * cols, progress_bar, desc="assemble", unit="piece")
+    bars: list = []  # the bar starts with the first piece, so that its rate and ETA leave out the scan and the solve
     tally = {"placed": 0, "failed": 0}
 
     def on_record(rec, total: int) -> None:
-        if bar.total != total:
-            bar.total = total
+        if not bars:
+            bars.append(progress_bar_for(total, progress_bar, desc="assemble", unit="piece"))
+        bar = bars[0]
         tally["placed" if rec.success else "failed"] += 1
         if not rec.success:
             tally["last failure"] = f"slot {rec.slot[0]},{rec.slot[1]}: {rec.failure_reason}"
@@ -173,7 +174,8 @@ def run_puzzle(
         with log_above(progress_bar):
             done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed, on_record)
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
     take_notes()
     for k, v in enumerate(done.views):
         names_by_view.setdefault(k, name_at(v.centroid_xy))
