@@ -27,8 +27,11 @@ demo: $(STAMP)
 
 # A whole 3x3 puzzle scattered on the table, assembled piece by piece, with its video and
 # the force history of the first insertion into an L-shaped pocket (slot 1,1).
+# `make demo-puzzle CUT=irregular` (or varied-tabs, wavy, irregular+varied-tabs+wavy)
+# shows another cut style.
+CUT ?= regular
 demo-puzzle: $(STAMP)
-	$(BIN)/jigsawbot assemble --grid 3x3 --seed 0 --out out/puzzle --video
+	$(BIN)/jigsawbot assemble --grid 3x3 --cut $(CUT) --seed 0 --out out/puzzle --video
 	$(BIN)/jigsawbot forces out/puzzle --piece 1,1
 
 test: $(STAMP)
