@@ -284,3 +284,6 @@ def test_a_puzzle_sweep_runs_resumes_and_reports(tmp_path):
     r = subprocess.run([sys.executable, "-c", "from jigsawbot.cli import main; main()", "report", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and (out / "report.md").exists()
+    report = (out / "report.md").read_text()
+    assert "PuzzleTrial(grid=2x2, cut=regular)" in report
+    assert "| 2x2 | regular | 0 | 0 | 1 / 1 | 4 / 4 |" in report

@@ -7,8 +7,10 @@ converter is needed."""
 
 from __future__ import annotations
 
+
 import datetime as _dt
 import html
+import json
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -202,7 +204,7 @@ def build_report(out_dir: Path, summary: Summary) -> list:
     blocks.append(Para(
         f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} from `trials.csv` "
         f"({meta['trials']} finished trials, {meta['successes']} successes, {meta['crashed']} crashed). "
-        f"Trial function: `{sweep.get('trial_fn', '?')}`."))
+        f"Trial function: `{sweep.get('experiment') or sweep.get('trial_fn', '?')}`."))
     blocks += [Heading("Command"), Code(sweep.get("command") or "(unknown: no sweep.json)")]
     later = [i["command"] for i in sweep.get("invocations", [])[1:] if i.get("command") != sweep.get("command")]
     if later:
@@ -238,6 +240,13 @@ def build_report(out_dir: Path, summary: Summary) -> list:
     for name, path in summary.plots.items():
         blocks += [Para(captions.get(name, name)), Image(Path(path).name, name)]
     blocks += [Heading("Summary by grid cell"), summary_table(cells)]
+    puzzles = _puzzle_table(rows)
+    if puzzles is not None:
+        blocks += [Heading("Whole puzzles"), Para(
+            "Each trial a whole puzzle, the errors injected at every placement: whole puzzles in tolerance, "
+            "pieces in tolerance, the worst piece, the worst push on a placed neighbour and the slips. (In the "
+            "tables above, a puzzle trial's position error is its worst piece's, and its Piece 1 displacement "
+            "the worst push.)"), puzzles]
     reasons = Counter()
     for c in cells:
         for item in filter(None, (c["failure_reasons"] or "").split(";")):
@@ -252,6 +261,35 @@ def build_report(out_dir: Path, summary: Summary) -> list:
         blocks.append(Table(("error", "trials"), [(e[:300], str(n)) for e, n in crashes.most_common(10)]))
     blocks.append(Para("Files: `trials.csv` (one row per trial), `summary.csv`, `summary.json`, `sweep.json`."))
     return blocks
+
+
+def _puzzle_table(rows) -> "Table | None":
+    """Whole-puzzle trials (`sweep --grid`), by injected error: None for two-piece sweeps."""
+    by: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r.get("status") == STATUS_CRASHED or not r.get("extra"):
+            continue
+        try:
+            extra = json.loads(r["extra"])
+        except ValueError:
+            continue
+        if "pieces_total" not in extra:
+            continue
+        by.setdefault((extra.get("grid"), extra.get("cut"), r["rot_error_deg"], r["trans_error_mm"]), []).append({**r, **extra})
+    if not by:
+        return None
+    out = []
+    for (grid, cut, rot, trans), group in sorted(by.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]), float(kv[0][2]), float(kv[0][3]))):
+        whole = sum(str(g["success"]) == "True" for g in group)
+        placed = sum(int(g.get("pieces_in_tolerance") or 0) for g in group)
+        total = sum(int(g.get("pieces_total") or 0) for g in group)
+        worst = max((float(g["position_error_mm"]) for g in group if g.get("position_error_mm") not in (None, "")), default=float("nan"))
+        push = max((float(g["piece1_displacement_mm"]) for g in group if g.get("piece1_displacement_mm") not in (None, "")), default=float("nan"))
+        slips = sum(int(g.get("slips") or 0) for g in group)
+        out.append((str(grid), str(cut), f"{float(rot):g}", f"{float(trans):g}", f"{whole} / {len(group)}", f"{placed} / {total}",
+                    _f(worst, ".2f"), _f(push, ".2f"), str(slips)))
+    return Table(("grid", "cut", "rotation (°)", "translation (mm)", "whole", "pieces in tolerance", "worst piece (mm)",
+                  "worst push (mm)", "slips"), out)
 
 
 def write_report(out_dir: Path | str, theoretical_limit_deg: float | None = None) -> tuple[Path, Path]:

@@ -64,6 +64,9 @@ class PuzzleTrial:
     def __init__(self, rows: int, cols: int, cut: str = "regular"):
         self.rows, self.cols, self.cut = int(rows), int(cols), str(cut)
 
+    def __repr__(self) -> str:
+        return f"PuzzleTrial(grid={self.rows}x{self.cols}, cut={self.cut})"
+
     @property
     def name(self) -> str:
         """What the folder's trials measure (sweep.json's `experiment`)."""
