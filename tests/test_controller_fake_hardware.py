@@ -202,10 +202,13 @@ class DeadSensors(ScriptedSensors):
             return self._last
         if self.kind == "nan":
             return FingerForces(self.robot.t, np.full((2, 3), np.nan))
+        if self.kind == "late":  # a driver handing back its last packet: live values, an old time
+            fresh = super().read()
+            return FingerForces(self._last.time_s, fresh.values)
         return FingerForces(self.robot.t, self._last.values.copy())
 
 
-@pytest.mark.parametrize("kind", ["nan", "frozen"])
+@pytest.mark.parametrize("kind", ["nan", "frozen", "late"])
 def test_a_dead_sensor_stream_stops_the_motion_instead_of_steering_it(kind):
     robot = LedgeRobot(floor_z=0.0)
     sensors = DeadSensors(robot, kind, dead_at_s=10.0)
@@ -215,8 +218,11 @@ def test_a_dead_sensor_stream_stops_the_motion_instead_of_steering_it(kind):
     with pytest.raises(SafetyStop) as exc:
         motion.move(ArmPose(start.x + 0.02, start.y, start.z), speed_m_s=0.005)
     assert exc.value.reason == "sensor_fault"
-    # NaN is caught on its first sample; a frozen stream after 20 identical samples (0.1 s).
-    budget_s = 0.1 + (0.02 if kind == "nan" else 0.13)
+    # NaN is caught on its first sample; a frozen stream after 20 identical samples (0.1 s);
+    # readings that stop arriving (their time stuck) at the 0.05 s streaming deadline.
+    budget_s = 0.1 + {"nan": 0.02, "frozen": 0.13, "late": 0.07}[kind]
+    if kind == "late":
+        assert "force stream stopped arriving" in str(exc.value)
     assert max(p.x for p in robot.log) < start.x + 0.005 * budget_s
     assert np.all(np.isfinite(robot.commanded().as_array()))
 

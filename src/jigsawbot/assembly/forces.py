@@ -40,6 +40,11 @@ class SensorCalibration:
     under the 0.2 N quantisation; all six together, with 0.3 N of noise, practically
     never do."""
 
+    max_reading_age_s: float = 0.05
+    """The streaming deadline: a reading older than this on the cell's clock when the
+    controller takes it (10 control periods at 200 Hz) means the stream has stopped
+    arriving, and the motion stops as for a dead sensor."""
+
     def gains(self) -> np.ndarray:
         return np.array([self.tip_gain, self.side_gain, self.pitch_gain])
 
@@ -223,6 +228,14 @@ class ForceMonitor:
             column[slot] = value
         self._count += 1
         return self._filtered(raw.time_s)
+
+    def check_age(self, now_s: float) -> None:
+        """The streaming deadline (`SensorCalibration.max_reading_age_s`): the last reading
+        against the cell's clock now; a late one is a fault, as a dead stream is."""
+        raw = self.last_raw
+        if raw is not None and self.fault is None and now_s - raw.time_s > self.calibration.max_reading_age_s:
+            self.fault = (f"the latest finger reading is {now_s - raw.time_s:.3f} s old (deadline "
+                          f"{self.calibration.max_reading_age_s:.3f} s): the force stream stopped arriving")
 
     def _filtered(self, time_s: float) -> GripperForce:
         window = self._window

@@ -232,6 +232,7 @@ class Motion:
     def _read(self) -> GripperForce:
         """The sensors at the end of a tick: the force (filtered), the encoders, the history."""
         force = self.monitor.sample()
+        self.monitor.check_age(self.robot.time_s())  # the streaming deadline
         self._measured = measured = self.robot.measured()
         self.history.append(force.time_s, self.phase, self.monitor.last_compensated_list, measured)
         self._last_force = force
