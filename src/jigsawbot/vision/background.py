@@ -19,7 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from jigsawbot.errors import NoPieceFound
-from jigsawbot.vision.shape import _border_ring, _eval_surface, _fit_surface, normalise, to_gray_float
+from jigsawbot.vision.shape import _border_ring, border_background, _eval_surface, _fit_surface, normalise, to_gray_float
 
 MODEL_SIDE_PX = 320
 """The background model is fitted on a copy shrunk to this long side."""
@@ -64,7 +64,7 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     lab = _lab(image)
     factor = max(rows, cols) / MODEL_SIDE_PX
     small = lab if factor <= 1.5 else cv2.resize(lab, (max(8, round(cols / factor)), max(8, round(rows / factor))), interpolation=cv2.INTER_AREA)
-    mask = _border_ring(small.shape[:2])
+    mask = border_background(small, _border_ring(small.shape[:2]), _NOISE_FLOOR)
     coefs = _fit(small, mask)
     for _ in range(4):
         resid = _residual(small, coefs)

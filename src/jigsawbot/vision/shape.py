@@ -150,12 +150,27 @@ def _eval_surface(coef: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return coef[0] + coef[1] * gu + coef[2] * gv + coef[3] * gu * gu + coef[4] * gu * gv + coef[5] * gv * gv
 
 
+def border_background(values: np.ndarray, ring: np.ndarray, floor: np.ndarray, sigmas: float = 4.0) -> np.ndarray:
+    """The pixels of the border `ring` that the first model of the background is fitted
+    to: those within `sigmas` robust standard deviations (per channel of the (rows, cols,
+    channels) `values`, at least `floor`) of the ring's median. A piece cut by the border
+    covers part of the ring; fitted to as well, it bends the first light surface towards
+    itself there, and the rounds that follow then take the piece for background (a piece
+    over a fifth of the border was traced along its own print, issue 20 item 8). The
+    whole ring if fewer than half of its pixels pass (a border with no one background)."""
+    ring_values = values[ring]
+    median = np.median(ring_values, axis=0)
+    sigma = np.maximum(1.4826 * np.median(np.abs(ring_values - median), axis=0), floor)
+    near = (np.abs(values - median) <= sigmas * sigma).all(axis=-1) & ring
+    return near if near.sum() >= 0.5 * ring.sum() else ring
+
+
 def _robust_surface(gray: np.ndarray, rounds: int = 6) -> np.ndarray:
     """The quadratic light surface of the background (coefficients): first fitted to the
     image border (mostly table), then refitted to every pixel within 3 robust sigmas of
     the surface (iteratively reweighted least squares with 0/1 weights), so pieces, being
     outliers, drop out wherever they are."""
-    mask = _border_ring(gray.shape)
+    mask = border_background(gray[..., None], _border_ring(gray.shape), np.array([2e-3]))
     coef = _fit_surface(gray, mask)
     for _ in range(rounds):
         resid = gray - _eval_surface(coef, gray.shape)
