@@ -112,3 +112,25 @@ def test_folder_images_in_natural_order(tmp_path):
     for name in ["10.png", "2.JPG", "1.tif", "b.bmp", "a.txt", "piece-3.jpeg"]:
         (tmp_path / name).write_bytes(b"")
     assert [p.name for p in image_files(tmp_path)] == ["1.tif", "2.JPG", "10.png", "b.bmp", "piece-3.jpeg"]
+
+
+@pytest.mark.parametrize("style", ["regular", "irregular"])
+def test_a_region_of_two_pieces_is_oversized_and_no_piece_is(style):
+    """The folder-level size test (issue 20 item 9): no piece of a generated 5x5 puzzle is
+    taken for touching pieces, even where an irregular cut makes one twice the median;
+    two neighbours taken as one are, on the regular grid (on an irregular cut the spread of
+    sizes hides them: the shape test has to see those)."""
+    from jigsawbot.vision.folder import oversized
+
+    for seed in (1, 2, 3):
+        puzzle = generate_puzzle(PuzzleConfig(rows=5, cols=5, seed=seed, style=style))
+        areas = [p.area_m2 for p in puzzle.pieces]
+        assert oversized(areas) == [None] * 25
+        assert oversized(areas[:11]) == [None] * 11  # too few pieces for a verdict
+        a, _, b, _ = puzzle.neighbours()[0]
+        merged = [x for k, x in enumerate(areas) if k not in (a, b)] + [areas[a] + areas[b]]
+        why = oversized(merged)
+        assert why[:-1] == [None] * 23
+        if style == "regular":
+            assert why[-1] is not None and why[-1].startswith("not one piece") and "not split" in why[-1]
+

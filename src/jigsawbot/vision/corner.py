@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jigsawbot.errors import VisionError
+from jigsawbot.errors import AmbiguousImage, VisionError
 from jigsawbot.geometry import SideKind
 from jigsawbot.vision.shape import PieceShape
 
@@ -42,6 +42,22 @@ KIND_THRESHOLD = 0.08
 """A side whose largest bulge off its corner-to-corner chord exceeds this fraction of the
 chord length is a tab (outwards) or a blank (inwards). Generated tabs reach about
 0.2-0.25 of the side, real pieces 0.2-0.3, flat sides stay below 0.02."""
+
+
+MAX_SIDE_BULGE = 0.6
+"""The largest offset of a side's outline off its corner-to-corner chord, as a fraction
+of the piece's size (the square root of its area), that one piece's side may have: a
+tab's height or a blank's depth. Measured: at most 0.27 on the 100 dev photos; at most
+0.46 on generated pieces (truth outlines through CORNER, 5x5 seeds 1-6, every tuning cut
+style, `irregular+varied-tabs+wavy` the highest, and the big-tab variant 0.44). Two
+touching pieces taken as one make CORNER put its corners on one of them and leave the
+other inside one "side", which then bulges 0.6-1.1 of the size (issue 20 item 9); a
+junction that bulges less is not caught here."""
+
+MAX_ASPECT = 2.4
+"""The largest ratio of the quadrilateral's longer pair of opposite sides to its shorter
+pair (their means) for one piece. Measured: at most 1.6 on the dev photos, 1.95 on the
+generated pieces above; two pieces side by side taken as one make 2.5-2.9."""
 
 
 @dataclass(frozen=True)
@@ -295,6 +311,8 @@ def find_corners(shape: PieceShape) -> PieceFeatures:
                 bulge=bulge,
             )
         )
+    if (why := not_one_piece(sides, size)) is not None:
+        raise AmbiguousImage(why)
     return PieceFeatures(
         shape=shape,
         corners_px=_flip(corners_rh),
@@ -302,3 +320,23 @@ def find_corners(shape: PieceShape) -> PieceFeatures:
         sides=tuple(sides),
         score=float(costs[best]),
     )
+
+
+def not_one_piece(sides, size: float) -> str | None:
+    """Why four sides found by CORNER cannot be one piece's (None if they can): a side
+    that bulges farther off its chord than any tab or blank (`MAX_SIDE_BULGE`), or a
+    quadrilateral far longer than wide (`MAX_ASPECT`). Both are what two or more touching
+    pieces, segmented as one region, look like."""
+    bulges = [abs(s.bulge) * s.length_px / size for s in sides]
+    k = int(np.argmax(bulges))
+    advice = "two or more pieces touching, taken as one? Rejected, not split: move the pieces apart and take the picture again"
+    if bulges[k] > MAX_SIDE_BULGE:
+        return (
+            f"not one piece: side {k} bulges {bulges[k]:.2f} of the piece's size off its chord, "
+            f"more than any tab or blank ({MAX_SIDE_BULGE}); {advice}"
+        )
+    pairs = sorted([(sides[0].length_px + sides[2].length_px) / 2, (sides[1].length_px + sides[3].length_px) / 2])
+    aspect = pairs[1] / max(pairs[0], 1e-9)
+    if aspect > MAX_ASPECT:
+        return f"not one piece: its four corners span a {aspect:.1f}:1 quadrilateral, longer than any piece ({MAX_ASPECT}:1); {advice}"
+    return None

@@ -205,7 +205,51 @@ def pieces_in_folder(
         if pieces:
             first_with[pieces[0].picture] = pieces[0].file
         found.extend(pieces)
+    whys = oversized([p.features.shape.area_px for p in found])
+    per_file = {f: sum(p.file == f for p in found) for f in {p.file for p in found}}
+    rejected.extend(Rejected(p.file if per_file[p.file] == 1 else f"{p.file} ({p.id})", why) for p, why in zip(found, whys) if why is not None)
+    found = [p for p, why in zip(found, whys) if why is None]
     return unique_ids(found, files), rejected
+
+
+MIN_OVERSIZE = 1.7
+"""A piece with this many times the median area of the others, or more, is taken for
+touching pieces (two pieces of one puzzle make about 2; on the dev photos no piece is
+over 1.15 times the median, on generated regular-grid puzzles none over 1.3)."""
+
+OVERSIZE_SIGMAS = 6.0
+"""...unless the pieces' own spread of log areas (robust sigma) puts the bar higher:
+irregular cuts make single pieces up to 2.2 times the median (4.2 sigmas at most on their
+truth, seeds 1-10 at 3x3, 5x5 and 10x10)."""
+
+MIN_PIECES_FOR_SIZE = 12
+"""The size test needs this many pieces: fewer give no trustworthy spread (on small
+irregular cuts, 2x2 to 3x3, single pieces stand 1.6-1.9 times above the others)."""
+
+
+def oversized(areas: list[float]) -> list[str | None]:
+    """For each area, why it is too large for one piece beside the others (None if it is
+    not): more than `MIN_OVERSIZE` times the median of the other pieces' areas and more
+    than `OVERSIZE_SIGMAS` robust sigmas of their log areas above it; no verdict on fewer
+    than `MIN_PIECES_FOR_SIZE` pieces. Many touching pairs in one set widen the spread and
+    hide each other: the shape test (`corner.not_one_piece`) still sees most of them."""
+    if len(areas) < MIN_PIECES_FOR_SIZE:
+        return [None] * len(areas)
+    logs = np.log(np.maximum(np.asarray(areas, float), 1e-9))
+    out: list[str | None] = []
+    for k, x in enumerate(logs):
+        others = np.delete(logs, k)
+        median = float(np.median(others))
+        sigma = 1.4826 * float(np.median(np.abs(others - median)))
+        if x - median > max(np.log(MIN_OVERSIZE), OVERSIZE_SIGMAS * sigma):
+            out.append(
+                f"not one piece: {np.exp(x - median):.1f} times the median area of the other pieces "
+                f"({areas[k]:.0f} against {np.exp(median):.0f} px^2); two or more pieces touching, taken as one? "
+                "Rejected, not split: move the pieces apart and take the picture again"
+            )
+        else:
+            out.append(None)
+    return out
 
 
 def _pieces_in_item(item: tuple[int, Path], max_pixels: int | None) -> tuple[list[FoundPiece], list[Rejected]]:
