@@ -329,7 +329,10 @@ def not_one_piece(sides, size: float) -> str | None:
     pieces, segmented as one region, look like."""
     bulges = [abs(s.bulge) * s.length_px / size for s in sides]
     k = int(np.argmax(bulges))
-    advice = "two or more pieces touching, taken as one? Rejected, not split: move the pieces apart and take the picture again"
+    advice = (
+        "two or more pieces touching, taken as one, or a piece partly lost against the background? "
+        "Rejected, not split: move the pieces apart (onto a plainer background) and take the picture again"
+    )
     if bulges[k] > MAX_SIDE_BULGE:
         return (
             f"not one piece: side {k} bulges {bulges[k]:.2f} of the piece's size off its chord, "

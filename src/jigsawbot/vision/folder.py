@@ -6,7 +6,9 @@ of many pieces on a plain background): one piece takes the file's stem as its id
 k = 1, 2, ... in reading order (`extract_shapes`); where these collide, the whole file
 name stands for the stem (`unique_ids`). Regions cut by the image border are
 ignored. A file that cannot be read or holds no whole piece is *rejected* with a reason
-and the rest go on; so is a file whose picture is, pixel for pixel, one read before it (the
+and the rest go on; so is a region that cannot be one piece (CORNER's shape test,
+`corner.not_one_piece`, or far larger than the others, `oversized`: touching pieces are
+rejected, not split); so is a file whose picture is, pixel for pixel, one read before it (the
 same photo under two names would otherwise be placed twice, side by side).
 """
 
