@@ -128,6 +128,18 @@ def test_match_refuses_two_touching_pieces(tmp_path, a, b, why):
     assert [ln for ln in res.stderr.splitlines() if ln.strip()] == [line]
 
 
+@needs_photos
+def test_match_warns_of_touching_pieces_whose_outline_passes(tmp_path):
+    """Photo 2 under photo 3: CORNER's four sides look like one piece's, and `match` has no
+    set of pieces to compare sizes with; it goes on, but says that one piece has twice the
+    other's area (`solve` refuses such a region on 12 pieces or more)."""
+    two = write_png(tmp_path / "two.png", touching(small(3, SCALE), small(2, SCALE), round(60 * SCALE), vertical=True))
+    res = jigsawbot("match", two, write_png(tmp_path / "7.png", small(7, SCALE)), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 1 and "two.png" in warnings[0] and "times the other's area: two pieces touching" in warnings[0], res.stderr
+
+
 @pytest.mark.slow  # a whole solve of four photos: 5-8 s on the shared 2-core machine
 @needs_photos
 def test_solve_rejects_two_touching_pieces_and_places_the_rest(tmp_path):

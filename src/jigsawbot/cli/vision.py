@@ -76,7 +76,7 @@ def match(
     with interrupt_note("nothing was written"):
         img_a, a = _piece(image_a, max_pixels)
         img_b, b = _piece(image_b, max_pixels)
-        if (warning := scale_mismatch(a.shape, b.shape)) is not None:
+        if (warning := scale_mismatch(a.shape, b.shape) or touching_hint(image_a, a, image_b, b)) is not None:
             log.warning("%s", warning)
         result = match_features(a, b, PlaneFrame(), clearance=clearance_px)
     best = result.best
@@ -106,6 +106,23 @@ def match(
     typer.echo(
         f"best: A side {best.side_a} with B side {best.side_b}, score {best.score:.3f} px, "
         f"rotate B {math.degrees(best.theta_rad):+.2f} deg, move its centre by ({move[0]:+.1f}, {move[1]:+.1f}) px"
+    )
+
+
+def touching_hint(path_a: Path, a: PieceFeatures, path_b: Path, b: PieceFeatures) -> str | None:
+    """A warning when one piece has `MIN_OVERSIZE` times the other's area or more: with two
+    images there is no set of pieces to tell two touching pieces taken as one (which
+    `solve` refuses on that test) from a larger piece or another scale, so `match` goes on."""
+    from jigsawbot.vision.folder import MIN_OVERSIZE
+    from jigsawbot.vision.imagefile import display_name
+
+    big, path = max((a.shape.area_px, path_a), (b.shape.area_px, path_b), key=lambda x: x[0])
+    small = min(a.shape.area_px, b.shape.area_px)
+    if big < MIN_OVERSIZE * small:
+        return None
+    return (
+        f"{display_name(path)}: its piece has {big / small:.1f} times the other's area: two pieces touching, "
+        "taken as one (move them apart), or images at different scales? Going on"
     )
 
 
