@@ -51,6 +51,7 @@ def test_full_assembly_writes_its_report(tmp_path):
     assert header.startswith("time_s,phase,f0_tip_n")
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_the_clearance_reaches_the_controller():
     """--clearance-mm 0.5 cuts the puzzle with 0.5 mm and the controller stands off the
     seam by 0.5 mm when it centres (the drawing carries the clearance; seed 0 nests a
@@ -62,6 +63,7 @@ def test_the_clearance_reaches_the_controller():
     assert centre["detail"]["standoff_mm"] == pytest.approx(0.5)
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_same_seed_same_assembly():
     a = run_assembly(seed=2)
     b = run_assembly(seed=2)

@@ -225,6 +225,7 @@ def _run_folder(folder: Path, forces_id: str | None, result_id: str | None) -> P
     return folder
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_forces_refuses_a_folder_that_mixes_two_runs(tmp_path):
     _run_folder(tmp_path / "mixed", "aaaa11112222", "bbbb33334444")
     res = jigsawbot("forces", "mixed", cwd=tmp_path)
@@ -240,6 +241,7 @@ def test_forces_refuses_a_folder_that_mixes_two_runs(tmp_path):
     assert read_png_run_id(tmp_path / "same" / "force_history.png") == "cccc55556666"
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_non_utf8_logs_are_named(tmp_path):
     run = _run_folder(tmp_path / "run", None, None)
     (run / "forces.csv").write_bytes((run / "forces.csv").read_bytes() + b"1.0,raw\xff\xfe,0\n")
@@ -255,6 +257,7 @@ def _sweep(*extra, cwd: Path, calls: Path, trial: str = "_trials:threshold_trial
                      "--no-progress", "--trial", trial, *extra, cwd=cwd, calls=calls)
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_sweep_prints_its_size_and_keeps_one_experiment_per_folder(tmp_path):
     calls = tmp_path / "calls"
     calls.mkdir()
@@ -268,6 +271,7 @@ def test_sweep_prints_its_size_and_keeps_one_experiment_per_folder(tmp_path):
         assert len(list(csv.DictReader(f))) == 8  # nothing appended
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_retry_crashed_counts_each_trial_once(tmp_path):
     calls = tmp_path / "calls"
     calls.mkdir()

@@ -161,6 +161,7 @@ def test_an_interrupted_solve_says_so_and_reaps_its_workers(tmp_path, sig, code,
 # --- 5: grids far larger than the pieces ----------------------------------------------------
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_rows_times_cols_is_bounded(tmp_path):
     d2 = photos(tmp_path / "d2", [3, 2])
@@ -251,6 +252,7 @@ def progress_only(stderr: str) -> bool:
 # --- 7, 22: damaged files are rejected, each with its own reason -------------------------------
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_damaged_files_are_rejected_with_their_reasons(tmp_path):
     d = photos(tmp_path / "d", [2, 5])
@@ -282,6 +284,7 @@ def test_damaged_files_are_rejected_with_their_reasons(tmp_path):
 # --- 10: ids ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_piece_ids_are_unique(tmp_path):
     import cv2
@@ -308,6 +311,7 @@ def test_piece_ids_are_unique(tmp_path):
 # --- 12: the same photo under two names ---------------------------------------------------------
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_the_same_picture_twice_is_placed_once(tmp_path):
     from jigsawbot.experiments.outputs import write_png
@@ -335,6 +339,7 @@ def test_the_same_picture_twice_is_placed_once(tmp_path):
 # --- 11, 16, 24, 25: the output folder -----------------------------------------------------------
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_the_input_folder_is_refused_as_output(tmp_path):
     e = photos(tmp_path / "e", [3, 2])
@@ -355,7 +360,7 @@ def test_solve_files_carry_one_run_id_and_are_checked_first(tmp_path):
     assert f"{min(len(os.sched_getaffinity(0)), 2)} worker(s)" in res.stderr  # the default: the cores, capped by the files
     sol = json.loads((out / "solution.json").read_text())
     run = sol["run_id"]
-    assert sol["files"] == ["pieces.png", "solution.json", "solved.png"]
+    assert sol["files"] == ["outlines.json", "pieces.png", "solution.json", "solved.png"]
     assert read_png_run_id(out / "solved.png") == read_png_run_id(out / "pieces.png") == run
     assert sorted(os.listdir(out)) == sol["files"]  # nothing else, no temporary file
     for name in sol["files"]:
@@ -379,6 +384,7 @@ def _umask() -> int:
 # --- 17, 23: folders ----------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_folders_that_cannot_be_used_are_named(tmp_path):
     locked = photos(tmp_path / "locked", [3, 2])
@@ -398,7 +404,8 @@ def test_folders_that_cannot_be_used_are_named(tmp_path):
 
 
 @needs_photos
-@pytest.mark.parametrize("asked", ["2147483648", pytest.param("1000", marks=pytest.mark.slow)])
+@pytest.mark.slow  # several CLI runs: the fast set keeps under its limit
+@pytest.mark.parametrize("asked", ["2147483648", "1000"])
 def test_workers_are_capped_at_the_work_and_the_cores(tmp_path, asked):
     d2 = photos(tmp_path / "d2", [3, 2])
     cores = len(os.sched_getaffinity(0))
@@ -467,6 +474,7 @@ def _puzzle_run(folder: Path, per_piece=None, top_phases=None, time_s: str = "0.
     return folder
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_forces_never_writes_outside_the_run_folder(tmp_path):
     evil = {"id": "../../../escaped", "slot": [0, 0], "phases": [{"name": "raw", "start_s": 0.0, "end_s": 1.0}]}
     run = _puzzle_run(tmp_path / "a" / "b" / "c" / "run", per_piece=[evil])
@@ -515,6 +523,7 @@ def _summary_n(sweep: Path) -> int:
     return sum(c["n"] for c in json.loads((sweep / "summary.json").read_text())["cells"])
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_report_never_changes_trials_csv(sweep_dir):
     log = sweep_dir / "trials.csv"
     data = log.read_bytes()
@@ -529,6 +538,7 @@ def test_report_never_changes_trials_csv(sweep_dir):
     assert log.read_bytes() == data + b"0.5,raw\xff\xfe"
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_sweep_repairs_only_a_half_written_line(sweep_dir):
     import csv
 

@@ -66,6 +66,7 @@ def _block_in_the_carry_path(seed: int) -> tuple[float, float, float, float, flo
     raise AssertionError("no room for the block between the pieces")
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 def test_an_obstacle_in_the_carry_path_stops_the_arm(tmp_path):
     block = _block_in_the_carry_path(1)
     result = run_assembly(seed=1, out_dir=tmp_path, obstacles=[block])
