@@ -98,10 +98,11 @@ def instrumented(timers: Timers, replays: list, snapshot_steps: int):
     import jigsawbot.experiments.run as run_mod
     import jigsawbot.sim.cell as cell_mod
     import jigsawbot.sim.physics as physics_mod
+    import jigsawbot.vision.table as table_mod
 
     saved = []
     for owner, name in ((perception_mod, "find_blobs"), (perception_mod, "extract_shape"), (perception_mod, "find_handle"),
-                        (perception_mod, "match_on_table"), (perception_mod, "calibrate"), (job_mod, "draw_features")):
+                        (table_mod, "match_on_table"), (perception_mod, "calibrate"), (job_mod, "draw_features")):
         saved.append((owner, name, timers.wrap(owner, name, "vision")))
     saved.append((physics_mod.CellPhysics, "render", timers.wrap(physics_mod.CellPhysics, "render", "render")))
     saved.append((run_mod, "_write_outputs", timers.wrap(run_mod, "_write_outputs", "io")))
