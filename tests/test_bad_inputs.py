@@ -110,7 +110,8 @@ OUT_COMMANDS = [
 ]
 
 
-@pytest.mark.parametrize("command", OUT_COMMANDS, ids=lambda c: c[0])
+@pytest.mark.parametrize("command", [OUT_COMMANDS[0], OUT_COMMANDS[-1]] + [pytest.param(c, marks=pytest.mark.slow) for c in OUT_COMMANDS[1:-1]],
+                         ids=lambda c: c[0])
 def test_an_output_that_is_a_file_is_refused_first(tmp_path, poison, command):
     (tmp_path / "taken").write_text("a file, not a folder\n")
     res = jigsawbot(*command, "--out", "taken", cwd=tmp_path, pythonpath=poison)

@@ -349,6 +349,7 @@ def test_the_input_folder_is_refused_as_output(tmp_path):
     assert sorted(os.listdir(e)) == ["2.jpeg", "3.jpeg"]
 
 
+@pytest.mark.slow  # several CLI runs or whole assemblies: the fast set keeps under its limit
 @needs_photos
 def test_solve_files_carry_one_run_id_and_are_checked_first(tmp_path):
     from jigsawbot.experiments.outputs import read_png_run_id
