@@ -51,7 +51,7 @@ tab's height or a blank's depth. Measured: at most 0.27 on the 100 dev photos; a
 0.46 on generated pieces (truth outlines through CORNER, 5x5 seeds 1-6, every tuning cut
 style, `irregular+varied-tabs+wavy` the highest, and the big-tab variant 0.44). Two
 touching pieces taken as one make CORNER put its corners on one of them and leave the
-other inside one "side", which then bulges 0.6-1.1 of the size (issue 20 item 9); a
+other inside one "side", which then bulges 0.6-1.1 of the size; a
 junction that bulges less is not caught here."""
 
 MAX_ASPECT = 2.4

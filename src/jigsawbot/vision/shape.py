@@ -156,7 +156,7 @@ def border_background(values: np.ndarray, ring: np.ndarray, floor: np.ndarray, s
     channels) `values`, at least `floor`) of the ring's median. A piece cut by the border
     covers part of the ring; fitted to as well, it bends the first light surface towards
     itself there, and the rounds that follow then take the piece for background (a piece
-    over a fifth of the border was traced along its own print, issue 20 item 8). The
+    over a fifth of the border was traced along its own print). The
     whole ring if fewer than half of its pixels pass (a border with no one background)."""
     ring_values = values[ring]
     median = np.median(ring_values, axis=0)
