@@ -35,16 +35,23 @@ def check_available() -> None:
     _runner()
 
 
+def _runner_kwargs(spec: TrialSpec) -> dict:
+    """A spec's seed, injected errors and run folder as a runner's arguments, its
+    progress lines as debugging lines; a spec without a clearance leaves the runner's
+    default."""
+    kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
+              "out_dir": spec.run_dir, "progress_level": logging.DEBUG}
+    if spec.clearance_mm is not None:  # None: the runner's own default clearance
+        kwargs["clearance_mm"] = spec.clearance_mm
+    return kwargs
+
+
 def run_assembly_trial(spec: TrialSpec) -> dict:
     """Run one assembly with the spec's seed and injected errors; returns the runner's
     result dict (keys of `jigsawbot.experiments.triallog.RESULT_FIELDS`). A spec without a
     clearance leaves the runner's default. The job's progress lines are debugging lines
     here: a sweep's own line and bar say how it goes."""
-    kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
-              "out_dir": spec.run_dir, "progress_level": logging.DEBUG}
-    if spec.clearance_mm is not None:  # None: the runner's own default clearance
-        kwargs["clearance_mm"] = spec.clearance_mm
-    return dict(_runner()(**kwargs))
+    return dict(_runner()(**_runner_kwargs(spec)))
 
 
 # The compact per-piece record a puzzle trial keeps in trials.csv's `extra` column (the
@@ -70,16 +77,12 @@ class PuzzleTrial:
     @property
     def name(self) -> str:
         """What the folder's trials measure (sweep.json's `experiment`)."""
-        return f"jigsawbot.experiments.trial:PuzzleTrial(grid={self.rows}x{self.cols}, cut={self.cut})"
+        return f"{__name__}:{self!r}"
 
     def __call__(self, spec: TrialSpec) -> dict:
         from jigsawbot.experiments.puzzle_run import run_puzzle
 
-        kwargs = {"seed": spec.seed, "rot_error_deg": spec.rot_error_deg, "trans_error_mm": spec.trans_error_mm,
-                  "out_dir": spec.run_dir, "progress_level": logging.DEBUG, "cut": self.cut}
-        if spec.clearance_mm is not None:
-            kwargs["clearance_mm"] = spec.clearance_mm
-        r = run_puzzle(self.rows, self.cols, **kwargs)
+        r = run_puzzle(self.rows, self.cols, cut=self.cut, **_runner_kwargs(spec))
         out = {
             "success": r["success"], "failure_reason": r.get("failure_reason") or "",
             "position_error_mm": r.get("max_position_error_mm"), "rotation_error_deg": r.get("max_rotation_error_deg"),
