@@ -3,6 +3,7 @@ outline tracing, the --grid checks, and whole assemblies end to end (a 2 x 2 in 
 set, a 3 x 3 and a 4 x 4 in the slow one), scored from truth afterwards."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -71,6 +72,42 @@ def test_trace_regions_outlines_a_block_that_fills_the_view():
 
 def _jigsawbot(*args, cwd):
     return subprocess.run([*COMMAND, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
+    """The piece fitted onto a neighbour that an insertion turned by 0.4 deg is turned
+    back by that much, whatever the whole block's own turn; a larger turn is limited."""
+    import math
+
+    from jigsawbot.assembly.puzzle_job import PieceRecord, PuzzleJob, PuzzleJobConfig
+    from jigsawbot.assembly.vocabulary import Strategy
+    from jigsawbot.geometry import SideKind
+    from jigsawbot.vision.table import SeenPiece
+
+    out = _outline()
+    sides = tuple(out[k * 100:(k + 1) * 100 + 1] for k in range(3)) + (np.vstack([out[300:], out[:1]]),)
+    piece = SeenPiece(0, out, sides, (SideKind.FLAT,) * 4, out.mean(axis=0))
+    planned = {(0, 0): piece, (0, 1): piece.moved(Pose2(0.04, 0.0, 0.0))}
+    block = Pose2(0.1, 0.2, math.radians(0.3))  # the whole block, moved and turned as one
+    job = object.__new__(PuzzleJob)
+    job.planned = planned
+    job.placed = {(0, 0): planned[(0, 0)].moved(block)}
+    for extra_deg, want_deg in ((0.4, -0.4), (-0.2, 0.2), (1.0, -0.5)):
+        # The new piece as fitted onto its neighbour: where the plan puts it in the
+        # moved block, then turned by the neighbour's own extra turn about the seam.
+        fitted = planned[(0, 1)].moved(block)
+        c = np.array([0.12, 0.22])
+        turn = Pose2(0.0, 0.0, math.radians(extra_deg))
+        fitted = fitted.moved(Pose2(*(c - turn.apply(c[None])[0]), turn.theta))
+        for hold, expect in ((True, want_deg), (False, 0.0)):
+            job.config = PuzzleJobConfig(1, 2, hold_yaw_to_plan=hold)
+            rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
+            trim = job._yaw_trim((0, 1), fitted, rec)
+            assert math.degrees(trim) == pytest.approx(expect, abs=1e-6)
+    assert rec.block_turn_deg is None  # not asked when drift control is off
+    job.config = PuzzleJobConfig(1, 2)
+    job._yaw_trim((0, 1), fitted, rec)
+    assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
 
 
 def test_grid_option_is_checked_before_any_work(tmp_path):
@@ -170,3 +207,44 @@ def test_an_internal_error_ends_the_run_cleanly_with_its_files(tmp_path):
     assert set(result["files"]) >= {"forces.csv", "overview.png"}
     rows = (out / "forces.csv").read_text().splitlines()
     assert len(rows) > 100 and all(result["run_id"] in line for line in rows[1:3])
+
+
+@pytest.mark.slow
+def test_a_placed_piece_knocked_out_of_place_is_set_back_before_the_next_goes_in():
+    """The first piece of a row, knocked 1.5 mm (twice the clearance) after it was set
+    down: the next piece's re-observation finds it moved, lifts it and sets it down
+    where the job left it, then nests against it; the row ends in tolerance."""
+    from jigsawbot.assembly.job import AssemblyJob
+    from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
+    from jigsawbot.experiments.puzzle_run import build_puzzle_cell
+    from jigsawbot.experiments.run import job_config
+    from jigsawbot.sim.truth import Truth
+
+    cell = build_puzzle_cell(1, 3, 4)
+    truth = Truth(cell)  # the test's world: the job never sees it
+    start = {n: np.array([p.x, p.y]) for n, p in cell.start_poses.items()}
+    names, left = {}, {}
+
+    def on_placed(view, staging_xy):
+        names[view] = min(start, key=lambda n: float(np.linalg.norm(start[n] - np.asarray(staging_xy))))
+
+    def on_record(rec, total):
+        if rec.slot == (0, 0) and rec.success:  # knock the first piece once it is down
+            name = names[rec.piece]
+            left["pose"] = truth.piece2world(name)
+            cell.physics.unpark()
+            adr = cell.model.jnt_qposadr[cell.model.body(name).jntadr[0]]
+            cell.data.qpos[adr:adr + 2] += (1.2e-3, 0.9e-3)
+            left["name"] = name
+
+    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), job_config(4, 0.0, 0.0, None))
+    done = job.run_puzzle(PuzzleJobConfig(1, 3), on_placed, on_record)
+    assert done.failure_reason is None, done.message
+    second = next(r for r in done.pieces if r.slot == (0, 1))
+    assert second.success and len(second.set_back) == 1, second.set_back
+    assert second.set_back[0]["slot"] == [0, 0] and second.set_back[0]["outcome"] == "ok"
+    assert 1.0 < second.set_back[0]["moved_mm"] < 2.5
+    now = truth.piece2world(left["name"])
+    assert math.hypot(now.x - left["pose"].x, now.y - left["pose"].y) < 0.4e-3  # back where it was left
+    assert all(r.success for r in done.pieces)
+    cell.close()

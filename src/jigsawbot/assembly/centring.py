@@ -58,6 +58,16 @@ def centre_in_clearance_steps(ctx: Context, seam: Seam) -> Steps[None]:
                 break
         rec.detail["align_deg"] = math.degrees(total)
         rec.detail["align_passes"] = passes
+    if seam.yaw_trim_rad:
+        # The whole puzzle's drift control: the align left the piece parallel to its
+        # neighbour's seam as that neighbour now lies; turn it on by the job's trim
+        # towards the yaw the plan gives (small: well inside the clearance), then centre
+        # it again so that it stands off the seam as before.
+        here = ctx.motion.target
+        yield from ctx.motion.move_steps(ArmPose(here.x, here.y, here.z, here.yaw + seam.yaw_trim_rad, here.pitch, here.roll),
+                                         speed_m_s=cfg.motion.contact_speed_m_s)
+        yield from _centre_xy_steps(ctx, seam, rec, "t")
+        rec.detail["yaw_trim_deg"] = math.degrees(seam.yaw_trim_rad)
     centre = ctx.motion.target
     # Back down onto the table before letting go, so the piece does not drop.
     yield from ctx.motion.move_steps(pose_offset(centre, dz=-(cfg.hover_m + mm(1.0))), until=ctx.touch_up())

@@ -46,6 +46,10 @@ class Seam:
     second_normal_xy: tuple[float, float] | None = None
     """For a piece nested into an L-shaped pocket: the unit vector (table) from the
     moving piece towards its second neighbour, across the second seam; None for one."""
+    yaw_trim_rad: float = 0.0
+    """A turn the centring adds after aligning the piece on the seam (`centring`): the
+    whole-puzzle job's drift control, from the plan's yaw against the neighbour's seam as
+    seen (`jigsawbot.assembly.puzzle_job`); 0 for the two-piece job."""
 
     @property
     def s(self) -> float:

@@ -184,6 +184,17 @@ class PuzzleJobConfig:
     handle_clearance_m: float = 0.008
     """Choice: how far a held piece's lowest point stays above the other pieces' handles
     on free moves (every piece here carries one)."""
+    hold_yaw_to_plan: bool = True
+    """Drift control: turn each nested piece towards the yaw the plan gives it, as the
+    whole block now lies (`PuzzleJob._yaw_trim`), instead of leaving it parallel to the
+    neighbour it was nested against (which passes every neighbour's turn on down a row)."""
+    put_back_moved: bool = True
+    """A neighbour found moved beyond the clearance (its centre, or its seam's ends by a
+    turn) from where the job left it is lifted and set down there again before the next
+    piece goes in (`PuzzleJob._set_back`), instead of being followed."""
+    yaw_trim_max_rad: float = math.radians(0.5)
+    """Choice: the largest such turn. At 20 mm from the piece's centre it moves the seam
+    by 0.17 mm, a fifth of the paper's clearance."""
 
     def __post_init__(self):
         if self.rows < 1 or self.cols < 1 or self.rows * self.cols < 2:
@@ -212,8 +223,15 @@ class PieceRecord:
     neighbour_turn_deg: dict = field(default_factory=dict)
     """... and how far it was found turned, degrees."""
     plan: dict | None = None
+    block_turn_deg: float | None = None
+    """Drift control: the placed block's rigid turn against the plan, as re-observed."""
+    yaw_to_plan_deg: float | None = None
+    """... and how far the plan's yaw for this piece was from the pose fitted onto its
+    neighbours as they are (the trim asked of the centring, before the limit)."""
     logs: list[AssemblyLog] = field(default_factory=list)
     clearance_mm: float = 0.0
+    set_back: list[dict] = field(default_factory=list)
+    """Neighbours found moved beyond the clearance and set back before this piece went in."""
 
     def to_dict(self) -> dict:
         return {
@@ -232,6 +250,9 @@ class PieceRecord:
             "neighbour_turn_deg": {f"{r},{c}": v for (r, c), v in self.neighbour_turn_deg.items()},
             "neighbours_moved_beyond_clearance": sorted(f"{r},{c}" for (r, c), v in self.neighbour_shift_mm.items() if v > self.clearance_mm),
             "plan": self.plan,
+            "block_turn_deg": self.block_turn_deg,
+            "yaw_to_plan_deg": self.yaw_to_plan_deg,
+            "neighbours_set_back": self.set_back,
             "elbow_hit": next((lg.elbow_hit for lg in self.logs if lg.elbow_hit), None),
             "phases": [ph for lg in self.logs for ph in lg.to_dict()["phases"]],
             "events": [ev for lg in self.logs for ev in lg.events],
@@ -404,13 +425,13 @@ class PuzzleJob:
             ins = None
             try:
                 say("re-observing its neighbours" if neighbours else "placing the first piece")
-                plan, pose, n2 = self._plan_for(sp, neighbours, rec)
+                plan, pose, n2, trim = self._plan_for(sp, neighbours, rec)
                 plan = self._with_error(plan, k)
                 rec.plan = plan.to_dict()
                 say(f"nesting ({rec.strategy.replace('_', ' ')})")
                 kind = FreePlacement if not neighbours else SeamInsertion
                 ins = kind(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
-                log = ins.run(plan, n2)
+                log = ins.run(plan, n2, trim)
                 rec.logs.append(log)
                 if log.failure_reason is None:
                     rec.success, rec.failure_reason, rec.message = True, None, ""
@@ -452,11 +473,12 @@ class PuzzleJob:
 
     def _plan_for(self, sp: SlotPlan, neighbours, rec: PieceRecord):
         """Re-observe the neighbours, then fit the moving piece's sides onto theirs as
-        they are. Returns (plan, staging -> mated pose, second seam's normal or None)."""
+        they are. Returns (plan, staging -> mated pose, second seam's normal or None, the
+        yaw trim of the drift control)."""
         moving = self.staged[sp.piece]
         if not neighbours:
             # Free placement: the planned pose; its side 0 only orients the grasp.
-            return plan_for_move(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None
+            return plan_for_move(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None, 0.0
         self._reobserve(neighbours, rec, sp.slot)
         pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.cell.drawing.clearance_m)
         pose, _ = fit_reversed_sides(pairs)
@@ -471,14 +493,39 @@ class PuzzleJob:
         # (a deferred piece between two) is left to the fit of the target.
         second = [d for d in dirs[1:] if d != (primary + 2) % 4][:1]
         n2 = rot2(pose.theta) @ moving.side_normal(facing(sp.rot, second[0])) if second else None
-        return plan, pose, n2
+        return plan, pose, n2, self._yaw_trim(sp.slot, moving.moved(pose), rec)
 
-    def _reobserve(self, neighbours, rec: PieceRecord, slot) -> None:
+    def _block_fit(self) -> Pose2:
+        """The placed block's rigid motion from the plan to where the job now believes
+        its pieces are (each re-observed one where it was last seen): a least-squares fit
+        over every placed piece's outline, so no one piece's push or turn sets it."""
+        slots = sorted(self.placed)
+        src = np.concatenate([self.planned[s].outline_m[::4] for s in slots])
+        dst = np.concatenate([self.placed[s].outline_m[::4] for s in slots])
+        return Pose2.fit(src, dst)
+
+    def _yaw_trim(self, slot, fitted: SeenPiece, rec: PieceRecord) -> float:
+        """Drift control: how far to turn the piece, once it is aligned on its seam, so
+        that it takes the yaw the plan gives its slot in the block as the block now lies
+        (`_block_fit`), rather than its neighbour's yaw, turns and all. Both poses are of
+        the one piece, so the turn is the fit of one outline onto the other. Limited to
+        `PuzzleJobConfig.yaw_trim_max_rad`, which the clearance takes up."""
+        if not self.config.hold_yaw_to_plan or not self.placed:
+            return 0.0
+        block = self._block_fit()
+        want = block.apply(self.planned[slot].outline_m)
+        turn = Pose2.fit(fitted.outline_m, want).theta
+        rec.block_turn_deg, rec.yaw_to_plan_deg = math.degrees(block.theta), math.degrees(turn)
+        lim = self.config.yaw_trim_max_rad
+        return float(np.clip(turn, -lim, lim))
+
+    def _reobserve(self, neighbours, rec: PieceRecord, slot, set_back: bool = True) -> None:
         """One image centred on the neighbours; each neighbour's known outline fitted
         into it (`fit_outline`) from where the job believes it is. Most of a placed
         piece's outline may be seams inside the block, so the fit is judged on the side
         that faces `slot`, which must be boundary. A neighbour found away from where it
-        was believed is noted (and the new piece follows it as it is)."""
+        was believed is noted, and the new piece follows it as it is; one moved beyond
+        the clearance is first set back (`_set_back`) and looked at again."""
         cfg = self.config
         aim = np.mean([self.placed[nb].centroid_m for nb in neighbours], axis=0)
         image, arm = self.cell.look(aim)
@@ -487,6 +534,7 @@ class PuzzleJob:
             raise ReobserveFailed("re-observation: nothing in view where the placed pieces should be")
         seen = PlaneFrame(self.cam, arm).to_plane(np.concatenate(outlines))
         tree = cKDTree(seen)
+        far = []
         for nb in neighbours:
             believed = self.placed[nb]
             fit = fit_outline(believed.outline_m, seen)
@@ -502,10 +550,37 @@ class PuzzleJob:
                 )
             rec.neighbour_shift_mm[nb] = float(np.linalg.norm(now.centroid_m - believed.centroid_m)) * 1e3
             rec.neighbour_turn_deg[nb] = math.degrees(fit.pose.theta)
-            if rec.neighbour_shift_mm[nb] > self.cell.drawing.clearance_m * 1e3:
-                self._progress(f"the piece in slot {nb[0]},{nb[1]} was found {rec.neighbour_shift_mm[nb]:.2f} mm from where it was left "
-                               "(more than the clearance); the new piece follows it as it is")
+            # How far the piece's outline moved at worst: its centre, or a seam's end by
+            # the turn (half a side from the centre).
+            reach_mm = 0.5 * float(np.median([np.linalg.norm(sd[-1] - sd[0]) for sd in believed.sides_m])) * 1e3
+            worst_mm = max(rec.neighbour_shift_mm[nb], abs(fit.pose.theta) * reach_mm)
+            if worst_mm > self.cell.drawing.clearance_m * 1e3:
+                if set_back and cfg.put_back_moved:
+                    far.append((nb, believed, now, worst_mm))
+                else:
+                    self._progress(f"the piece in slot {nb[0]},{nb[1]} was found {worst_mm:.2f} mm from where it was left "
+                                   "(more than the clearance); the new piece follows it as it is")
             self.placed[nb] = now
+        for nb, believed, now, worst_mm in far:
+            self._set_back(nb, now, believed, worst_mm, rec)
+        if far:
+            self._reobserve(neighbours, rec, slot, set_back=False)
+
+    def _set_back(self, nb, now: SeenPiece, believed: SeenPiece, worst_mm: float, rec: PieceRecord) -> None:
+        """A placed piece that an insertion pushed or turned beyond the clearance: lift it
+        by its handle and set it down where the job left it (a guarded lowering, which
+        refuses to land on a neighbour), before the next piece is nested against it."""
+        job = self.cell
+        self._progress(f"the piece in slot {nb[0]},{nb[1]} was found moved {worst_mm:.2f} mm (more than the clearance): "
+                       "setting it back where it was left")
+        move = Pose2.fit(now.outline_m, believed.outline_m)
+        plan = plan_for_move(now, move, 0, move.apply(now.side_centre(0)[None])[0])
+        log = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion).run(plan)
+        rec.logs.append(log)
+        rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})
+        if log.failure_reason is not None:
+            raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
+        self.placed[nb] = believed
 
     def _put_back(self, sp: SlotPlan, ins) -> None:
         """After a failed insertion: set the held piece down on its staging place again
