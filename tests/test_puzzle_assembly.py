@@ -214,37 +214,22 @@ def test_a_placed_piece_knocked_out_of_place_is_set_back_before_the_next_goes_in
     """The first piece of a row, knocked 1.5 mm (twice the clearance) after it was set
     down: the next piece's re-observation finds it moved, lifts it and sets it down
     where the job left it, then nests against it; the row ends in tolerance."""
-    from jigsawbot.assembly.job import AssemblyJob
-    from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
-    from jigsawbot.experiments.puzzle_run import build_puzzle_cell
-    from jigsawbot.experiments.run import job_config
-    from jigsawbot.sim.truth import Truth
+    from jigsawbot.experiments.puzzle_run import run_puzzle
 
-    cell = build_puzzle_cell(1, 3, 4)
-    truth = Truth(cell)  # the test's world: the job never sees it
-    start = {n: np.array([p.x, p.y]) for n, p in cell.start_poses.items()}
-    names, left = {}, {}
+    knocked = {}
 
-    def on_placed(view, staging_xy):
-        names[view] = min(start, key=lambda n: float(np.linalg.norm(start[n] - np.asarray(staging_xy))))
+    def knock(cell, truth, rec, names_by_view):  # the world's side: the job never sees it
+        if rec.slot == (0, 0) and rec.success and not knocked:
+            knocked.update(name=names_by_view[rec.piece], left=truth.piece2world(names_by_view[rec.piece]))
+            cell.displace_piece(knocked["name"], 1.2e-3, 0.9e-3)
+        if rec.slot == (0, 1):
+            now = truth.piece2world(knocked["name"])
+            knocked["after_mm"] = math.hypot(now.x - knocked["left"].x, now.y - knocked["left"].y) * 1e3
 
-    def on_record(rec, total):
-        if rec.slot == (0, 0) and rec.success:  # knock the first piece once it is down
-            name = names[rec.piece]
-            left["pose"] = truth.piece2world(name)
-            cell.physics.unpark()
-            adr = cell.model.jnt_qposadr[cell.model.body(name).jntadr[0]]
-            cell.data.qpos[adr:adr + 2] += (1.2e-3, 0.9e-3)
-            left["name"] = name
-
-    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing(), job_config(4, 0.0, 0.0, None))
-    done = job.run_puzzle(PuzzleJobConfig(1, 3), on_placed, on_record)
-    assert done.failure_reason is None, done.message
-    second = next(r for r in done.pieces if r.slot == (0, 1))
-    assert second.success and len(second.set_back) == 1, second.set_back
-    assert second.set_back[0]["slot"] == [0, 0] and second.set_back[0]["outcome"] == "ok"
-    assert 1.0 < second.set_back[0]["moved_mm"] < 2.5
-    now = truth.piece2world(left["name"])
-    assert math.hypot(now.x - left["pose"].x, now.y - left["pose"].y) < 0.4e-3  # back where it was left
-    assert all(r.success for r in done.pieces)
-    cell.close()
+    result = run_puzzle(1, 3, seed=4, world_hook=knock)
+    rows = {tuple(p["slot"]): p for p in result["per_piece"]}
+    set_back = rows[(0, 1)]["neighbours_set_back"]
+    assert len(set_back) == 1 and set_back[0]["slot"] == [0, 0] and set_back[0]["outcome"] == "ok", set_back
+    assert 1.0 < set_back[0]["moved_mm"] < 2.5
+    assert knocked["after_mm"] < 0.4  # back where it was left once the next piece is in
+    assert result["pieces_in_tolerance"] == 3, [(k, p["failure_reason"]) for k, p in rows.items()]

@@ -108,13 +108,17 @@ def run_puzzle(
     progress_bar: bool = False,
     cut: str = "regular",
     puzzle=None,
+    world_hook=None,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict. The job's progress lines are logged on
     `jigsawbot.assembly` at `progress_level`. `puzzle`: assemble this one (its rows and
     columns) instead of generating one of style `cut`. `progress_bar` shows a bar on stderr of the
-    pieces done (in place by the job's own account, failed), its ETA and the last failure."""
+    pieces done (in place by the job's own account, failed), its ETA and the last failure.
+    `world_hook(cell, truth, record, names_by_view)` is called each time the job is done
+    with a piece: the world's side, for a test or a demonstration that disturbs the cell
+    (knocks a placed piece, say); the job never sees it."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
@@ -169,6 +173,9 @@ def run_puzzle(
             tally["last failure"] = f"slot {rec.slot[0]},{rec.slot[1]}: {rec.failure_reason}"
         bar.set_postfix(tally, refresh=False)
         bar.update(1)
+        if world_hook is not None:
+            take_notes()
+            world_hook(cell, truth, rec, names_by_view)
 
     try:
         with log_above(progress_bar):

@@ -70,6 +70,14 @@ class Cell:
         """Planar pose of a piece on the table now (`CellPhysics.piece2world`)."""
         return self.physics.piece2world(name)
 
+    def displace_piece(self, name: str, dx_m: float, dy_m: float) -> None:
+        """A disturbance of the world, for tests and demonstrations (a knock): move piece
+        `name` by (dx, dy) on the table, waking the parked pieces first as the physics
+        asks (`CellPhysics.unpark`)."""
+        self.physics.unpark()
+        adr = self.model.jnt_qposadr[self.model.body(name).jntadr[0]]
+        self.data.qpos[adr:adr + 2] += (dx_m, dy_m)
+
     # --- time ----------------------------------------------------------------------------
     @property
     def time_s(self) -> float:
