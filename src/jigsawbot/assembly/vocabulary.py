@@ -63,6 +63,9 @@ class FailureReason(StrEnum):
     """Nested, but seen afterwards turned off the plan by more than the job accepts."""
     NO_PLACED_NEIGHBOUR = "no_placed_neighbour"
     NOT_IN_LAYOUT = "not_in_layout"
+    NEIGHBOUR_PUSHED = "neighbour_pushed"
+    """The score's: every piece in tolerance, but a placed piece was moved more than 1 mm
+    at some time after it was placed."""
     # a bug (any exception that is not jigsawbot's own): the run ends cleanly, with its files
     INTERNAL_ERROR = "internal_error"
     NOT_ATTEMPTED = "not_attempted"

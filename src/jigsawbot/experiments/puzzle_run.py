@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jigsawbot.assembly.vocabulary import FailureReason
 from jigsawbot.experiments.progress import log_above
 from jigsawbot.experiments.progress import progress_bar as progress_bar_for
 from jigsawbot.experiments.run import (
@@ -174,8 +175,17 @@ def run_puzzle(
         bar.set_postfix(tally, refresh=False)
         bar.update(1)
         if world_hook is not None:
-            take_notes()
-            world_hook(cell, truth, rec, names_by_view)
+            done_with.append(rec)  # the world's hook runs on the cell's side, before the next step
+
+    done_with: list = []
+
+    def run_world_hook() -> None:
+        take_notes()
+        while done_with:
+            world_hook(cell, truth, done_with.pop(0), names_by_view)
+
+    if world_hook is not None:
+        cell.physics.add_before_step(run_world_hook)
 
     try:
         with log_above(progress_bar):
@@ -337,7 +347,7 @@ def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Wat
         elif len(done_ok) < out["pieces_total"]:
             out["failure_reason"] = f"only {len(done_ok)} of {out['pieces_total']} pieces placed"
         else:
-            out["failure_reason"] = "neighbour_pushed"
+            out["failure_reason"] = FailureReason.NEIGHBOUR_PUSHED
     return out
 
 
