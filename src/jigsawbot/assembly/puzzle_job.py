@@ -192,11 +192,6 @@ class PuzzleJobConfig:
     """A neighbour found moved beyond the clearance (its centre, or its seam's ends by a
     turn) from where the job left it is lifted and set down there again before the next
     piece goes in (`PuzzleJob._set_back`), instead of being followed."""
-    verify_turn_rad: float = math.radians(0.4)
-    """A nested piece is looked at once more after its release; found turned more than
-    this from where the job meant to leave it (the success tolerance is 0.5 deg), it is
-    picked up from the block and nested again (`PuzzleJob._verify`), within
-    `attempts`. 0 turns the check off."""
     yaw_trim_max_rad: float = math.radians(0.5)
     """Choice: the largest such turn. At 20 mm from the piece's centre it moves the seam
     by 0.17 mm, a fifth of the paper's clearance."""
@@ -385,7 +380,6 @@ class PuzzleJob:
             result.message = str(exc)
             return
         self.placed: dict[tuple[int, int], SeenPiece] = {}
-        self._staged_at_start = list(self.staged)
         self.rots = {sp.slot: sp.rot for sp in result.puzzle_plan}
         self.planned = {sp.slot: self.staged[sp.piece].moved(sp.pose) for sp in result.puzzle_plan}
         total = len(result.puzzle_plan)
@@ -426,13 +420,12 @@ class PuzzleJob:
         rec.start_s = job.robot.time_s()
         peaks = job.motion.open_peaks()
         say = lambda phase: self._progress(f"piece {k + 1} of {total} (slot {sp.slot[0]},{sp.slot[1]}): {phase}")
-        in_slot = False  # the piece lies in its slot, turned (`_verify`): its neighbours' sides do not show
         for attempt in range(cfg.attempts):
             rec.retries = attempt
             ins = None
             try:
                 say("re-observing its neighbours" if neighbours else "placing the first piece")
-                plan, pose, n2, trim = self._plan_for(sp, neighbours, rec, reobserve=not in_slot)
+                plan, pose, n2, trim = self._plan_for(sp, neighbours, rec)
                 plan = self._with_error(plan, k)
                 rec.plan = plan.to_dict()
                 say(f"nesting ({rec.strategy.replace('_', ' ')})")
@@ -441,19 +434,10 @@ class PuzzleJob:
                 log = ins.run(plan, n2, trim)
                 rec.logs.append(log)
                 if log.failure_reason is None:
-                    left = self.staged[sp.piece].moved(pose)
-                    if trim:  # the centring turned it on by the trim, about its handle
-                        turn = Pose2(0.0, 0.0, trim)
-                        left = left.moved(Pose2(*(left.centroid_m - turn.apply(left.centroid_m[None])[0]), trim))
-                    seen = self._verify(sp, left, rec) if neighbours and cfg.verify_turn_rad > 0 else None
-                    if seen is None or attempt == cfg.attempts - 1:
-                        rec.success, rec.failure_reason, rec.message = True, None, rec.message if seen is not None else ""
-                        self.placed[sp.slot] = left if seen is None else seen
-                        self._on_placed(sp.piece, self._staged_at_start[sp.piece].centroid_m)
-                        break
-                    # Turned in place: picked up from where it lies and nested again.
-                    self.staged[sp.piece], in_slot = seen, True
-                    continue
+                    rec.success, rec.failure_reason, rec.message = True, None, ""
+                    self.placed[sp.slot] = self.staged[sp.piece].moved(pose)
+                    self._on_placed(sp.piece, self.staged[sp.piece].centroid_m)
+                    break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
             except HardwareError:
                 raise  # not this piece's failure: the job stops (`PuzzleJob.run`)
@@ -463,8 +447,7 @@ class PuzzleJob:
             try:
                 # Lift, carry the piece back to its staging place, look at it again.
                 say(f"failed ({rec.failure_reason}): putting it back" if ins is not None and ins.seam is not None else f"failed ({rec.failure_reason})")
-                self._put_back(sp, ins, to_staging=in_slot)
-                in_slot = False
+                self._put_back(sp, ins)
             except HardwareError:
                 raise
             except JigsawbotError as exc:
@@ -488,7 +471,7 @@ class PuzzleJob:
         sign = 1.0 if k % 2 == 0 else -1.0
         return plan.with_errors(sign * err.rotation_rad, (size * math.cos(a), size * math.sin(a)))
 
-    def _plan_for(self, sp: SlotPlan, neighbours, rec: PieceRecord, reobserve: bool = True):
+    def _plan_for(self, sp: SlotPlan, neighbours, rec: PieceRecord):
         """Re-observe the neighbours, then fit the moving piece's sides onto theirs as
         they are. Returns (plan, staging -> mated pose, second seam's normal or None, the
         yaw trim of the drift control)."""
@@ -496,8 +479,7 @@ class PuzzleJob:
         if not neighbours:
             # Free placement: the planned pose; its side 0 only orients the grasp.
             return plan_for_move(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None, 0.0
-        if reobserve:  # else the neighbours as seen for the attempt before
-            self._reobserve(neighbours, rec, sp.slot)
+        self._reobserve(neighbours, rec, sp.slot)
         pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.cell.drawing.clearance_m)
         pose, _ = fit_reversed_sides(pairs)
         # The first seam is the one the paper's moves nest along: the neighbour above
@@ -512,24 +494,6 @@ class PuzzleJob:
         second = [d for d in dirs[1:] if d != (primary + 2) % 4][:1]
         n2 = rot2(pose.theta) @ moving.side_normal(facing(sp.rot, second[0])) if second else None
         return plan, pose, n2, self._yaw_trim(sp.slot, moving.moved(pose), rec)
-
-    def _verify(self, sp: SlotPlan, left: SeenPiece, rec: PieceRecord) -> SeenPiece | None:
-        """After the release: one image of the new piece, its outline fitted from where
-        the job meant to leave it. None if it lies turned no more than
-        `verify_turn_rad` from there (or the look is inconclusive); else the piece where
-        it was seen, with `rec` saying so."""
-        image, arm = self.cell.look(left.centroid_m)
-        outlines = trace_regions(image, left.polarity)
-        if not outlines:
-            return None
-        fit = fit_outline(left.outline_m, PlaneFrame(self.cam, arm).to_plane(np.concatenate(outlines)))
-        if fit.rms_m > self.config.fit_rms_max_m or abs(fit.pose.theta) <= self.config.verify_turn_rad:
-            return None
-        rec.failure_reason = FailureReason.TURNED_IN_PLACE
-        rec.message = f"seen turned {math.degrees(fit.pose.theta):+.2f} deg from where it was meant to be left"
-        self._progress(f"the piece in slot {sp.slot[0]},{sp.slot[1]} was {rec.message}: nesting it again" if rec.retries < self.config.attempts - 1
-                       else f"the piece in slot {sp.slot[0]},{sp.slot[1]} was {rec.message}; left so (no attempt left)")
-        return left.moved(fit.pose)
 
     def _block_fit(self) -> Pose2:
         """The placed block's rigid motion from the plan to where the job now believes
@@ -618,16 +582,11 @@ class PuzzleJob:
             raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
         self.placed[nb] = believed
 
-    def _put_back(self, sp: SlotPlan, ins, to_staging: bool = False) -> None:
+    def _put_back(self, sp: SlotPlan, ins) -> None:
         """After a failed insertion: set the held piece down on its staging place again
-        (it is still held as it was picked), then re-observe it there. `to_staging`: it
-        was picked from its slot (`_verify`), so it goes to where it lay at the start,
-        as it is turned now."""
+        (it is still held as it was picked), then re-observe it there."""
         job = self.cell
         moving = self.staged[sp.piece]
-        if to_staging:
-            home = self._staged_at_start[sp.piece].centroid_m
-            moving = moving.moved(Pose2(*(home - moving.centroid_m), 0.0))
         if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
             put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
             try:

@@ -59,8 +59,6 @@ class FailureReason(StrEnum):
     GRASP_LOST = "grasp_lost"
     # the whole puzzle
     REOBSERVE_FAILED = "reobserve_failed"
-    TURNED_IN_PLACE = "turned_in_place"
-    """Nested, but seen afterwards turned off the plan by more than the job accepts."""
     NO_PLACED_NEIGHBOUR = "no_placed_neighbour"
     NOT_IN_LAYOUT = "not_in_layout"
     NEIGHBOUR_PUSHED = "neighbour_pushed"
