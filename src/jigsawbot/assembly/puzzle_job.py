@@ -435,7 +435,11 @@ class PuzzleJob:
                 rec.logs.append(log)
                 if log.failure_reason is None:
                     rec.success, rec.failure_reason, rec.message = True, None, ""
-                    self.placed[sp.slot] = self.staged[sp.piece].moved(pose)
+                    left = self.staged[sp.piece].moved(pose)
+                    if trim:  # the centring turned it on by the trim, about its handle
+                        turn = Pose2(0.0, 0.0, trim)
+                        left = left.moved(Pose2(*(left.centroid_m - turn.apply(left.centroid_m[None])[0]), trim))
+                    self.placed[sp.slot] = left
                     self._on_placed(sp.piece, self.staged[sp.piece].centroid_m)
                     break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
