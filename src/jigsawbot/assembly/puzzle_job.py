@@ -380,6 +380,8 @@ class PuzzleJob:
             result.message = str(exc)
             return
         self.placed: dict[tuple[int, int], SeenPiece] = {}
+        self._first_seen: dict[tuple[int, int], SeenPiece] = {}
+        """Each placed piece as first re-observed after its placement: what a later move is measured from."""
         self.rots = {sp.slot: sp.rot for sp in result.puzzle_plan}
         self.planned = {sp.slot: self.staged[sp.piece].moved(sp.pose) for sp in result.puzzle_plan}
         total = len(result.puzzle_plan)
@@ -555,12 +557,23 @@ class PuzzleJob:
             rec.neighbour_shift_mm[nb] = float(np.linalg.norm(now.centroid_m - believed.centroid_m)) * 1e3
             rec.neighbour_turn_deg[nb] = math.degrees(fit.pose.theta)
             # How far the piece's outline moved at worst: its centre, or a seam's end by
-            # the turn (half a side from the centre).
-            reach_mm = 0.5 * float(np.median([np.linalg.norm(sd[-1] - sd[0]) for sd in believed.sides_m])) * 1e3
-            worst_mm = max(rec.neighbour_shift_mm[nb], abs(fit.pose.theta) * reach_mm)
-            if worst_mm > self.cell.drawing.clearance_m * 1e3:
+            # the turn (half a side from the centre). Against where it was first seen
+            # after its placement; at that first sighting, against where the job meant to
+            # leave it, less the error the job injected into that placement on purpose
+            # (eq. 25), which is not a move.
+            reach_m = 0.5 * float(np.median([np.linalg.norm(sd[-1] - sd[0]) for sd in believed.sides_m]))
+            ref = self._first_seen.get(nb)
+            allow_m = self.cell.drawing.clearance_m
+            if ref is None:
+                ref, err = believed, self.job_config.error
+                allow_m += math.hypot(*err.translation_xy_m) + abs(err.rotation_rad) * reach_m
+                self._first_seen[nb] = now
+            turn = Pose2.fit(ref.outline_m, now.outline_m).theta
+            worst_m = max(float(np.linalg.norm(now.centroid_m - ref.centroid_m)), abs(turn) * reach_m)
+            worst_mm = worst_m * 1e3
+            if worst_m > allow_m:
                 if set_back and cfg.put_back_moved:
-                    far.append((nb, believed, now, worst_mm))
+                    far.append((nb, ref, now, worst_mm))
                 else:
                     self._progress(f"the piece in slot {nb[0]},{nb[1]} was found {worst_mm:.2f} mm from where it was left "
                                    "(more than the clearance); the new piece follows it as it is")
@@ -572,8 +585,9 @@ class PuzzleJob:
 
     def _set_back(self, nb, now: SeenPiece, believed: SeenPiece, worst_mm: float, rec: PieceRecord) -> None:
         """A placed piece that an insertion pushed or turned beyond the clearance: lift it
-        by its handle and set it down where the job left it (a guarded lowering, which
-        refuses to land on a neighbour), before the next piece is nested against it."""
+        by its handle and set it down where it was first seen after its placement, or
+        where the job left it (`believed`; a guarded lowering, which refuses to land on a
+        neighbour), before the next piece is nested against it."""
         job = self.cell
         self._progress(f"the piece in slot {nb[0]},{nb[1]} was found moved {worst_mm:.2f} mm (more than the clearance): "
                        "setting it back where it was left")
@@ -584,7 +598,7 @@ class PuzzleJob:
         rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})
         if log.failure_reason is not None:
             raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
-        self.placed[nb] = believed
+        self.placed[nb] = self._first_seen[nb] = believed
 
     def _put_back(self, sp: SlotPlan, ins) -> None:
         """After a failed insertion: set the held piece down on its staging place again
