@@ -195,7 +195,7 @@ def generated(rows: int, cols: int, variant: str, seed: int, workers: int) -> di
     return out
 
 
-def dev(workers: int, root: Path) -> dict:
+def dev(workers: int, root: Path, dump: Path | None = None) -> dict:
     from jigsawbot.solve import solve_layout
     from jigsawbot.vision.folder import image_files, pieces_in_folder
     from jigsawbot.vision.match import fit_reversed_side
@@ -231,6 +231,9 @@ def dev(workers: int, root: Path) -> dict:
     out["truth_turns_settled_by_fit"] = ambiguous
     out.update(_score(truth, sol.costs, sol.layout))
     out["wall_s"] = {"shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}
+    if dump is not None:  # no true outlines here: every piece taken as right (the set is solved 100 %)
+        _dump(dump, out, [p.features for p in found], sol, truth,
+              [{"outline_err": None, "corner_err": None, "true_kinds": k} for k in kinds])
     return out
 
 
@@ -326,7 +329,7 @@ def _match_truth(found, rendered, file_index):
     return out
 
 
-def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row: int = 0, keep=None, plain: bool = False) -> dict:
+def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row: int = 0, keep=None, plain: bool = False, dump: Path | None = None) -> dict:
     import tempfile
 
     from jigsawbot.geometry import PuzzleConfig, generate_puzzle
@@ -394,6 +397,11 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
     if len(feats) >= 2:
         sol = solve_layout(feats, rows, cols, workers=workers)
         t3 = time.perf_counter()
+        if dump is not None:
+            _dump(dump, out, feats, sol, pairs, [
+                {"outline_err": outline_err[n], "corner_err": corner_err[n],
+                 "true_kinds": [truth[single[pid]].side_kinds[(first_of[pid] + j) % 4] for j in range(4)]}
+                for n, pid in enumerate(single)], order=[list(single).index(pid) for pid in sorted(single)])
         out.update(_score(pairs, sol.costs, sol.layout))
         # Rank-first and adjacency over every true pair, missing pieces counting as misses.
         all_pairs = len(puzzle.neighbours())
@@ -407,6 +415,20 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
     if keep is not None:
         keep.append((rendered, found, truth))
     return out
+
+
+def _dump(path: Path, meta: dict, feats, sol, pairs, labels, order=None) -> None:
+    """Everything the confidence fit needs of one run (`bench_confidence.py`), pickled:
+    the pieces' features, the side costs, the true neighbour pairs and per-piece truth."""
+    import pickle
+
+    if order is not None:
+        labels = [labels[k] for k in order]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_bytes(pickle.dumps({"meta": dict(meta), "features": list(feats), "costs": sol.costs,
+                                  "scales": sol.scales, "pairs": list(pairs), "labels": labels}))
+    tmp.replace(path)
 
 
 def contact_sheet(rendered, found, truth, path: Path, n: int = 20, tile: int = 200) -> None:

@@ -18,7 +18,8 @@ from jigsawbot.cli.app import app, show_progress
 from jigsawbot.cli._checks import MAX_PIECES, interrupt_note
 from jigsawbot.errors import ConfigError, VisionError, WorkerDied
 from jigsawbot.solve import Solution, solve_layout
-from jigsawbot.solve.outlines import SOLUTION_SCHEMA_VERSION, corners_px, outlines_json, unplaced
+from jigsawbot.solve.confidence import DOUBTFUL_BELOW
+from jigsawbot.solve.outlines import SOLUTION_SCHEMA_VERSION, corners_px, outlines_json, piece_confidence, side_confidence, unplaced
 from jigsawbot.vision.folder import FoundPiece, image_files, pieces_in_folder
 from jigsawbot.vision.imagefile import DEFAULT_MAX_PIXELS, display_name
 from jigsawbot.vision.overlay import draw_contact_sheet, draw_layout
@@ -93,8 +94,8 @@ def solution_json(found: list[FoundPiece], sol: Solution, rejected: list[dict], 
                 for j in order
                 if math.isfinite(row[j])
             ]
-            sides.append({"kind": side.kind.value, "candidates": cands})
-        pieces.append({"id": piece.id, "file": piece.file, "corners_px": corners_px(piece.features), "sides": sides})
+            sides.append({"kind": side.kind.value, "match_confidence": side_confidence(sol, p, k), "candidates": cands})
+        pieces.append({"id": piece.id, "file": piece.file, "corners_px": corners_px(piece.features), **piece_confidence(sol, p), "sides": sides})
     lay = sol.layout
     grid = [[None if p is None else ids[p] for p in row] for row in lay.grid]
     turns = [[None if p is None else round(float(sol.rotation_deg[p]), 2) for p in row] for row in lay.grid]
@@ -117,12 +118,14 @@ def solve(
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
     workers: int | None = typer.Option(None, "--workers", help="Processes for the per-piece work (SHAPE, CORNER) and the precise side fits; default: the usable cores. Capped at the cores and the image files."),
     max_pixels: int = typer.Option(DEFAULT_MAX_PIXELS, "--max-pixels", min=1, help="Refuse images declaring more pixels than this (read from the file's header, before decoding)."),
+    use_doubtful: bool = typer.Option(False, "--use-doubtful", help="Keep pieces whose outline is doubtful (confidence below 0.5) in the layout; by default they are left out and listed in unplaced."),
 ) -> None:
     """Solve a whole puzzle from photographs of its pieces, by their shapes only.
 
     Side scores are fit errors in pixels (lower is better). The layout is right up to a
     turn of the whole puzzle; rotation_deg is each piece's counter-clockwise turn in its
-    image into the layout. With --out, each file is written whole under a temporary name
+    image into the layout. Each piece and side has a confidence in 0..1; a piece whose
+    outline is doubtful is left out of the layout (see unplaced) unless --use-doubtful. With --out, each file is written whole under a temporary name
     and renamed, stamped with the run's run_id; solution.json comes last and lists them.
     """
     from jigsawbot.experiments.outputs import RunWriter, check_targets, new_run_id
@@ -156,7 +159,7 @@ def solve(
     with interrupt_note(f"solve interrupted; {where}"):
         try:
             with WorkerSet(workers) as pool:  # one set of workers for every stage
-                report, found, sol = _solve(folder, files, rows, cols, pool, max_pixels, writer, run_id, t0)
+                report, found, sol = _solve(folder, files, rows, cols, pool, max_pixels, writer, run_id, t0, use_doubtful)
         except WorkerDied as exc:
             raise WorkerDied(f"{exc}; {where}") from None
     if as_json:
@@ -165,6 +168,9 @@ def solve(
     lay = sol.layout
     placed = sum(p is not None for row in lay.grid for p in row)
     typer.echo(f"{lay.rows} x {lay.cols} layout, {placed} of {len(found)} pieces placed, {len(report['rejected'])} file(s) rejected")
+    if sol.left_out:
+        typer.echo(f"{len(sol.left_out)} piece(s) with a doubtful outline left out of the layout: "
+                   f"{', '.join(found[p].id for p in sol.left_out)} (see pieces.png and unplaced; --use-doubtful keeps them in)")
     width = max(len(p.id) for p in found)
     for row in report["layout"]["grid"]:
         typer.echo(" ".join(f"{(x if x is not None else '.'):>{width}}" for x in row))
@@ -172,7 +178,7 @@ def solve(
         typer.echo(f"files in {display_name(out)}: {', '.join(FILES)} (run {run_id})")
 
 
-def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_pixels: int, writer, run_id: str, t0: float):
+def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_pixels: int, writer, run_id: str, t0: float, use_doubtful: bool = False):
     found, rejected = pieces_in_folder(files, workers, _progress("pieces"), max_pixels=max_pixels)
     rejected_json = [{"file": r.file, "reason": r.reason} for r in rejected]
     for r in rejected:
@@ -188,7 +194,11 @@ def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_
     if rows is not None and rows * cols > SLOTS_PER_PIECE * len(found):
         raise ConfigError(f"--rows x --cols = {rows} x {cols} = {rows * cols} slots, more than {SLOTS_PER_PIECE} x the {len(found)} pieces found")
     log.info("solve: %d piece(s), %d rejected; side costs", len(found), len(rejected))
-    sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers)
+    sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers,
+                       drop_doubtful=not use_doubtful)
+    for p in sol.confidence.doubtful:
+        log.info("solve: piece %s: doubtful outline (confidence %.2f)%s", found[p].id, sol.confidence.piece[p],
+                 ", left out of the layout" if p in sol.left_out else "")
     t2 = time.perf_counter()
     timings = {"pieces": t1 - t0, "solve": t2 - t1}
     if writer is not None:
@@ -199,7 +209,8 @@ def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_
                     placements.append((found[p].thumb, found[p].thumb_map, found[p].features, r, c, float(sol.rotation_deg[p]), (-sol.layout.rot[r][c]) % 4))
         writer.png("solved.png", draw_layout(placements, sol.layout.rows, sol.layout.cols))
         tile = 220 if len(found) <= 100 else 140  # a sheet of 1000 pieces stays below 5000 px a side
-        writer.png("pieces.png", draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile))
+        writer.png("pieces.png", draw_contact_sheet([(p.id, p.thumb, p.thumb_map, p.features) for p in found], tile_px=tile,
+                                                    confidence=[float(c) for c in sol.confidence.piece], doubtful_below=DOUBTFUL_BELOW))
         writer.json("outlines.json", outlines_json(found, sol))
         timings["render"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0

@@ -13,7 +13,8 @@ all-pairs side costs (`costs.SideCosts`), the grid (`layout.Layout`: piece index
 and its quarter turns) and each placed piece's turn in degrees.
 
 Modules: `costs` (all-pairs side costs: vectorised pre-filter, ICP refinement),
-`layout` (grid inference and the border-first global solver).
+`layout` (grid inference and the border-first global solver), `confidence` (how sure
+it is of each piece's outline and each side's first candidate, calibrated).
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from jigsawbot.geometry import SideKind
+from jigsawbot.solve.confidence import DOUBTFUL_BELOW, Confidence, confidences, piece_confidence
 from jigsawbot.solve.costs import REFINE_MIN, SideCosts, side_costs
 from jigsawbot.solve.layout import Layout, SolveError, infer_grid, solve_grid
 from jigsawbot.solve.scale import image_scales as estimate_image_scales
@@ -45,12 +48,36 @@ def turn_into_layout_deg(features: PieceFeatures, rot: int) -> float:
 class Solution:
     """costs: all-pairs side costs. layout: the grid. rotation_deg[p]: piece p's turn into
     the layout (None if unplaced). scales[p]: the factor that brought piece p's image to
-    the set's common scale before the costs (None if not estimated)."""
+    the set's common scale before the costs (None if not estimated). confidence: each
+    piece's and side's (`confidence.Confidence`). left_out: the doubtful pieces kept out
+    of the layout (`drop_doubtful`)."""
 
     costs: SideCosts
     layout: Layout
     rotation_deg: tuple[float | None, ...]
     scales: tuple[float, ...] | None = None
+    confidence: Confidence | None = None
+    left_out: tuple[int, ...] = ()
+
+
+def doubtful_pieces(outline_confidence: np.ndarray) -> tuple[int, ...]:
+    """The pieces to leave out of the layout: those whose outline confidence is below
+    `DOUBTFUL_BELOW`, unless fewer than two pieces would be left."""
+    out = tuple(int(p) for p in np.flatnonzero(np.asarray(outline_confidence) < DOUBTFUL_BELOW))
+    return () if len(outline_confidence) - len(out) < 2 else out
+
+
+def layout_without(costs: SideCosts, rows: int | None, cols: int | None, left_out: Sequence[int] = ()) -> Layout:
+    """`solve_grid` of every piece but `left_out` (which stay unplaced), the grid inferred
+    from all pieces when not given (rows and cols may then come out swapped)."""
+    n = costs.n_pieces
+    if not left_out:
+        return solve_grid(costs, rows, cols)
+    keep = [p for p in range(n) if p not in set(left_out)]
+    inferred = rows is None
+    if inferred:
+        rows, cols = infer_grid([sum(k is SideKind.FLAT for k in costs.kinds[4 * p : 4 * p + 4]) for p in range(n)])
+    return solve_grid(costs.subset(keep), rows, cols, inferred=inferred).renumbered(keep, n)
 
 
 def solve_layout(
@@ -61,6 +88,7 @@ def solve_layout(
     progress: Callable[[int, int], None] | None = None,
     workers: int | WorkerSet = 1,
     image_scales: bool = True,
+    drop_doubtful: bool = False,
 ) -> Solution:
     """Side costs, then the global layout (see the module docstring). clearance: the fit
     gap between mated outlines, in the pieces' units (`costs.side_costs`); workers:
@@ -77,13 +105,17 @@ def solve_layout(
         first = side_costs(pieces, clearance=clearance, refine_top=REFINE_MIN, progress=progress, workers=workers)
         scales = estimate_image_scales(pieces, first, clearance)
     costs = side_costs(pieces, clearance=clearance, progress=progress, workers=workers, scales=scales)
-    layout = solve_grid(costs, rows, cols)
+    outline = piece_confidence(pieces, costs)
+    left_out = doubtful_pieces(outline) if drop_doubtful else ()
+    layout = layout_without(costs, rows, cols, left_out)
+    conf = confidences(pieces, costs, layout)
     turns: list[float | None] = [None] * len(pieces)
     for p in range(len(pieces)):
         pos = layout.position(p)
         if pos is not None:
             turns[p] = turn_into_layout_deg(pieces[p], pos[2])
-    return Solution(costs=costs, layout=layout, rotation_deg=tuple(turns), scales=None if scales is None else tuple(float(k) for k in scales))
+    return Solution(costs=costs, layout=layout, rotation_deg=tuple(turns), scales=None if scales is None else tuple(float(k) for k in scales),
+                    confidence=conf, left_out=left_out)
 
 
-__all__ = ["Layout", "SideCosts", "Solution", "SolveError", "infer_grid", "side_costs", "solve_grid", "solve_layout", "turn_into_layout_deg"]
+__all__ = ["Confidence", "Layout", "SideCosts", "Solution", "SolveError", "doubtful_pieces", "infer_grid", "layout_without", "side_costs", "solve_grid", "solve_layout", "turn_into_layout_deg"]

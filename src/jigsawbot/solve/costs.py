@@ -74,6 +74,13 @@ class SideCosts:
     def n_pieces(self) -> int:
         return len(self.kinds) // 4
 
+    def subset(self, pieces: Sequence[int]) -> "SideCosts":
+        """The costs among `pieces` only (piece k of the result is pieces[k])."""
+        s = np.array([4 * p + k for p in pieces for k in range(4)], int)
+        grid = np.ix_(s, s)
+        return SideCosts(score=self.score[grid], kinds=tuple(self.kinds[i] for i in s), compatible=self.compatible[grid],
+                         refined=self.refined[grid], lengths=self.lengths[s])
+
     def mate_cost(self) -> np.ndarray:
         """The score where a tab meets a blank, inf elsewhere: what the solver uses."""
         return np.where(self.compatible, self.score, np.inf)

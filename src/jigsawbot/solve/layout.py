@@ -77,6 +77,13 @@ class Layout:
     unplaced: tuple[int, ...]
     cost: float
 
+    def renumbered(self, index: list[int], n: int) -> "Layout":
+        """This layout of a subset of n pieces, whose piece k is piece index[k] of the whole
+        set: the same grid in the whole set's numbering, every other piece unplaced."""
+        grid = tuple(tuple(None if p is None else index[p] for p in row) for row in self.grid)
+        placed = {p for row in grid for p in row if p is not None}
+        return Layout(self.rows, self.cols, grid, self.rot, tuple(p for p in range(n) if p not in placed), self.cost)
+
     def position(self, piece: int) -> tuple[int, int, int] | None:
         """(row, col, rot) of a piece, or None if unplaced."""
         for r, row in enumerate(self.grid):
@@ -480,19 +487,20 @@ class _Solver:
         return cells
 
 
-def solve_grid(costs: SideCosts, rows: int | None = None, cols: int | None = None) -> Layout:
+def solve_grid(costs: SideCosts, rows: int | None = None, cols: int | None = None, inferred: bool = False) -> Layout:
     """Lay out the pieces whose side costs are `costs` (see the module docstring).
 
     rows, cols: the grid if known (both or neither); otherwise inferred from the flat
-    sides, and rows and columns may come out swapped. Raises `SolveError` if there are
-    fewer than 2 pieces or more pieces than slots.
+    sides, and rows and columns may come out swapped (as they may when `inferred` says
+    that the rows and cols given were inferred, from a larger set of pieces). Raises
+    `SolveError` if there are fewer than 2 pieces or more pieces than slots.
     """
     n = costs.n_pieces
     if n < 2:
         raise SolveError(f"a layout needs at least 2 pieces, got {n}")
     if (rows is None) != (cols is None):
         raise SolveError("give both --rows and --cols, or neither")
-    fixed = rows is not None
+    fixed = rows is not None and not inferred
     if rows is None:
         flats = [sum(k is SideKind.FLAT for k in costs.kinds[4 * p : 4 * p + 4]) for p in range(n)]
         rows, cols = infer_grid(flats)

@@ -1,5 +1,5 @@
 """What `solve` saw, for a program to build on: `outlines.json`, and the parts of
-`solution.json` that describe pieces (`corners_px`, `unplaced` with reasons).
+`solution.json` that describe pieces (`corners_px`, confidences, `unplaced` with reasons).
 
 `outlines.json` (schema `OUTLINES_SCHEMA_VERSION`) holds, for every piece found:
 
@@ -9,8 +9,11 @@
   pixels (u right, v down), multiplied by `scale` (about the image's origin), so that
   every piece is in one common scale; corner k starts side k, counter-clockwise on the
   screen;
-- `sides`: per side its kind, CORNER's confidence and its samples (`points_px`, same
-  coordinates, from corner k to corner k+1).
+- `confidence`, `doubtful`: how sure `solve` is of the outline and corners
+  (`jigsawbot.solve.confidence`), and whether that is too little to use it;
+- `sides`: per side its kind, CORNER's confidence in the kind (`confidence`, and by its
+  clearer name `kind_confidence`), `match_confidence` (`jigsawbot.solve.confidence`) and
+  its samples (`points_px`, same coordinates, from corner k to corner k+1).
 
 and, for every pair of neighbours in the solved layout, `fits`: side `side_b` of piece
 `b` fitted (reversed, rigidly) onto side `side_a` of piece `a` on their cut line, as
@@ -33,9 +36,14 @@ from jigsawbot.vision.match import fit_reversed_sides
 OUTLINES_SCHEMA_VERSION = 1
 SOLUTION_SCHEMA_VERSION = 2
 """`solution.json`: 2 added `schema_version`, `corners_px` and `unplaced` as
-`[{"id", "reason"}]` (1 listed ids only)."""
+`[{"id", "reason"}]` (1 listed ids only). Later additions that older readers can ignore:
+`pieces[].confidence`, `pieces[].doubtful`, `pieces[].sides[].match_confidence`,
+`unplaced[].code`; the same fields in `outlines.json` (schema 1)."""
 
 NOT_IN_LAYOUT = "not in layout: the solver found no slot where its sides fit better than leaving it out"
+DOUBTFUL = ("doubtful outline: its outline and corners are right with confidence {:.2f} only (below {}), so it was left "
+            "out of the layout; check it in pieces.png (orange), take its picture again, or keep it with --use-doubtful")
+"""`unplaced[].reason`, for a person; `unplaced[].code` (`not_in_layout`, `doubtful_outline`) is for a program."""
 
 
 def _scale(sol, p: int) -> float:
@@ -53,7 +61,28 @@ def corners_px(features, scale: float = 1.0) -> list[list[float]]:
 
 def unplaced(ids: Sequence[str], sol) -> list[dict]:
     """`solution.json`'s `unplaced`: each piece the layout left out, with why."""
-    return [{"id": ids[p], "reason": NOT_IN_LAYOUT} for p in sol.layout.unplaced]
+    from jigsawbot.solve.confidence import DOUBTFUL_BELOW
+
+    out = []
+    for p in sol.layout.unplaced:
+        if p in sol.left_out:
+            out.append({"id": ids[p], "reason": DOUBTFUL.format(float(sol.confidence.piece[p]), DOUBTFUL_BELOW), "code": "doubtful_outline"})
+        else:
+            out.append({"id": ids[p], "reason": NOT_IN_LAYOUT, "code": "not_in_layout"})
+    return out
+
+
+def piece_confidence(sol, p: int) -> dict:
+    """A piece's `confidence` and `doubtful` fields (both files)."""
+    from jigsawbot.solve.confidence import DOUBTFUL_BELOW
+
+    c = float(sol.confidence.piece[p])
+    return {"confidence": round(c, 3), "doubtful": bool(c < DOUBTFUL_BELOW)}
+
+
+def side_confidence(sol, p: int, k: int) -> float:
+    """Side k of piece p's `match_confidence` (both files)."""
+    return round(float(sol.confidence.side[4 * p + k]), 3)
 
 
 def outlines_json(found, sol) -> dict:
@@ -68,7 +97,9 @@ def outlines_json(found, sol) -> dict:
             "scale": round(k, 6),
             "outline_px": _px(f.shape.contour_px, k),
             "corners_px": corners_px(f, k),
+            **piece_confidence(sol, p),
             "sides": [{"index": s.index, "kind": s.kind.value, "confidence": round(float(s.confidence), 3),
+                       "kind_confidence": round(float(s.confidence), 3), "match_confidence": side_confidence(sol, p, s.index),
                        "points_px": _px(s.points_px, k)} for s in f.sides],
         })
     feats = [piece.features for piece in found]

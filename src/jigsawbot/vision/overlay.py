@@ -87,16 +87,29 @@ def _from_image(image_map: tuple[float, float, float]) -> np.ndarray:
     return np.array([[s, 0, -s * u0], [0, s, -s * v0], [0, 0, 1.0]])
 
 
-def draw_contact_sheet(items: list[tuple[str, np.ndarray, tuple[float, float, float], PieceFeatures]], tile_px: int = 220) -> np.ndarray:
+DOUBT_BGR = (0, 140, 255)
+"""Orange: an outline (and its corners) whose confidence is low."""
+
+
+def draw_contact_sheet(
+    items: list[tuple[str, np.ndarray, tuple[float, float, float], PieceFeatures]],
+    tile_px: int = 220,
+    confidence: list[float] | None = None,
+    doubtful_below: float = 0.5,
+) -> np.ndarray:
     """Every piece (label, image, image_map, features) cropped to its outline, with its
     contour, corners and side kinds (index and first letter), on a grid of tiles: for
     finding a bad segmentation at a glance. `image` may be a scaled crop of the image the
     features were measured in: image = s (full-image point - o) for image_map (s, o_u, o_v);
-    (1, 0, 0) for the full image."""
+    (1, 0, 0) for the full image. confidence: each piece's outline confidence, written
+    after its label; a piece below `doubtful_below` gets an orange outline and corners and
+    a "?", explained by a legend line under the sheet."""
     cols = max(1, int(np.ceil(np.sqrt(len(items)))))
     rows = max(1, int(np.ceil(len(items) / cols)))
-    sheet = np.full((rows * tile_px, cols * tile_px, 3), 255, np.uint8)
+    legend = 0 if confidence is None else 22
+    sheet = np.full((rows * tile_px + legend, max(cols * tile_px, 720 if legend else 0), 3), 255, np.uint8)
     for k, (label, image, image_map, f) in enumerate(items):
+        doubt = confidence is not None and confidence[k] < doubtful_below
         img = _bgr(image)
         lo = f.shape.contour_px.min(axis=0)
         hi = f.shape.contour_px.max(axis=0)
@@ -106,20 +119,32 @@ def draw_contact_sheet(items: list[tuple[str, np.ndarray, tuple[float, float, fl
         m = np.array([[s, 0, -lo[0] * s], [0, s, -lo[1] * s], [0, 0, 1.0]]) @ np.linalg.inv(_from_image(image_map))
         tile = cv2.warpAffine(img, m[:2], (tile_px, tile_px - 24), flags=cv2.INTER_LINEAR, borderValue=(255, 255, 255))
         to = lambda p: np.asarray(p) * s - lo * s  # noqa: E731
-        cv2.polylines(tile, [_fixed(to(f.shape.contour_px))], True, (0, 200, 255), 1, cv2.LINE_AA, _SHIFT)
+        cv2.polylines(tile, [_fixed(to(f.shape.contour_px))], True, DOUBT_BGR if doubt else (0, 200, 255), 1, cv2.LINE_AA, _SHIFT)
         for side in f.sides:
             colour = KIND_COLOUR_BGR[side.kind]
             cv2.polylines(tile, [_fixed(to(side.points_px))], False, colour, 2, cv2.LINE_AA, _SHIFT)
             c, g = to(side.centre_px), to(f.centroid_px)
             at = c + 0.3 * (g - c)
             cv2.putText(tile, f"{side.index}{side.kind.value[0]}", (int(at[0]) - 10, int(at[1]) + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 2, cv2.LINE_AA)
+        if doubt:  # over the side colours: the whole outline is in doubt
+            cv2.polylines(tile, [_fixed(to(f.shape.contour_px))], True, DOUBT_BGR, 3, cv2.LINE_AA, _SHIFT)
         for corner in f.corners_px:
-            cv2.circle(tile, tuple(int(x) for x in np.round(to(corner))), 4, (0, 180, 0), -1, cv2.LINE_AA)
+            at = tuple(int(x) for x in np.round(to(corner)))
+            if doubt:
+                cv2.circle(tile, at, 6, DOUBT_BGR, 2, cv2.LINE_AA)
+            else:
+                cv2.circle(tile, at, 4, (0, 180, 0), -1, cv2.LINE_AA)
+        if doubt:
+            cv2.putText(tile, "?", (tile_px - 26, 30), cv2.FONT_HERSHEY_SIMPLEX, 1.0, DOUBT_BGR, 3, cv2.LINE_AA)
         r, c = divmod(k, cols)
         y, x = r * tile_px, c * tile_px
         sheet[y : y + tile_px - 24, x : x + tile_px] = tile
-        cv2.putText(sheet, label[:24], (x + 4, y + tile_px - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        text = label[:24] if confidence is None else f"{label[:18]} {confidence[k]:.2f}{' ?' if doubt else ''}"
+        cv2.putText(sheet, text, (x + 4, y + tile_px - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45, DOUBT_BGR if doubt else (0, 0, 0), 1, cv2.LINE_AA)
         cv2.rectangle(sheet, (x, y), (x + tile_px - 1, y + tile_px - 1), (200, 200, 200), 1)
+    if legend:
+        cv2.putText(sheet, f"number: outline confidence; orange, ?: doubtful (< {doubtful_below:g}), left out unless --use-doubtful",
+                    (4, rows * tile_px + 15), cv2.FONT_HERSHEY_SIMPLEX, 0.4, DOUBT_BGR, 1, cv2.LINE_AA)
     return sheet
 
 

@@ -1,0 +1,246 @@
+"""Calibrating `solve`'s confidences, and their reliability, on tuning data with full truth.
+
+    python benchmarks/bench_confidence.py collect --set fit  --data /tmp/conf_data --workers 2
+    python benchmarks/bench_confidence.py collect --set plot --data /tmp/conf_data --workers 2
+    python benchmarks/bench_confidence.py fit  --data /tmp/conf_data      # writes src/jigsawbot/solve/calibration.json
+    python benchmarks/bench_confidence.py plot --data /tmp/conf_data \\
+        --out docs/results/solve/confidence.json --figure docs/results/solve/reliability.png
+
+collect: runs `bench_solve.py`'s generated scans and photos (`styled`) and the dev set,
+keeping of each run what the confidences need (the pieces' features, all side costs, the
+true neighbour pairs, each piece's outline and corner errors and true side kinds), one
+pickle a run in --data (resumable: a run already there is skipped). Two disjoint sets of
+tuning seeds (every seed below 1000; the held-back style `irregular+varied-tabs` and
+seeds 1001-1010, 1100 are never run, docs/results/solve/held-back.md):
+
+  fit   seeds 1-8 printed (`regular`, `irregular+varied-tabs+wavy`), 1-2 printed (the
+        other three styles), 1-2 plain (all five), 5 x 5, and the dev set;
+  plot  the same with seeds 11-18 and 11-12.
+
+fit: fits the calibration (`jigsawbot.solve.confidence.fit_calibration`) on the `fit` set.
+plot: applies it to the `plot` set and prints (and writes) JSON: per confidence bin the
+sides, the measured rank-first rate, the mean confidence; the same for the pieces'
+outline confidence against the outline-and-corners-right rate; with a figure.
+
+Truth of a side: its first candidate (lowest tab/blank cost among all sides of other
+pieces) is its true partner. A side with no true partner in the set (a border side read
+as a tab, a partner not found) counts as wrong. Truth of a piece: its outline within 1 %
+of its size and its corners within 2 % (`bench_solve.py`'s measures); the dev set has no
+true outlines and its pieces are taken as right (it is solved 100 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+ROOT = Path(__file__).resolve().parents[1]
+ALL_STYLES = ("regular", "irregular", "varied-tabs", "wavy", "irregular+varied-tabs+wavy")
+MAIN_STYLES = ("regular", "irregular+varied-tabs+wavy")
+
+
+def runs(which: str) -> list[tuple[str, str, int, bool]]:
+    """(key, style, seed, plain) of a set's runs; key 'dev' for the dev set."""
+    base = 0 if which == "fit" else 10
+    out = []
+    for style in ALL_STYLES:
+        many = style in MAIN_STYLES
+        for seed in range(base + 1, base + (9 if many else 3)):
+            out.append((f"{style.replace('+', '_')}-{seed}-printed", style, seed, False))
+    for style in ALL_STYLES:
+        for seed in (base + 1, base + 2):
+            out.append((f"{style.replace('+', '_')}-{seed}-plain", style, seed, True))
+    if which == "fit":
+        out.append(("dev", "dev", 0, False))
+    for _, style, seed, _ in out:
+        assert style != "irregular+varied-tabs" and seed < 1000  # never a held-back set
+    return out
+
+
+def collect(which: str, data: Path, workers: int, dev_root: Path) -> None:
+    import bench_solve
+
+    for key, style, seed, plain in runs(which):
+        path = data / which / f"{key}.pkl"
+        if path.exists():
+            continue
+        t0 = time.perf_counter()
+        if style == "dev":
+            bench_solve.dev(workers, dev_root, dump=path)
+        else:
+            bench_solve.styled(style, 5, 5, seed, workers, ALL_STYLES.index(style), None, plain, dump=path)
+        print(f"{which} {key}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+
+
+def load(which: str, data: Path) -> list[dict]:
+    out = []
+    for key, *_ in runs(which):
+        path = data / which / f"{key}.pkl"
+        if path.exists():
+            run = pickle.loads(path.read_bytes())
+            run["key"] = key
+            out.append(run)
+    return out
+
+
+CALIBRATION_PY = ROOT / "src" / "jigsawbot" / "solve" / "calibration_data.py"
+
+
+def fit(data: Path) -> None:
+    from jigsawbot.experiments.provenance import versions
+    from jigsawbot.solve.confidence import fit_calibration
+
+    train = load("fit", data)
+    cal = fit_calibration(train)
+    head = (
+        '"""The calibration of `jigsawbot.solve.confidence` (generated: do not edit).\n\n'
+        f"Written by `python benchmarks/bench_confidence.py fit` from {len(train)} runs of its `fit`\n"
+        "set (tuning seeds only; see that script), with the package versions below.\n"
+        '"""\n\n'
+    )
+    import pprint
+
+    body = "".join(f"{name} = {pprint.pformat(value, width=110, compact=True)}\n\n" for name, value in (
+        ("VERSIONS", versions()), ("RUNS", [r["key"] for r in train]), ("CALIBRATION", cal.to_dict())))
+    tmp = CALIBRATION_PY.with_suffix(".tmp")
+    tmp.write_text(head + body)
+    tmp.replace(CALIBRATION_PY)
+    print(f"wrote {CALIBRATION_PY.relative_to(ROOT)} from {len(train)} runs", file=sys.stderr)
+
+
+BINS = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 1.0 + 1e-9])
+
+
+def _wilson_low(k: float, n: int, z: float = 1.96) -> float:
+    if n == 0:
+        return 0.0
+    p = k / n
+    return float((p + z * z / (2 * n) - z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))) / (1 + z * z / n))
+
+
+def reliability(conf: np.ndarray, right: np.ndarray) -> dict:
+    """Per bin of BINS: count, measured rate, mean confidence; and the share at >= 0.9."""
+    rows = []
+    for lo, hi in zip(BINS[:-1], BINS[1:]):
+        sel = (conf >= lo) & (conf < hi)
+        n = int(sel.sum())
+        rows.append({"bin": [round(float(lo), 2), round(float(min(hi, 1.0)), 2)], "n": n,
+                     "rate": float(right[sel].mean()) if n else None, "mean_confidence": float(conf[sel].mean()) if n else None})
+    hi = conf >= 0.9
+    k, n = float(right[hi].sum()), int(hi.sum())
+    return {"bins": rows, "total": int(len(conf)), "rate": float(right.mean()) if len(conf) else None,
+            "at_least_0.9": {"n": n, "share_of_all": n / max(len(conf), 1), "rate": k / n if n else None,
+                             "wilson_95_low": _wilson_low(k, n)},
+            "brier": float(np.mean((conf - right) ** 2)) if len(conf) else None}
+
+
+def plot(data: Path, out: str | None, figure: str | None) -> None:
+    from jigsawbot.experiments.provenance import versions
+    from jigsawbot.solve import layout_without
+    from jigsawbot.solve.confidence import default_calibration, piece_features, piece_right, run_sides
+
+    cal = default_calibration()
+    runs_ = load("plot", data)
+    side_c, side_r, piece_c, piece_r, per_run = [], [], [], [], []
+    for run in runs_:
+        x = piece_features(run["features"], run["costs"])
+        pc = cal.outline.probability(x)
+        ok = piece_right(run["labels"])
+        xs, first, right = run_sides(run, cal.outline, x)
+        mate = first >= 0
+        sc = cal.side.probability(xs)[mate]
+        side_c.append(sc)
+        side_r.append(right[mate])
+        piece_c.append(pc)
+        piece_r.append(ok)
+        # What leaving the doubtful pieces out does to the layout (true pairs side by side).
+        meta = run["meta"]
+        adj = {}
+        for name, drop in (("use_doubtful", ()), ("default", tuple(int(p) for p in np.flatnonzero(pc < 0.5)))):
+            lay = layout_without(run["costs"], meta.get("rows"), meta.get("cols"), drop if len(pc) - len(drop) >= 2 else ())
+            pairs = set(lay.adjacent_pairs())
+            pairs |= {(b, sb, a, sa) for a, sa, b, sb in pairs}
+            adj[name] = sum(t in pairs for t in map(tuple, run["pairs"])) / max(len(run["pairs"]), 1)
+        per_run.append({"run": run["key"], "pieces": len(pc), "outline_right": int(ok.sum()),
+                        "doubtful": int((pc < 0.5).sum()), "doubtful_and_wrong": int(((pc < 0.5) & (ok < 1)).sum()),
+                        "sides": int(mate.sum()), "sides_rank_first": int(right[mate].sum()),
+                        "sides_at_least_0.9": int((sc >= 0.9).sum()),
+                        "adjacency_found_pieces": {k: round(v, 4) for k, v in adj.items()}})
+    side_c, side_r = np.concatenate(side_c), np.concatenate(side_r)
+    piece_c, piece_r = np.concatenate(piece_c), np.concatenate(piece_r)
+    doubtful = piece_c < 0.5
+    result = {
+        "set": "plot", "runs": len(runs_), "calibration_fitted_on": "fit set (bench_confidence.runs('fit'))",
+        "sides": reliability(side_c, side_r), "pieces": reliability(piece_c, piece_r),
+        "doubtful": {"flagged": int(doubtful.sum()), "flagged_and_wrong": int((doubtful & (piece_r < 1)).sum()),
+                     "wrong": int((piece_r < 1).sum()), "wrong_and_flagged": int((doubtful & (piece_r < 1)).sum())},
+        "per_run": per_run, "versions": versions(),
+    }
+    text = json.dumps(result, indent=1)
+    print(text)
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text + "\n")
+    if figure:
+        draw(result, Path(figure))
+
+
+def draw(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    for ax, key, what in ((axes[0], "sides", "tab/blank sides: first candidate is the true partner"),
+                          (axes[1], "pieces", "pieces: outline <= 1 % and corners <= 2 %")):
+        r = result[key]
+        for b in r["bins"]:
+            if b["n"]:
+                lo, hi = b["bin"]
+                ax.bar(lo, b["rate"], width=hi - lo, align="edge", color="#4a90d9", edgecolor="k", alpha=0.8)
+                ax.text(0.5 * (lo + hi), min(b["rate"], 0.93) + 0.02, str(b["n"]), ha="center", fontsize=7, rotation=90)
+        ax.plot([0, 1], [0, 1], "k--", lw=1, label="perfect calibration")
+        hi9 = r["at_least_0.9"]
+        ax.set_title(f"{what}\nconfidence >= 0.9: {hi9['n']} of {r['total']}, rate "
+                     + (f"{hi9['rate']:.4f}" if hi9["rate"] is not None else "-"), fontsize=9)
+        ax.set_xlabel("confidence (bins; the count above each bar)")
+        ax.set_ylabel("measured rate")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1.05)
+        ax.legend(loc="upper left", fontsize=8)
+    fig.suptitle(f"solve's confidences on the plot set ({result['runs']} runs, seeds 11-18; calibrated on seeds 1-8 and the dev set)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("step", choices=["collect", "fit", "plot"])
+    ap.add_argument("--set", default="fit", choices=["fit", "plot"])
+    ap.add_argument("--data", default="/tmp/conf_data")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--dev", default=str(ROOT / ".." / "shared" / "data" / "real-pieces-100"))
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--figure", default=None)
+    args = ap.parse_args()
+    if args.step == "collect":
+        collect(args.set, Path(args.data), args.workers, Path(args.dev))
+        return
+    if args.step == "fit":
+        fit(Path(args.data))
+        return
+    plot(Path(args.data), args.out, args.figure)
+
+
+if __name__ == "__main__":
+    main()
