@@ -13,9 +13,13 @@ pickle a run in --data (resumable: a run already there is skipped). Two disjoint
 tuning seeds (every seed below 1000; the held-back style `irregular+varied-tabs` and
 seeds 1001-1010, 1100 are never run, docs/results/solve/held-back.md):
 
-  fit   seeds 1-8 printed (`regular`, `irregular+varied-tabs+wavy`), 1-2 printed (the
-        other three styles), 1-2 plain (all five), 5 x 5, and the dev set;
-  plot  the same with seeds 11-18 and 11-12.
+  fit   the dev set; seeds 1-2 plain (all five styles); seeds 1-6 printed (`regular`,
+        `irregular+varied-tabs+wavy`) and 1-2 printed (the other three styles); 5 x 5;
+  plot  seeds 11-12 plain (all five); 11-14 printed (`regular`,
+        `irregular+varied-tabs+wavy`) and 11 printed (the other three).
+
+Each plain run also gives a damaged copy (`damaged`): three pieces' outlines notched or
+bitten, labelled wrong, the costs computed again.
 
 fit: fits the calibration (`jigsawbot.solve.confidence.fit_calibration`) on the `fit` set.
 plot: applies it to the `plot` set and prints (and writes) JSON: per confidence bin the
@@ -49,17 +53,16 @@ MAIN_STYLES = ("regular", "irregular+varied-tabs+wavy")
 
 def runs(which: str) -> list[tuple[str, str, int, bool]]:
     """(key, style, seed, plain) of a set's runs; key 'dev' for the dev set."""
-    base = 0 if which == "fit" else 10
-    out = []
-    for style in ALL_STYLES:
-        many = style in MAIN_STYLES
-        for seed in range(base + 1, base + (9 if many else 3)):
-            out.append((f"{style.replace('+', '_')}-{seed}-printed", style, seed, False))
+    fitting = which == "fit"
+    base = 0 if fitting else 10
+    out = [("dev", "dev", 0, False)] if fitting else []
     for style in ALL_STYLES:
         for seed in (base + 1, base + 2):
             out.append((f"{style.replace('+', '_')}-{seed}-plain", style, seed, True))
-    if which == "fit":
-        out.append(("dev", "dev", 0, False))
+    for style in ALL_STYLES:
+        many = style in MAIN_STYLES
+        for seed in range(base + 1, base + ((7 if fitting else 5) if many else (3 if fitting else 2))):
+            out.append((f"{style.replace('+', '_')}-{seed}-printed", style, seed, False))
     for _, style, seed, _ in out:
         assert style != "irregular+varied-tabs" and seed < 1000  # never a held-back set
     return out
@@ -80,14 +83,66 @@ def collect(which: str, data: Path, workers: int, dev_root: Path) -> None:
         print(f"{which} {key}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
 
 
-def load(which: str, data: Path) -> list[dict]:
+DAMAGED = 3
+"""Pieces of each plain run whose outline gets a notch or a bite (`damaged`)."""
+
+
+def damaged(run: dict, seed: int) -> dict | None:
+    """A plain run (every outline right) with `DAMAGED` pieces' outlines notched or bitten
+    (`jigsawbot.solve.damage`) and labelled wrong, its side costs computed again: the
+    doubtful outlines that segmentation makes of printed pieces, and of plain ones
+    touching a dark mark, on pieces whose other outlines are right."""
+    from jigsawbot.errors import JigsawbotError
+    from jigsawbot.solve.costs import side_costs
+    from jigsawbot.solve.damage import notched
+
+    rng = np.random.default_rng([seed, 31])
+    feats = list(run["features"])
+    labels = [dict(lab) for lab in run["labels"]]
+    pairs = [tuple(p) for p in run["pairs"]]
+    done = 0
+    for p in rng.permutation(len(feats)):
+        if done == DAMAGED:
+            break
+        try:
+            new = notched(feats[p], side=int(rng.integers(4)), depth=float(rng.uniform(0.05, 0.18)),
+                          width=float(rng.uniform(0.05, 0.2)), where=float(rng.uniform(0.3, 0.7)), round_bite=bool(rng.integers(2)))
+        except JigsawbotError:
+            continue
+        # CORNER may number the damaged piece's sides from another corner: renumber the truth.
+        shift = int(np.argmin(np.linalg.norm(feats[p].corners_px - new.corners_px[0], axis=1)))
+        pairs = [(a, (sa - shift) % 4 if a == p else sa, b, (sb - shift) % 4 if b == p else sb) for a, sa, b, sb in pairs]
+        labels[p]["true_kinds"] = [labels[p]["true_kinds"][(k + shift) % 4] for k in range(4)]
+        labels[p]["outline_err"] = labels[p]["corner_err"] = 1.0  # wrong by construction
+        feats[p] = new
+        done += 1
+    if not done:
+        return None
+    costs = side_costs(feats, scales=None if run["scales"] is None else np.asarray(run["scales"]))
+    return {"meta": dict(run["meta"], damaged=done), "features": feats, "costs": costs, "scales": run["scales"],
+            "pairs": pairs, "labels": labels}
+
+
+def load(which: str, data: Path, damage: bool = True) -> list[dict]:
+    """The runs of a set collected so far, and (`damage`) a damaged copy of each plain one."""
     out = []
-    for key, *_ in runs(which):
+    for key, style, seed, plain in runs(which):
         path = data / which / f"{key}.pkl"
-        if path.exists():
-            run = pickle.loads(path.read_bytes())
-            run["key"] = key
-            out.append(run)
+        if not path.exists():
+            continue
+        run = pickle.loads(path.read_bytes())
+        run["key"] = key
+        out.append(run)
+        if damage and plain:
+            cached = data / which / f"{key}-damaged.pkl"
+            if cached.exists():
+                bad = pickle.loads(cached.read_bytes())
+            else:
+                bad = damaged(run, seed)
+                cached.write_bytes(pickle.dumps(bad))
+            if bad is not None:
+                bad["key"] = f"{key}-damaged"
+                out.append(bad)
     return out
 
 

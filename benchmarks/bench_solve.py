@@ -11,7 +11,10 @@ generator's truth:
   adjacency        the share of true neighbour pairs that the layout puts side by side
                    with the true sides facing (the layout is right up to a whole turn,
                    and this measure does not depend on it);
-  wall_s           per stage and in total (seconds, this machine).
+  wall_s           per stage and in total (seconds, this machine);
+  doubtful         pieces whose outline confidence is below 0.5 (`jigsawbot.solve.confidence`):
+                   left out of the layout, as `jigsawbot solve` does (--use-doubtful: kept,
+                   as before that option existed), so they count as misses in adjacency.
 
 Variants (--variant, comma-separated): base (upright pieces, small turns), rotation (any
 turn), aspect (cells stretched 1.3:1 .. 1.7:1), bigtabs (
@@ -74,6 +77,8 @@ HELD_BACK_STYLE = "irregular+varied-tabs"
 HELD_BACK_SEEDS = set(range(1001, 1011)) | {1100}
 VARIANTS = ("base", "rotation", "aspect", "bigtabs", "warped", "warped-strong", "noise", "gradient", "scale")
 MM_PER_PX = 0.3
+DROP_DOUBTFUL = True
+"""As `jigsawbot solve` does: doubtful pieces are left out of the layout (--use-doubtful: kept)."""
 FRAME_PX = 336
 
 
@@ -140,7 +145,7 @@ def _render_one(args):
     return pid, f, first, None
 
 
-def _score(truth_pairs, costs, layout) -> dict:
+def _score(truth_pairs, costs, layout, conf=None) -> dict:
     m = costs.mate_cost()
     first, total = 0, 0
     for a, sa, b, sb in truth_pairs:
@@ -151,6 +156,7 @@ def _score(truth_pairs, costs, layout) -> dict:
     adj |= {(b, sb, a, sa) for a, sa, b, sb in adj}
     hits = sum((a, sa, b, sb) in adj for a, sa, b, sb in truth_pairs)
     return {
+        "doubtful": None if conf is None else len(conf.doubtful),
         "interior_sides": total,
         "side_rank_first": first / max(total, 1),
         "neighbour_pairs": len(truth_pairs),
@@ -185,12 +191,13 @@ def generated(rows: int, cols: int, variant: str, seed: int, workers: int) -> di
             # Detected side k of a piece is its true side (first + k) % 4.
             truth.append((index[a], (sa - first[a]) % 4, index[b], (sb - first[b]) % 4))
     # The generator's fit clearance, in the images' pixels (known to the cell as well).
-    sol = solve_layout([r[1] for r in ok], rows, cols, clearance=config.clearance_m / (MM_PER_PX * 1e-3), workers=workers)
+    sol = solve_layout([r[1] for r in ok], rows, cols, clearance=config.clearance_m / (MM_PER_PX * 1e-3), workers=workers,
+                       drop_doubtful=DROP_DOUBTFUL)
     t2 = time.perf_counter()
     out = {"set": "generated", "rows": rows, "cols": cols, "pieces": rows * cols, "variant": variant, "seed": seed}
     if variant == "aspect":
         out["aspect"] = round(stretch, 3)
-    out.update(_score(truth, sol.costs, sol.layout))
+    out.update(_score(truth, sol.costs, sol.layout, sol.confidence))
     out.update({"shape_failures": failures, "wall_s": {"render_shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}})
     return out
 
@@ -204,7 +211,7 @@ def dev(workers: int, root: Path, dump: Path | None = None) -> dict:
     t0 = time.perf_counter()
     found, rejected = pieces_in_folder(image_files(root / "photos"), workers)
     t1 = time.perf_counter()
-    sol = solve_layout([p.features for p in found], workers=workers)
+    sol = solve_layout([p.features for p in found], workers=workers, drop_doubtful=DROP_DOUBTFUL)
     t2 = time.perf_counter()
     index = {p.id: k for k, p in enumerate(found)}
     grid = [[index[str(x)] for x in row] for row in solution["rows"]]
@@ -229,7 +236,7 @@ def dev(workers: int, root: Path, dump: Path | None = None) -> dict:
     out = {"set": "dev", "photos": str(root / "photos"), "pieces": len(found), "rejected": [r.reason for r in rejected]}
     out["layout"] = [sol.layout.rows, sol.layout.cols]
     out["truth_turns_settled_by_fit"] = ambiguous
-    out.update(_score(truth, sol.costs, sol.layout))
+    out.update(_score(truth, sol.costs, sol.layout, sol.confidence))
     out["wall_s"] = {"shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}
     if dump is not None:  # no true outlines here: every piece taken as right (the set is solved 100 %)
         _dump(dump, out, [p.features for p in found], sol, truth,
@@ -395,14 +402,14 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
     })
     t2 = time.perf_counter()
     if len(feats) >= 2:
-        sol = solve_layout(feats, rows, cols, workers=workers)
+        sol = solve_layout(feats, rows, cols, workers=workers, drop_doubtful=DROP_DOUBTFUL)
         t3 = time.perf_counter()
         if dump is not None:
             _dump(dump, out, feats, sol, pairs, [
                 {"outline_err": outline_err[n], "corner_err": corner_err[n],
                  "true_kinds": [truth[single[pid]].side_kinds[(first_of[pid] + j) % 4] for j in range(4)]}
                 for n, pid in enumerate(single)], order=[list(single).index(pid) for pid in sorted(single)])
-        out.update(_score(pairs, sol.costs, sol.layout))
+        out.update(_score(pairs, sol.costs, sol.layout, sol.confidence))
         # Rank-first and adjacency over every true pair, missing pieces counting as misses.
         all_pairs = len(puzzle.neighbours())
         out["side_rank_first_all"] = out["side_rank_first"] * out["interior_sides"] / (2 * all_pairs)
@@ -490,7 +497,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--data", default=str(Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real-pieces-100"))
     ap.add_argument("--out", default=None)
+    ap.add_argument("--use-doubtful", action="store_true", help="keep doubtful pieces in the layout (as `jigsawbot solve --use-doubtful`)")
     args = ap.parse_args()
+    global DROP_DOUBTFUL
+    DROP_DOUBTFUL = not args.use_doubtful
     if args.set == "dev":
         results = [dev(args.workers, Path(args.data))]
     elif args.set == "styled":

@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from jigsawbot.cli import app
+from jigsawbot.vision import extract_shape, find_corners
 
 from _puzzle_images import render_puzzle
 from test_vision_cli import _run_main  # the real entry point, its exit code and stderr
@@ -42,8 +43,10 @@ def test_json_schema_files_and_rejections(folder, tmp_path):
         assert len(piece["sides"]) == 4
         corners = np.array(piece["corners_px"])
         assert corners.shape == (4, 2) and np.all(corners >= 0)
+        assert 0.0 <= piece["confidence"] <= 1.0 and piece["doubtful"] is False
         for side in piece["sides"]:
             assert side["kind"] in ("tab", "blank", "flat")
+            assert 0.0 <= side["match_confidence"] <= 1.0
             cands = side["candidates"]
             assert len(cands) == 5 and all(c["piece"] != piece["id"] for c in cands)
             scores = [c["score"] for c in cands]
@@ -63,6 +66,9 @@ def test_json_schema_files_and_rejections(folder, tmp_path):
     for piece in data["pieces"]:
         o = by_id[piece["id"]]
         assert np.allclose(np.array(o["corners_px"]) / o["scale"], piece["corners_px"], atol=0.01)
+        assert o["confidence"] == piece["confidence"] and o["doubtful"] is False
+        assert [x["match_confidence"] for x in o["sides"]] == [x["match_confidence"] for x in piece["sides"]]
+        assert all(0.0 <= x["kind_confidence"] == x["confidence"] <= 1.0 for x in o["sides"])
         outline = np.array(o["outline_px"])
         for k, side in enumerate(o["sides"]):  # corner k starts side k, and lies on the outline
             assert np.allclose(side["points_px"][0], o["corners_px"][k], atol=1.0)
@@ -72,6 +78,41 @@ def test_json_schema_files_and_rejections(folder, tmp_path):
     assert cv2.imread(str(out / "solved.png")) is not None
     assert json.loads((out / "solution.json").read_text())["layout"] == lay
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+@pytest.mark.slow  # two solves of 6 pieces
+def test_a_notched_piece_is_doubtful_and_use_doubtful_keeps_it(folder, tmp_path):
+    import shutil
+
+    path, data = folder
+    notched = tmp_path / "notched"
+    notched.mkdir()
+    for k in range(6):
+        shutil.copy(path / f"p{k}.png", notched / f"p{k}.png")
+    image = cv2.imread(str(path / "p2.png"), cv2.IMREAD_GRAYSCALE)
+    f = find_corners(extract_shape(image))
+    side = next(s for s in f.sides if s.kind.value == "flat")  # a square notch into its middle
+    size = np.sqrt(f.shape.area_px)
+    m, d = 0.5 * (side.start_px + side.end_px), (side.end_px - side.start_px) / side.length_px
+    inward = (f.centroid_px - m) / np.linalg.norm(f.centroid_px - m)
+    w = 0.05 * size
+    box = np.array([m - d * w - 5 * inward, m + d * w - 5 * inward, m + d * w + 0.12 * size * inward, m - d * w + 0.12 * size * inward])
+    cv2.fillPoly(image, [np.round(box).astype(np.int32)], int(np.median(image[:4])))
+    cv2.imwrite(str(notched / "p2.png"), image)
+    out = tmp_path / "out"
+    res = RUNNER.invoke(app, ["solve", str(notched), "--json", "--rows", "2", "--cols", "3", "--out", str(out), "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.stdout)
+    by_id = {p["id"]: p for p in got["pieces"]}
+    assert by_id["p2"]["doubtful"] is True and by_id["p2"]["confidence"] < 0.5
+    assert [(u["id"], u["code"]) for u in got["unplaced"]] == [("p2", "doubtful_outline")]
+    assert "p2" not in [x for row in got["layout"]["grid"] for x in row]
+    assert cv2.imread(str(out / "pieces.png")) is not None
+    res = RUNNER.invoke(app, ["solve", str(notched), "--json", "--rows", "2", "--cols", "3", "--use-doubtful", "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    kept = json.loads(res.stdout)
+    assert kept["unplaced"] == [] and "p2" in [x for row in kept["layout"]["grid"] for x in row]
+    assert {p["id"]: p["doubtful"] for p in kept["pieces"]}["p2"] is True
 
 
 def test_true_neighbours_are_adjacent(folder):

@@ -10,10 +10,9 @@ generated puzzles with full truth.
   confidence in the kind.
 - Piece: the probability that its outline and corners are right (outline within 1 % of
   the piece's size, every corner within 2 %): from CORNER's quadrilateral cost, kinks in
-  the outline that no cut makes (a notch, the junction of two touching pieces), its
-  roughness, its size against the set's, how its four sides close, CORNER's confidence
-  in the side kinds, and how well its sides fit any other side at all (a wrongly traced
-  side fits nothing). A piece below `DOUBTFUL_BELOW` is *doubtful*: `solve` leaves it out
+  the outline that no cut makes (a notch, the junction of two touching pieces), its size
+  against the set's, more than two flat sides, and how well its sides fit any other side
+  at all (a wrongly traced side fits nothing). A piece below `DOUBTFUL_BELOW` is *doubtful*: `solve` leaves it out
   of the layout unless asked to keep it.
 
 Each confidence is a logistic model of those features followed by an isotonic map of its
@@ -31,7 +30,6 @@ from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 from scipy.optimize import isotonic_regression, minimize
 
 from jigsawbot.geometry import SideKind
@@ -42,8 +40,10 @@ DOUBTFUL_BELOW = 0.5
 """A piece whose outline confidence is below this is doubtful (left out of the layout by
 default): more likely wrong than right."""
 
-PIECE_FEATURES = ("corner_cost", "concave_kink", "extra_corner", "kind_confidence", "roughness",
-                  "size_off", "worst_fit", "mean_fit", "too_many_flats", "open_sides")
+PIECE_FEATURES = ("corner_cost", "concave_kink", "extra_corner", "size_off", "worst_fit", "mean_fit", "too_many_flats")
+"""Left out, because they differ between generated pieces and the dev set's photographs
+more than between right and wrong outlines: the outline's roughness (resolution, JPEG),
+how unequal opposite sides are, CORNER's least sure side kind (real flat sides bow)."""
 SIDE_FEATURES = ("margin", "gap", "partner_margin", "fit", "own_outline", "partner_outline", "layout")
 
 _CLIP = 3.0
@@ -95,22 +95,16 @@ def piece_features(pieces: Sequence[PieceFeatures], costs: SideCosts) -> np.ndar
         k = max(2, int(round(0.02 * size / spacing)))
         turn = _turns(curve, k)
         convex = _peaks(turn, 2 * k)
-        smooth = gaussian_filter1d(curve, max(1.0, 0.01 * size / spacing), axis=0, mode="wrap")
-        rough = float(np.sqrt(np.mean(np.sum((curve - smooth) ** 2, axis=1)))) / size
         mate = [4 * n + s for s in range(4) if f.sides[s].kind is not SideKind.FLAT]
         fits = _log_ratio(best[mate], med) if mate else np.zeros(1)
-        lengths = np.array([s.length_px for s in f.sides])
         rows.append([
             np.log10(max(f.score, 1e-2)),
             float(-turn.min()) / (np.pi / 2),
             float(convex[4]) / (np.pi / 2) if len(convex) > 4 else 0.0,
-            float(min(s.confidence for s in f.sides)),
-            100.0 * rough,
             abs(float(np.log(size / med_size))),
             float(fits.max()),
             float(fits.mean()),
             float(sum(s.kind is SideKind.FLAT for s in f.sides) > 2),
-            float(abs(lengths[0] - lengths[2]) + abs(lengths[1] - lengths[3])) / size,
         ])
     return np.array(rows, float).reshape(len(pieces), len(PIECE_FEATURES))
 
