@@ -2,6 +2,7 @@
 
     python benchmarks/bench_confidence.py collect --set fit  --data /tmp/conf_data --workers 2
     python benchmarks/bench_confidence.py collect --set plot --data /tmp/conf_data --workers 2
+    python benchmarks/bench_confidence.py recost --set fit --data /tmp/conf_data   # runs collected before 'clearance'
     python benchmarks/bench_confidence.py fit  --data /tmp/conf_data      # writes src/jigsawbot/solve/calibration.json
     python benchmarks/bench_confidence.py plot --data /tmp/conf_data \\
         --out docs/results/solve/confidence.json --figure docs/results/solve/reliability.png
@@ -13,10 +14,10 @@ pickle a run in --data (resumable: a run already there is skipped). Two disjoint
 tuning seeds (every seed below 1000; the held-back style `irregular+varied-tabs` and
 seeds 1001-1010, 1100 are never run, docs/results/solve/held-back.md):
 
-  fit   the dev set; seeds 1-2 plain (all five styles); seeds 1-6 printed (`regular`,
-        `irregular+varied-tabs+wavy`) and 1-2 printed (the other three styles); 5 x 5;
-  plot  seeds 11-12 plain (all five); 11-14 printed (`regular`,
-        `irregular+varied-tabs+wavy`) and 11 printed (the other three).
+  fit   the dev set; seeds 1-2 plain (all five styles); seeds 1-6 printed (`regular`),
+        1-4 (`irregular+varied-tabs+wavy`) and 1-2 (the other three styles); 5 x 5;
+  plot  seeds 11-12 plain (all five); 11-13 printed (`regular`,
+        `irregular+varied-tabs+wavy`).
 
 Each plain run also gives a damaged copy (`damaged`): three pieces' outlines notched or
 bitten, labelled wrong, the costs computed again.
@@ -61,7 +62,7 @@ def runs(which: str) -> list[tuple[str, str, int, bool]]:
             out.append((f"{style.replace('+', '_')}-{seed}-plain", style, seed, True))
     for style in ALL_STYLES:
         many = style in MAIN_STYLES
-        for seed in range(base + 1, base + ((7 if fitting else 5) if many else (3 if fitting else 2))):
+        for seed in range(base + 1, base + ((7 if fitting and style == "regular" else 5 if fitting else 4) if many else (3 if fitting else 1))):
             out.append((f"{style.replace('+', '_')}-{seed}-printed", style, seed, False))
     for _, style, seed, _ in out:
         assert style != "irregular+varied-tabs" and seed < 1000  # never a held-back set
@@ -118,9 +119,32 @@ def damaged(run: dict, seed: int) -> dict | None:
         done += 1
     if not done:
         return None
-    costs = side_costs(feats, scales=None if run["scales"] is None else np.asarray(run["scales"]))
-    return {"meta": dict(run["meta"], damaged=done), "features": feats, "costs": costs, "scales": run["scales"],
+    costs = side_costs(feats, clearance=run.get("clearance", 0.0), scales=None if run["scales"] is None else np.asarray(run["scales"]))
+    return {"meta": dict(run["meta"], damaged=done), "features": feats, "costs": costs, "scales": run["scales"], "clearance": run.get("clearance", 0.0),
             "pairs": pairs, "labels": labels}
+
+
+def recost(which: str, data: Path, workers: int) -> None:
+    """Score the pairs of the runs collected before the clearance was estimated again, as
+    `solve` does now (`solve_layout(..., estimate_clearance=True)`), from their features."""
+    from jigsawbot.solve import solve_layout
+
+    for key, *_ in runs(which):
+        path = data / which / f"{key}.pkl"
+        if not path.exists():
+            continue
+        run = pickle.loads(path.read_bytes())
+        if "clearance" in run:
+            continue
+        t0 = time.perf_counter()
+        meta = run["meta"]
+        sol = solve_layout(run["features"], meta.get("rows"), meta.get("cols"), workers=workers, estimate_clearance=True)
+        run.update(costs=sol.costs, scales=sol.scales, clearance=sol.clearance)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(run))
+        tmp.replace(path)
+        (data / which / f"{key}-damaged.pkl").unlink(missing_ok=True)
+        print(f"recost {which} {key}: clearance {sol.clearance:.2f}, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
 
 
 def load(which: str, data: Path, damage: bool = True) -> list[dict]:
@@ -280,7 +304,7 @@ def draw(result: dict, path: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("step", choices=["collect", "fit", "plot"])
+    ap.add_argument("step", choices=["collect", "recost", "fit", "plot"])
     ap.add_argument("--set", default="fit", choices=["fit", "plot"])
     ap.add_argument("--data", default="/tmp/conf_data")
     ap.add_argument("--workers", type=int, default=2)
@@ -290,6 +314,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.step == "collect":
         collect(args.set, Path(args.data), args.workers, Path(args.dev))
+        return
+    if args.step == "recost":
+        recost(args.set, Path(args.data), args.workers)
         return
     if args.step == "fit":
         fit(Path(args.data))

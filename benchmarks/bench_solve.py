@@ -12,6 +12,8 @@ generator's truth:
                    with the true sides facing (the layout is right up to a whole turn,
                    and this measure does not depend on it);
   wall_s           per stage and in total (seconds, this machine);
+  fit_clearance_px the gap between mated outlines that solve estimated from the set (as
+                   `jigsawbot solve` does; the generated set passes its true clearance);
   doubtful         pieces whose outline confidence is below 0.5 (`jigsawbot.solve.confidence`):
                    left out of the layout, as `jigsawbot solve` does (--use-doubtful: kept,
                    as before that option existed), so they count as misses in adjacency.
@@ -211,7 +213,7 @@ def dev(workers: int, root: Path, dump: Path | None = None) -> dict:
     t0 = time.perf_counter()
     found, rejected = pieces_in_folder(image_files(root / "photos"), workers)
     t1 = time.perf_counter()
-    sol = solve_layout([p.features for p in found], workers=workers, drop_doubtful=DROP_DOUBTFUL)
+    sol = solve_layout([p.features for p in found], workers=workers, drop_doubtful=DROP_DOUBTFUL, estimate_clearance=True)
     t2 = time.perf_counter()
     index = {p.id: k for k, p in enumerate(found)}
     grid = [[index[str(x)] for x in row] for row in solution["rows"]]
@@ -238,6 +240,7 @@ def dev(workers: int, root: Path, dump: Path | None = None) -> dict:
     out["truth_turns_settled_by_fit"] = ambiguous
     out.update(_score(truth, sol.costs, sol.layout, sol.confidence))
     out["wall_s"] = {"shape_corner": t1 - t0, "solve": t2 - t1, "total": t2 - t0}
+    out["fit_clearance_px"] = sol.clearance
     if dump is not None:  # no true outlines here: every piece taken as right (the set is solved 100 %)
         _dump(dump, out, [p.features for p in found], sol, truth,
               [{"outline_err": None, "corner_err": None, "true_kinds": k} for k in kinds])
@@ -402,7 +405,7 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
     })
     t2 = time.perf_counter()
     if len(feats) >= 2:
-        sol = solve_layout(feats, rows, cols, workers=workers, drop_doubtful=DROP_DOUBTFUL)
+        sol = solve_layout(feats, rows, cols, workers=workers, drop_doubtful=DROP_DOUBTFUL, estimate_clearance=True)
         t3 = time.perf_counter()
         if dump is not None:
             _dump(dump, out, feats, sol, pairs, [
@@ -410,6 +413,7 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
                  "true_kinds": [truth[single[pid]].side_kinds[(first_of[pid] + j) % 4] for j in range(4)]}
                 for n, pid in enumerate(single)], order=[list(single).index(pid) for pid in sorted(single)])
         out.update(_score(pairs, sol.costs, sol.layout, sol.confidence))
+        out["fit_clearance_px"] = sol.clearance
         # Rank-first and adjacency over every true pair, missing pieces counting as misses.
         all_pairs = len(puzzle.neighbours())
         out["side_rank_first_all"] = out["side_rank_first"] * out["interior_sides"] / (2 * all_pairs)
@@ -434,7 +438,7 @@ def _dump(path: Path, meta: dict, feats, sol, pairs, labels, order=None) -> None
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     tmp.write_bytes(pickle.dumps({"meta": dict(meta), "features": list(feats), "costs": sol.costs,
-                                  "scales": sol.scales, "pairs": list(pairs), "labels": labels}))
+                                  "scales": sol.scales, "clearance": sol.clearance, "pairs": list(pairs), "labels": labels}))
     tmp.replace(path)
 
 

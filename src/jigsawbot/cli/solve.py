@@ -104,6 +104,7 @@ def solution_json(found: list[FoundPiece], sol: Solution, rejected: list[dict], 
         "pieces": pieces,
         "layout": {"rows": lay.rows, "cols": lay.cols, "grid": grid, "rotation_deg": turns},
         "unplaced": unplaced(ids, sol),
+        "fit_clearance_px": round(float(sol.clearance), 3),
         "rejected": rejected,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }
@@ -195,7 +196,7 @@ def _solve(folder: Path, files: list[Path], rows, cols, workers: WorkerSet, max_
         raise ConfigError(f"--rows x --cols = {rows} x {cols} = {rows * cols} slots, more than {SLOTS_PER_PIECE} x the {len(found)} pieces found")
     log.info("solve: %d piece(s), %d rejected; side costs", len(found), len(rejected))
     sol = solve_layout([p.features for p in found], rows, cols, progress=_progress("precise fits"), workers=workers,
-                       drop_doubtful=not use_doubtful)
+                       drop_doubtful=not use_doubtful, estimate_clearance=True)
     for p in sol.confidence.doubtful:
         log.info("solve: piece %s: doubtful outline (confidence %.2f)%s", found[p].id, sol.confidence.piece[p],
                  ", left out of the layout" if p in sol.left_out else "")

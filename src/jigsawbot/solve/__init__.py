@@ -29,6 +29,7 @@ from jigsawbot.solve.confidence import DOUBTFUL_BELOW, Confidence, confidences, 
 from jigsawbot.solve.costs import REFINE_MIN, SideCosts, side_costs
 from jigsawbot.solve.layout import Layout, SolveError, infer_grid, solve_grid
 from jigsawbot.solve.scale import image_scales as estimate_image_scales
+from jigsawbot.solve.scale import set_clearance
 from jigsawbot.vision.corner import PieceFeatures
 from jigsawbot.workers import WorkerSet
 
@@ -58,6 +59,8 @@ class Solution:
     scales: tuple[float, ...] | None = None
     confidence: Confidence | None = None
     left_out: tuple[int, ...] = ()
+    clearance: float = 0.0
+    """The fit clearance the costs were scored at (given, or estimated: `estimate_clearance`)."""
 
 
 def doubtful_pieces(outline_confidence: np.ndarray) -> tuple[int, ...]:
@@ -89,6 +92,7 @@ def solve_layout(
     workers: int | WorkerSet = 1,
     image_scales: bool = True,
     drop_doubtful: bool = False,
+    estimate_clearance: bool = False,
 ) -> Solution:
     """Side costs, then the global layout (see the module docstring). clearance: the fit
     gap between mated outlines, in the pieces' units (`costs.side_costs`); workers:
@@ -103,7 +107,10 @@ def solve_layout(
     scales = None
     if image_scales:
         first = side_costs(pieces, clearance=clearance, refine_top=REFINE_MIN, progress=progress, workers=workers)
-        scales = estimate_image_scales(pieces, first, clearance)
+        gaps: list[float] = []
+        scales = estimate_image_scales(pieces, first, clearance, gaps=gaps)
+        if estimate_clearance:
+            clearance = set_clearance(gaps, pieces, clearance)
     costs = side_costs(pieces, clearance=clearance, progress=progress, workers=workers, scales=scales)
     outline = piece_confidence(pieces, costs)
     left_out = doubtful_pieces(outline) if drop_doubtful else ()
@@ -115,7 +122,7 @@ def solve_layout(
         if pos is not None:
             turns[p] = turn_into_layout_deg(pieces[p], pos[2])
     return Solution(costs=costs, layout=layout, rotation_deg=tuple(turns), scales=None if scales is None else tuple(float(k) for k in scales),
-                    confidence=conf, left_out=left_out)
+                    confidence=conf, left_out=left_out, clearance=float(clearance))
 
 
 __all__ = ["Confidence", "Layout", "SideCosts", "Solution", "SolveError", "doubtful_pieces", "infer_grid", "layout_without", "side_costs", "solve_grid", "solve_layout", "turn_into_layout_deg"]

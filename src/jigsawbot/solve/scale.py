@@ -47,7 +47,7 @@ PRIOR_WEIGHT = 0.05
 """Weight of each piece's pull towards scale 1, against 1 for each pair's equation."""
 
 
-def mate_log_scale(side_a: np.ndarray, side_b: np.ndarray, iterations: int = 20) -> float:
+def mate_log_scale(side_a: np.ndarray, side_b: np.ndarray, iterations: int = 20, with_gap: bool = False):
     """The log of the factor by which B's side (reversed) must be scaled to mate A's side
     best (both plane-frame polylines, counter-clockwise around their own pieces):
     Kabsch on equal arc-length samples, then point-to-line Gauss-Newton over a rotation,
@@ -55,7 +55,9 @@ def mate_log_scale(side_a: np.ndarray, side_b: np.ndarray, iterations: int = 20)
     the normals. The gap takes up an outline drawn a little too far out or in (a
     segmentation's bias, a clearance not quite undone), which would otherwise pass for a
     scale: it makes a tab look larger and its blank smaller. Hand-written like
-    `jigsawbot.vision.match.fit_reversed_side`, whose rigid ICP this extends."""
+    `jigsawbot.vision.match.fit_reversed_side`, whose rigid ICP this extends.
+    with_gap: return (log scale, gap), the gap in the sides' units, positive where the two
+    outlines lie apart (a clearance not undone), negative where they overlap."""
     target = _resample_open(side_a, 1200)
     moving = _resample_open(side_b[::-1], 120)
     m = Pose2.fit(moving, _resample_open(side_a, 120)).apply(moving)
@@ -87,7 +89,7 @@ def mate_log_scale(side_a: np.ndarray, side_b: np.ndarray, iterations: int = 20)
         log_s += ds
         if abs(ds) < 1e-6 and abs(dth) < 1e-7:
             break
-    return log_s
+    return (log_s, gap) if with_gap else log_s
 
 
 def consensus_log_scales(
@@ -138,11 +140,12 @@ def mutual_best_pairs(mate_cost: np.ndarray) -> list[tuple[int, int]]:
     return [(i, int(best[i])) for i in range(len(best)) if finite[i] and best[best[i]] == i and i < best[i]]
 
 
-def image_scales(pieces, costs, clearance: float = 0.0, scales: np.ndarray | None = None) -> np.ndarray:
+def image_scales(pieces, costs, clearance: float = 0.0, scales: np.ndarray | None = None, gaps: list | None = None) -> np.ndarray:
     """(N,) factors that bring each piece's image to the set's common scale, from the
     mutual-best pairs of `costs` (a `SideCosts` of `pieces`, made with the factors
     `scales`, none by default, which the result then replaces). Each pair's ratio is
-    measured on the sides as `costs` saw them; the consensus adds to their log scales."""
+    measured on the sides as `costs` saw them; the consensus adds to their log scales.
+    `gaps`, if a list, receives each pair's gap (`mate_log_scale`), for `set_clearance`."""
     from jigsawbot.solve.costs import plane_sides
 
     n = len(pieces)
@@ -151,7 +154,32 @@ def image_scales(pieces, costs, clearance: float = 0.0, scales: np.ndarray | Non
     pairs = []
     for i, j in mutual_best_pairs(costs.mate_cost()):
         # Scaling B by exp(r) mates it with A: A's image is exp(r) times B's.
-        r = mate_log_scale(sides[i], sides[j])
+        r, gap = mate_log_scale(sides[i], sides[j], with_gap=True)
         pairs.append((i // 4, j // 4, r))
+        if gaps is not None:
+            gaps.append(gap)
     x = consensus_log_scales(n, pairs)
     return base * np.exp(-x)
+
+
+MAX_GAP = 0.04
+"""The largest gap between mated outlines, as a share of the median piece size, that
+`set_clearance` takes as a set's (a generated puzzle's clearance is 1.9 %)."""
+
+MIN_GAP_PAIRS = 8
+"""`set_clearance` needs at least this many mutual-best pairs, else it keeps the clearance given."""
+
+
+def set_clearance(gaps: list[float], pieces, clearance: float = 0.0) -> float:
+    """The fit clearance for the whole set: the one given plus the median gap of its
+    mutual-best pairs (`image_scales(gaps=...)`), within +-`MAX_GAP` of the median piece
+    size. Mated outlines lie apart by a die cut's clearance, by a segmentation that
+    traces every outline a little inside (or outside) the edge, or both: the same for
+    every pair of one set, and, not undone, it makes a tab fit any blank about as badly as
+    its own (a generated regular cut's photos: its true partner ranked first for 81 % of
+    the sides at 0, 99 % at the true clearance). Most mutual-best pairs are true mates;
+    the median ignores the others."""
+    if len(gaps) < MIN_GAP_PAIRS:
+        return clearance
+    size = float(np.median([np.sqrt(p.shape.area_px) for p in pieces]))
+    return clearance + float(np.clip(np.median(gaps), -MAX_GAP * size, MAX_GAP * size))

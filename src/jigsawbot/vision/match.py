@@ -143,9 +143,10 @@ def _outward_normals_open(points: np.ndarray) -> np.ndarray:
 
 def cut_line(points: np.ndarray, clearance: float) -> np.ndarray:
     """A side (plane frame, counter-clockwise around its piece) moved outwards by half the
-    clearance: the cut line it was made from. Resampled uniformly by arc length."""
+    clearance: the cut line it was made from (inwards for a negative clearance: outlines
+    traced a little outside the edge). Resampled uniformly by arc length."""
     dense = _resample_open(points, _TARGET_SAMPLES)
-    if clearance <= 0:
+    if clearance == 0:
         return dense
     return dense + 0.5 * clearance * _outward_normals_open(dense)
 
