@@ -20,7 +20,8 @@ seeds 1001-1010, 1100 are never run, docs/results/solve/held-back.md):
         `irregular+varied-tabs+wavy`).
 
 Each plain run also gives a damaged copy (`damaged`): three pieces' outlines notched or
-bitten, labelled wrong, the costs computed again.
+bitten (labelled by the same measures against their undamaged outlines), the costs
+computed again.
 
 fit: fits the calibration (`jigsawbot.solve.confidence.fit_calibration`) on the `fit` set.
 plot: applies it to the `plot` set and prints (and writes) JSON: per confidence bin the
@@ -84,7 +85,12 @@ def collect(which: str, data: Path, workers: int, dev_root: Path) -> None:
         print(f"{which} {key}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
 
 
-DAMAGED = 3
+DEV_WEIGHT = 5.0
+"""Weight of each dev-set example in the fit: the one set of real photographs (100 pieces,
+against some 900 generated ones), where outlines carry dings and kinks that generated
+ones do not."""
+
+DAMAGED = 4
 """Pieces of each plain run whose outline gets a notch or a bite (`damaged`)."""
 
 
@@ -92,10 +98,13 @@ def damaged(run: dict, seed: int) -> dict | None:
     """A plain run (every outline right) with `DAMAGED` pieces' outlines notched or bitten
     (`jigsawbot.solve.damage`) and labelled wrong, its side costs computed again: the
     doubtful outlines that segmentation makes of printed pieces, and of plain ones
-    touching a dark mark, on pieces whose other outlines are right."""
+    touching a dark mark, on pieces whose other outlines are right. Each damaged piece is
+    labelled by the benchmark's measures against its undamaged outline and corners."""
     from jigsawbot.errors import JigsawbotError
     from jigsawbot.solve.costs import side_costs
     from jigsawbot.solve.damage import notched
+
+    import bench_solve
 
     rng = np.random.default_rng([seed, 31])
     feats = list(run["features"])
@@ -106,15 +115,20 @@ def damaged(run: dict, seed: int) -> dict | None:
         if done == DAMAGED:
             break
         try:
-            new = notched(feats[p], side=int(rng.integers(4)), depth=float(rng.uniform(0.05, 0.18)),
-                          width=float(rng.uniform(0.05, 0.2)), where=float(rng.uniform(0.3, 0.7)), round_bite=bool(rng.integers(2)))
+            new = notched(feats[p], side=int(rng.integers(4)), depth=float(rng.uniform(0.08, 0.3)),
+                          width=float(rng.uniform(0.08, 0.3)), where=float(rng.uniform(0.3, 0.7)), round_bite=bool(rng.integers(2)))
         except JigsawbotError:
             continue
         # CORNER may number the damaged piece's sides from another corner: renumber the truth.
         shift = int(np.argmin(np.linalg.norm(feats[p].corners_px - new.corners_px[0], axis=1)))
         pairs = [(a, (sa - shift) % 4 if a == p else sa, b, (sb - shift) % 4 if b == p else sb) for a, sa, b, sb in pairs]
         labels[p]["true_kinds"] = [labels[p]["true_kinds"][(k + shift) % 4] for k in range(4)]
-        labels[p]["outline_err"] = labels[p]["corner_err"] = 1.0  # wrong by construction
+        # Measured as the benchmark measures (the original outline and corners stand for the
+        # truth: they were within 1 % and 2 %): a small notch can leave it right.
+        size = float(np.sqrt(feats[p].shape.area_px))
+        labels[p]["outline_err"] = bench_solve._outline_error(new.shape.contour_px, feats[p].shape.contour_px) / size
+        d = np.linalg.norm(feats[p].corners_px[:, None, :] - new.corners_px[None, :, :], axis=2)
+        labels[p]["corner_err"] = float(d.min(axis=1).max()) / size
         feats[p] = new
         done += 1
     if not done:
@@ -156,6 +170,8 @@ def load(which: str, data: Path, damage: bool = True) -> list[dict]:
             continue
         run = pickle.loads(path.read_bytes())
         run["key"] = key
+        if key == "dev":
+            run["weight"] = DEV_WEIGHT
         out.append(run)
         if damage and plain:
             cached = data / which / f"{key}-damaged.pkl"
@@ -224,14 +240,15 @@ def reliability(conf: np.ndarray, right: np.ndarray) -> dict:
 def plot(data: Path, out: str | None, figure: str | None) -> None:
     from jigsawbot.experiments.provenance import versions
     from jigsawbot.solve import layout_without
-    from jigsawbot.solve.confidence import default_calibration, piece_features, piece_right, run_sides
+    from jigsawbot.solve.confidence import DOUBTFUL_BELOW, default_calibration, piece_features, piece_right, run_sides
+    from jigsawbot.solve.confidence import _outline_probability as piece_confidence_of
 
     cal = default_calibration()
     runs_ = load("plot", data)
     side_c, side_r, piece_c, piece_r, per_run = [], [], [], [], []
     for run in runs_:
         x = piece_features(run["features"], run["costs"])
-        pc = cal.outline.probability(x)
+        pc = piece_confidence_of(cal.outline, x)
         ok = piece_right(run["labels"])
         xs, first, right = run_sides(run, cal.outline, x)
         mate = first >= 0
@@ -243,19 +260,19 @@ def plot(data: Path, out: str | None, figure: str | None) -> None:
         # What leaving the doubtful pieces out does to the layout (true pairs side by side).
         meta = run["meta"]
         adj = {}
-        for name, drop in (("use_doubtful", ()), ("default", tuple(int(p) for p in np.flatnonzero(pc < 0.5)))):
+        for name, drop in (("use_doubtful", ()), ("default", tuple(int(p) for p in np.flatnonzero(pc < DOUBTFUL_BELOW)))):
             lay = layout_without(run["costs"], meta.get("rows"), meta.get("cols"), drop if len(pc) - len(drop) >= 2 else ())
             pairs = set(lay.adjacent_pairs())
             pairs |= {(b, sb, a, sa) for a, sa, b, sb in pairs}
             adj[name] = sum(t in pairs for t in map(tuple, run["pairs"])) / max(len(run["pairs"]), 1)
         per_run.append({"run": run["key"], "pieces": len(pc), "outline_right": int(ok.sum()),
-                        "doubtful": int((pc < 0.5).sum()), "doubtful_and_wrong": int(((pc < 0.5) & (ok < 1)).sum()),
+                        "doubtful": int((pc < DOUBTFUL_BELOW).sum()), "doubtful_and_wrong": int(((pc < DOUBTFUL_BELOW) & (ok < 1)).sum()),
                         "sides": int(mate.sum()), "sides_rank_first": int(right[mate].sum()),
                         "sides_at_least_0.9": int((sc >= 0.9).sum()),
                         "adjacency_found_pieces": {k: round(v, 4) for k, v in adj.items()}})
     side_c, side_r = np.concatenate(side_c), np.concatenate(side_r)
     piece_c, piece_r = np.concatenate(piece_c), np.concatenate(piece_r)
-    doubtful = piece_c < 0.5
+    doubtful = piece_c < DOUBTFUL_BELOW
     result = {
         "set": "plot", "runs": len(runs_), "calibration_fitted_on": "fit set (bench_confidence.runs('fit'))",
         "sides": reliability(side_c, side_r), "pieces": reliability(piece_c, piece_r),
@@ -273,33 +290,37 @@ def plot(data: Path, out: str | None, figure: str | None) -> None:
 
 
 def draw(result: dict, path: Path) -> None:
+    """Reliability diagrams (measured rate per confidence bin) over the counts per bin."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
-    for ax, key, what in ((axes[0], "sides", "tab/blank sides: first candidate is the true partner"),
-                          (axes[1], "pieces", "pieces: outline <= 1 % and corners <= 2 %")):
-        r = result[key]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.4), gridspec_kw={"height_ratios": [3, 1.2]}, sharex=True)
+    for col, key, what in ((0, "sides", "tab/blank sides: first candidate is the true partner"),
+                           (1, "pieces", "pieces: outline <= 1 % and corners <= 2 % of the size")):
+        r, ax, cnt = result[key], axes[0][col], axes[1][col]
         for b in r["bins"]:
+            lo, hi = b["bin"]
             if b["n"]:
-                lo, hi = b["bin"]
-                ax.bar(lo, b["rate"], width=hi - lo, align="edge", color="#4a90d9", edgecolor="k", alpha=0.8)
-                ax.text(0.5 * (lo + hi), min(b["rate"], 0.93) + 0.02, str(b["n"]), ha="center", fontsize=7, rotation=90)
+                ax.bar(lo, b["rate"], width=hi - lo, align="edge", color="#4a90d9", edgecolor="k", alpha=0.85)
+                cnt.bar(lo, b["n"], width=hi - lo, align="edge", color="#999999", edgecolor="k")
         ax.plot([0, 1], [0, 1], "k--", lw=1, label="perfect calibration")
         hi9 = r["at_least_0.9"]
-        ax.set_title(f"{what}\nconfidence >= 0.9: {hi9['n']} of {r['total']}, rate "
-                     + (f"{hi9['rate']:.4f}" if hi9["rate"] is not None else "-"), fontsize=9)
-        ax.set_xlabel("confidence (bins; the count above each bar)")
+        rate = f"{hi9['rate']:.4f} (95 % low {hi9['wilson_95_low']:.4f})" if hi9["rate"] is not None else "-"
+        ax.set_title(f"{what}\nconfidence >= 0.9: {hi9['n']} of {r['total']}, rate {rate}", fontsize=9)
         ax.set_ylabel("measured rate")
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1.05)
         ax.legend(loc="upper left", fontsize=8)
-    fig.suptitle(f"solve's confidences on the plot set ({result['runs']} runs, seeds 11-18; calibrated on seeds 1-8 and the dev set)", fontsize=10)
+        cnt.set_yscale("log")
+        cnt.set_ylabel("count")
+        cnt.set_xlabel("confidence (bins: 0.1 wide, then 0.9-0.95, 0.95-0.99, 0.99-1)")
+    fig.suptitle(f"solve's confidences on the plot set ({result['runs']} runs: seeds 11-12 plain, 11-13 printed, damaged copies), "
+                 "calibrated on the fit set (seeds 1-6, the dev set)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
 
 
 def main() -> None:

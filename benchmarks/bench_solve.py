@@ -14,7 +14,7 @@ generator's truth:
   wall_s           per stage and in total (seconds, this machine);
   fit_clearance_px the gap between mated outlines that solve estimated from the set (as
                    `jigsawbot solve` does; the generated set passes its true clearance);
-  doubtful         pieces whose outline confidence is below 0.5 (`jigsawbot.solve.confidence`):
+  doubtful         pieces whose outline confidence is below DOUBTFUL_BELOW (`jigsawbot.solve.confidence`):
                    left out of the layout, as `jigsawbot solve` does (--use-doubtful: kept,
                    as before that option existed), so they count as misses in adjacency.
 

@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from jigsawbot.cli import app
+from jigsawbot.solve.confidence import DOUBTFUL_BELOW
 from jigsawbot.vision import extract_shape, find_corners
 
 from _puzzle_images import render_puzzle
@@ -81,7 +82,7 @@ def test_json_schema_files_and_rejections(folder, tmp_path):
 
 
 @pytest.mark.slow  # two solves of 6 pieces
-def test_a_notched_piece_is_doubtful_and_use_doubtful_keeps_it(folder, tmp_path):
+def test_a_piece_that_lost_its_tab_is_doubtful_and_left_out_unless_use_doubtful(folder, tmp_path):
     import shutil
 
     path, data = folder
@@ -91,27 +92,30 @@ def test_a_notched_piece_is_doubtful_and_use_doubtful_keeps_it(folder, tmp_path)
         shutil.copy(path / f"p{k}.png", notched / f"p{k}.png")
     image = cv2.imread(str(path / "p2.png"), cv2.IMREAD_GRAYSCALE)
     f = find_corners(extract_shape(image))
-    side = next(s for s in f.sides if s.kind.value == "flat")  # a square notch into its middle
-    size = np.sqrt(f.shape.area_px)
-    m, d = 0.5 * (side.start_px + side.end_px), (side.end_px - side.start_px) / side.length_px
-    inward = (f.centroid_px - m) / np.linalg.norm(f.centroid_px - m)
-    w = 0.05 * size
-    box = np.array([m - d * w - 5 * inward, m + d * w - 5 * inward, m + d * w + 0.12 * size * inward, m - d * w + 0.12 * size * inward])
-    cv2.fillPoly(image, [np.round(box).astype(np.int32)], int(np.median(image[:4])))
+    assert [s.kind.value for s in f.sides].count("flat") == 2
+    side = next(s for s in f.sides if s.kind.value == "tab")  # its tab lost against the table
+    d = (side.end_px - side.start_px) / side.length_px
+    inward = f.centroid_px - 0.5 * (side.start_px + side.end_px)
+    inward = inward - d * (inward @ d)
+    inward /= np.linalg.norm(inward)
+    far = 400.0
+    beyond = np.array([side.start_px - d * far, side.end_px + d * far, side.end_px + d * far - inward * far, side.start_px - d * far - inward * far])
+    cv2.fillPoly(image, [np.round(beyond).astype(np.int32)], int(np.median(image[:4])))
     cv2.imwrite(str(notched / "p2.png"), image)
     out = tmp_path / "out"
     res = RUNNER.invoke(app, ["solve", str(notched), "--json", "--rows", "2", "--cols", "3", "--out", str(out), "--workers", "1"])
     assert res.exit_code == 0, res.output
     got = json.loads(res.stdout)
     by_id = {p["id"]: p for p in got["pieces"]}
-    assert by_id["p2"]["doubtful"] is True and by_id["p2"]["confidence"] < 0.5
+    assert by_id["p2"]["doubtful"] is True and by_id["p2"]["confidence"] < DOUBTFUL_BELOW
     assert [(u["id"], u["code"]) for u in got["unplaced"]] == [("p2", "doubtful_outline")]
     assert "p2" not in [x for row in got["layout"]["grid"] for x in row]
     assert cv2.imread(str(out / "pieces.png")) is not None
     res = RUNNER.invoke(app, ["solve", str(notched), "--json", "--rows", "2", "--cols", "3", "--use-doubtful", "--workers", "1"])
     assert res.exit_code == 0, res.output
     kept = json.loads(res.stdout)
-    assert kept["unplaced"] == [] and "p2" in [x for row in kept["layout"]["grid"] for x in row]
+    # Handed to the solver; with three flat sides it fits no slot of a 2 x 3 grid.
+    assert [(u["id"], u["code"]) for u in kept["unplaced"]] == [("p2", "not_in_layout")]
     assert {p["id"]: p["doubtful"] for p in kept["pieces"]}["p2"] is True
 
 

@@ -1,6 +1,7 @@
-"""jigsawbot.solve.confidence: confidences in 0..1 for every piece and side, a doubtful
-outline (a notch cut into a piece, two pieces traced as one) found and left out of the
-layout unless kept, and the calibration's fitting on its own."""
+"""jigsawbot.solve.confidence: confidences in 0..1 for every piece and side; a notch cut
+into a piece lowers its confidence and its notched side's; a doubtful outline (a tab
+lost, two pieces traced as one) is left out of the layout unless kept; the calibration's
+fitting on its own."""
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from jigsawbot.errors import VisionError
 from jigsawbot.solve import Solution, doubtful_pieces, layout_without, turn_into_layout_deg
 from jigsawbot.solve.confidence import DOUBTFUL_BELOW, confidences, fit_model
 from jigsawbot.solve.costs import side_costs
-from jigsawbot.solve.damage import notched, reshaped
+from jigsawbot.solve.damage import notched, reshaped, tab_lost
 from jigsawbot.solve.outlines import unplaced
 from jigsawbot.vision import extract_shape, find_corners
 
@@ -23,7 +24,7 @@ def pieces():
     data = render_puzzle(2, 3, seed=3)
     features = [find_corners(extract_shape(im)) for im in data.images]
     damaged = list(features)
-    damaged[2] = notched(features[2])
+    damaged[2] = tab_lost(features[2], 3)  # its sides: tab, flat, flat, tab; then three flats
     return data, features, damaged, side_costs(damaged, clearance=data.clearance_px)
 
 
@@ -41,29 +42,50 @@ def test_confidences_are_in_0_1_and_high_on_clean_pieces(pieces):
         assert conf.first[4 * a + sa] == 4 * b + sb
 
 
-def test_a_notch_cut_into_a_piece_makes_it_doubtful(pieces):
-    _, features, damaged, costs = pieces
+def test_a_notch_lowers_the_piece_and_its_side(pieces):
+    data, features, _, _ = pieces
+    cut = list(features)
+    cut[2] = notched(features[2], side=1, depth=0.3, width=0.3)  # into a flat side: now a "blank"
+    assert cut[2].sides[1].kind.value == "blank"
+    conf = confidences(cut, side_costs(cut, clearance=data.clearance_px))
+    assert conf.piece[2] < 0.7 and np.all(np.delete(conf.piece, 2) > 0.9)
+    # The notch fits no tab: that side's first candidate is in doubt, the others are not.
+    assert conf.side[4 * 2 + 1] < 0.25 and np.all(conf.side[[8, 10, 11]] > 0.9)
+
+
+def test_a_lost_tab_makes_the_piece_doubtful(pieces):
+    _, _, damaged, costs = pieces
+    assert [s.kind.value for s in damaged[2].sides].count("flat") == 3
     conf = confidences(damaged, costs)
     assert conf.doubtful == (2,) and conf.piece[2] < DOUBTFUL_BELOW
-    # The notched side, and the side of the neighbour that it no longer fits, are in doubt.
-    assert conf.side[4 * 2 + 0] < 0.5
 
 
-def test_a_doubtful_piece_is_left_out_and_listed_unless_kept(pieces):
+def test_a_doubtful_piece_is_left_out_and_listed(pieces):
     _, _, damaged, costs = pieces
     conf = confidences(damaged, costs)
     left_out = doubtful_pieces(conf.piece)
     assert left_out == (2,)
-    ids = [f"p{k}" for k in range(6)]
-    for drop, expect in ((True, [{"id": "p2", "code": "doubtful_outline"}]), (False, [])):
-        lay = layout_without(costs, 2, 3, left_out if drop else ())
-        sol = Solution(costs, lay, tuple(None if lay.position(p) is None else turn_into_layout_deg(damaged[p], lay.position(p)[2]) for p in range(6)),
-                       confidence=confidences(damaged, costs, lay), left_out=left_out if drop else ())
-        got = unplaced(ids, sol)
-        assert [{k: u[k] for k in ("id", "code")} for u in got] == expect
-        assert all("--use-doubtful" in u["reason"] for u in got)
-        placed = {p for row in lay.grid for p in row if p is not None}
-        assert (2 in placed) != drop and len(placed) == (5 if drop else 6)
+    lay = layout_without(costs, 2, 3, left_out)
+    sol = Solution(costs, lay, tuple(None for _ in range(6)), confidence=confidences(damaged, costs, lay), left_out=left_out)
+    got = unplaced([f"p{k}" for k in range(6)], sol)
+    assert [(u["id"], u["code"]) for u in got] == [("p2", "doubtful_outline")] and "--use-doubtful" in got[0]["reason"]
+    assert {p for row in lay.grid for p in row if p is not None} == {0, 1, 3, 4, 5}
+
+
+def test_use_doubtful_keeps_a_doubtful_piece_in(pieces, monkeypatch):
+    """The mechanism, apart from where the threshold lies: a notched piece that still fits
+    (confidence about 0.5) is made doubtful by a higher threshold."""
+    import jigsawbot.solve
+
+    data, features, _, _ = pieces
+    cut = list(features)
+    cut[2] = notched(features[2], side=0, depth=0.12, width=0.1)  # into its tab: still tab, flat, flat, tab
+    assert [s.kind.value for s in cut[2].sides] == [s.kind.value for s in features[2].sides]
+    monkeypatch.setattr(jigsawbot.solve, "DOUBTFUL_BELOW", 0.9)
+    dropped = jigsawbot.solve.solve_layout(cut, 2, 3, clearance=data.clearance_px, image_scales=False, drop_doubtful=True)
+    assert dropped.left_out == (2,) and dropped.layout.position(2) is None
+    kept = jigsawbot.solve.solve_layout(cut, 2, 3, clearance=data.clearance_px, image_scales=False, drop_doubtful=False)
+    assert kept.left_out == () and kept.layout.position(2) is not None and kept.layout.unplaced == ()
 
 
 def test_two_pieces_traced_as_one_are_rejected_or_doubtful(pieces):

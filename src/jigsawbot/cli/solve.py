@@ -119,7 +119,7 @@ def solve(
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
     workers: int | None = typer.Option(None, "--workers", help="Processes for the per-piece work (SHAPE, CORNER) and the precise side fits; default: the usable cores. Capped at the cores and the image files."),
     max_pixels: int = typer.Option(DEFAULT_MAX_PIXELS, "--max-pixels", min=1, help="Refuse images declaring more pixels than this (read from the file's header, before decoding)."),
-    use_doubtful: bool = typer.Option(False, "--use-doubtful", help="Keep pieces whose outline is doubtful (confidence below 0.5) in the layout; by default they are left out and listed in unplaced."),
+    use_doubtful: bool = typer.Option(False, "--use-doubtful", help="Keep pieces whose outline is doubtful (outline confidence below 0.2) in the layout; by default they are left out and listed in unplaced."),
 ) -> None:
     """Solve a whole puzzle from photographs of its pieces, by their shapes only.
 

@@ -11,8 +11,9 @@ generated puzzles with full truth.
 - Piece: the probability that its outline and corners are right (outline within 1 % of
   the piece's size, every corner within 2 %): from CORNER's quadrilateral cost, kinks in
   the outline that no cut makes (a notch, the junction of two touching pieces), its size
-  against the set's, more than two flat sides, and how well its sides fit any other side
-  at all (a wrongly traced side fits nothing). A piece below `DOUBTFUL_BELOW` is *doubtful*: `solve` leaves it out
+  against the set's, and how well its sides fit any other side at all (a wrongly traced
+  side fits nothing); a piece with three or four flat sides fits no grid of 2 x 2 or
+  more and gets `IMPOSSIBLE`. A piece below `DOUBTFUL_BELOW` is *doubtful*: `solve` leaves it out
   of the layout unless asked to keep it.
 
 Each confidence is a logistic model of those features followed by an isotonic map of its
@@ -36,9 +37,12 @@ from jigsawbot.geometry import SideKind
 from jigsawbot.solve.costs import SideCosts
 from jigsawbot.vision.corner import PieceFeatures
 
-DOUBTFUL_BELOW = 0.5
+DOUBTFUL_BELOW = 0.2
 """A piece whose outline confidence is below this is doubtful (left out of the layout by
-default): more likely wrong than right."""
+default): wrong by 4 to 1 or more. Chosen on the calibration's own runs (the fit set) for
+the most true neighbour pairs side by side: leaving out the pieces below 0.2 put 1456 of
+1576 side by side, none 1445, below 0.5 1408 (an outline only somewhat doubtful is more
+often placed right than not, and leaving it out loses all of its pairs)."""
 
 PIECE_FEATURES = ("corner_cost", "concave_kink", "extra_corner", "size_off", "worst_fit", "mean_fit", "too_many_flats")
 """Left out, because they differ between generated pieces and the dev set's photographs
@@ -181,11 +185,14 @@ class Model:
         return cls(**{k: (np.asarray(v, float) if isinstance(v, list) else float(v)) for k, v in d.items()})
 
 
-def fit_model(x: np.ndarray, y: np.ndarray, l2: float = 1e-2) -> Model:
+def fit_model(x: np.ndarray, y: np.ndarray, l2: float = 1e-2, weights: np.ndarray | None = None) -> Model:
     """Logistic regression (L2, scipy's L-BFGS) on standardised `x`, then isotonic
     regression of `y` on its logit (scipy), each block shrunk by one success and one
-    failure: (k + 1) / (n + 2). Hand-written because sklearn is not a dependency."""
+    failure: (k + 1) / (n + 2). `weights`: per example (default 1). Hand-written because
+    sklearn is not a dependency."""
     x, y = np.asarray(x, float), np.asarray(y, float)
+    wt = np.ones(len(y)) if weights is None else np.asarray(weights, float)
+    wt = wt / wt.mean()
     mean, std = x.mean(axis=0), x.std(axis=0)
     std = np.where(std > 1e-9, std, 1.0)
     z = (x - mean) / std
@@ -193,19 +200,19 @@ def fit_model(x: np.ndarray, y: np.ndarray, l2: float = 1e-2) -> Model:
     def loss(w):
         t = z @ w[:-1] + w[-1]
         p = 1.0 / (1.0 + np.exp(-t))
-        g = p - y
-        return (np.logaddexp(0.0, t) - y * t).mean() + l2 * (w[:-1] @ w[:-1]), np.append(z.T @ g / len(y) + 2 * l2 * w[:-1], g.mean())
+        g = wt * (p - y)
+        return (wt * (np.logaddexp(0.0, t) - y * t)).mean() + l2 * (w[:-1] @ w[:-1]), np.append(z.T @ g / len(y) + 2 * l2 * w[:-1], g.mean())
 
     w = minimize(loss, np.zeros(z.shape[1] + 1), jac=True, method="L-BFGS-B").x
     logit = np.clip(z @ w[:-1] + w[-1], -12.0, 12.0)
     order = np.argsort(logit, kind="stable")
-    fitted = isotonic_regression(y[order]).x
+    fitted = isotonic_regression(y[order], weights=wt[order]).x
     knots, values = [], []
     start = 0
     for end in range(1, len(order) + 1):  # one knot per block of equal fitted value
         if end == len(order) or fitted[end] != fitted[start]:
-            n = end - start
-            k = float(y[order[start:end]].sum())
+            n = float(wt[order[start:end]].sum())
+            k = float((wt * y)[order[start:end]].sum())
             lo, hi = logit[order[start]], logit[order[end - 1]]
             knots.append(0.5 * (lo + hi))
             values.append((k + 1.0) / (n + 2.0))
@@ -247,10 +254,20 @@ class Confidence:
     doubtful: tuple[int, ...]
 
 
+IMPOSSIBLE = 0.01
+"""The outline confidence of a piece that no grid of at least 2 x 2 holds: three or four
+flat sides (a rule, not fitted: no right outline of the tuning runs has them)."""
+
+
+def _outline_probability(model: "Model", x: np.ndarray) -> np.ndarray:
+    p = model.probability(x)
+    return np.where(x[:, PIECE_FEATURES.index("too_many_flats")] > 0, np.minimum(p, IMPOSSIBLE), p)
+
+
 def piece_confidence(pieces: Sequence[PieceFeatures], costs: SideCosts, calibration: Calibration | None = None) -> np.ndarray:
     """(N,) every piece's outline confidence (module docstring)."""
     cal = default_calibration() if calibration is None else calibration
-    return cal.outline.probability(piece_features(pieces, costs))
+    return _outline_probability(cal.outline, piece_features(pieces, costs))
 
 
 def confidences(pieces: Sequence[PieceFeatures], costs: SideCosts, layout=None, calibration: Calibration | None = None) -> Confidence:
@@ -258,7 +275,7 @@ def confidences(pieces: Sequence[PieceFeatures], costs: SideCosts, layout=None, 
     all-pairs side costs of the same pieces and the layout solved from them (if any)."""
     cal = default_calibration() if calibration is None else calibration
     px = piece_features(pieces, costs)
-    piece = cal.outline.probability(px)
+    piece = _outline_probability(cal.outline, px)
     sx, first = side_features(costs, cal.outline.logit(px), layout)
     side = cal.side.probability(sx)
     flat = np.array([k is SideKind.FLAT for k in costs.kinds])
@@ -272,25 +289,28 @@ def fit_calibration(runs: Sequence[dict]) -> Calibration:
     """The calibration from runs with full truth: each a dict of `features` (the pieces'
     `PieceFeatures`), `costs` (their `SideCosts`), `pairs` (true neighbours as (a, side a,
     b, side b) in piece indices) and `labels` (per piece `outline_err`, `corner_err`
-    as fractions of its size, None when unknown and taken as right, and `true_kinds`)."""
-    px, py, rows = [], [], []
+    as fractions of its size, None when unknown and taken as right, and `true_kinds`);
+    optionally `weight`, of each of its examples (default 1)."""
+    px, py, pw = [], [], []
     for run in runs:
         x = piece_features(run["features"], run["costs"])
         px.append(x)
         py.append(piece_right(run["labels"]))
-    outline = fit_model(np.concatenate(px), np.concatenate(py))
-    sx, sy, fx, fy = [], [], [], []
+        pw.append(np.full(len(x), float(run.get("weight", 1.0))))
+    outline = fit_model(np.concatenate(px), np.concatenate(py), weights=np.concatenate(pw))
+    sx, sy, sw, fx, fy = [], [], [], [], []
     for run, x in zip(runs, px):
         x_side, first, right = run_sides(run, outline, x)
         mate = first >= 0
         sx.append(x_side[mate])
         sy.append(right[mate])
+        sw.append(np.full(int(mate.sum()), float(run.get("weight", 1.0))))
         for p, f in enumerate(run["features"]):
             for k, s in enumerate(f.sides):
                 if s.kind is SideKind.FLAT:
                     fx.append([s.confidence])
                     fy.append(run["labels"][p]["true_kinds"][k] == "flat")
-    side = fit_model(np.concatenate(sx), np.concatenate(sy))
+    side = fit_model(np.concatenate(sx), np.concatenate(sy), weights=np.concatenate(sw))
     flat = fit_model(np.array(fx), np.array(fy, float))
     return Calibration(outline, side, flat)
 
@@ -302,7 +322,7 @@ def run_sides(run: dict, outline: Model, x: np.ndarray | None = None, drop_doubt
 
     if x is None:
         x = piece_features(run["features"], run["costs"])
-    left_out = doubtful_pieces(outline.probability(x)) if drop_doubtful else ()
+    left_out = doubtful_pieces(_outline_probability(outline, x)) if drop_doubtful else ()
     rows, cols = run["meta"].get("rows"), run["meta"].get("cols")
     layout = layout_without(run["costs"], rows, cols, left_out)
     x_side, first = side_features(run["costs"], outline.logit(x), layout)

@@ -51,3 +51,22 @@ def notched(features: PieceFeatures, side: int = 0, depth: float = 0.12, width: 
     if polygon.geom_type != "Polygon":  # the cut split it: keep the largest part
         polygon = max(polygon.geoms, key=lambda g: g.area)
     return find_corners(reshaped(features.shape, polygon))
+
+
+def tab_lost(features: PieceFeatures, side: int) -> PieceFeatures:
+    """CORNER on `features`' outline with everything beyond side `side`'s chord cut away
+    (a tab lost against a background of its colour): the side becomes flat. May raise
+    what `find_corners` raises."""
+    s = features.sides[side]
+    size = float(np.sqrt(features.shape.area_px))
+    a, b = s.start_px, s.end_px
+    d = (b - a) / np.linalg.norm(b - a)
+    inward = features.centroid_px - 0.5 * (a + b)
+    inward -= d * (inward @ d)
+    inward /= np.linalg.norm(inward)
+    far = size * 2.0
+    beyond = shapely.Polygon([a - d * far, b + d * far, b + d * far - inward * far, a - d * far - inward * far])
+    polygon = shapely.Polygon(features.shape.contour_px).difference(beyond)
+    if polygon.geom_type != "Polygon":
+        polygon = max(polygon.geoms, key=lambda g: g.area)
+    return find_corners(reshaped(features.shape, polygon))

@@ -16,7 +16,7 @@
   its samples (`points_px`, same coordinates, from corner k to corner k+1).
 
 and, for every pair of neighbours in the solved layout, `fits`: side `side_b` of piece
-`b` fitted (reversed, rigidly) onto side `side_a` of piece `a` on their cut line, as
+`b` fitted (reversed, rigidly) onto side `side_a` of piece `a` on their cut line (each moved out by half of `fit_clearance_px`), as
 `b2a`, the pose that maps b's points onto their mated place in a's picture, and the
 fit's RMS (pixels). The pose is in the right-handed plane (x = u, y = -v) that the
 solver works in: rotate by `theta_deg` counter-clockwise, then translate by (x, y).

@@ -95,7 +95,7 @@ def draw_contact_sheet(
     items: list[tuple[str, np.ndarray, tuple[float, float, float], PieceFeatures]],
     tile_px: int = 220,
     confidence: list[float] | None = None,
-    doubtful_below: float = 0.5,
+    doubtful_below: float = 0.2,
 ) -> np.ndarray:
     """Every piece (label, image, image_map, features) cropped to its outline, with its
     contour, corners and side kinds (index and first letter), on a grid of tiles: for
