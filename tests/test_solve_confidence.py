@@ -76,12 +76,13 @@ def test_use_doubtful_keeps_a_doubtful_piece_in(pieces, monkeypatch):
     """The mechanism, apart from where the threshold lies: a notched piece that still fits
     (confidence about 0.5) is made doubtful by a higher threshold."""
     import jigsawbot.solve
+    import jigsawbot.solve.confidence
 
     data, features, _, _ = pieces
     cut = list(features)
     cut[2] = notched(features[2], side=0, depth=0.12, width=0.1)  # into its tab: still tab, flat, flat, tab
     assert [s.kind.value for s in cut[2].sides] == [s.kind.value for s in features[2].sides]
-    monkeypatch.setattr(jigsawbot.solve, "DOUBTFUL_BELOW", 0.9)
+    monkeypatch.setattr(jigsawbot.solve.confidence, "DOUBTFUL_BELOW", 0.9)
     dropped = jigsawbot.solve.solve_layout(cut, 2, 3, clearance=data.clearance_px, image_scales=False, drop_doubtful=True)
     assert dropped.left_out == (2,) and dropped.layout.position(2) is None
     kept = jigsawbot.solve.solve_layout(cut, 2, 3, clearance=data.clearance_px, image_scales=False, drop_doubtful=False)

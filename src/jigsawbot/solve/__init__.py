@@ -24,10 +24,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from jigsawbot.geometry import SideKind
-from jigsawbot.solve.confidence import DOUBTFUL_BELOW, Confidence, confidences, piece_confidence
+from jigsawbot.solve.confidence import DOUBTFUL_BELOW, Confidence, confidences, doubtful_pieces, piece_confidence
 from jigsawbot.solve.costs import REFINE_MIN, SideCosts, side_costs
-from jigsawbot.solve.layout import Layout, SolveError, infer_grid, solve_grid
+from jigsawbot.solve.layout import Layout, SolveError, infer_grid, layout_without, solve_grid
 from jigsawbot.solve.scale import image_scales as estimate_image_scales
 from jigsawbot.solve.scale import set_clearance
 from jigsawbot.vision.corner import PieceFeatures
@@ -61,26 +60,6 @@ class Solution:
     left_out: tuple[int, ...] = ()
     clearance: float = 0.0
     """The fit clearance the costs were scored at (given, or estimated: `estimate_clearance`)."""
-
-
-def doubtful_pieces(outline_confidence: np.ndarray) -> tuple[int, ...]:
-    """The pieces to leave out of the layout: those whose outline confidence is below
-    `DOUBTFUL_BELOW`, unless fewer than two pieces would be left."""
-    out = tuple(int(p) for p in np.flatnonzero(np.asarray(outline_confidence) < DOUBTFUL_BELOW))
-    return () if len(outline_confidence) - len(out) < 2 else out
-
-
-def layout_without(costs: SideCosts, rows: int | None, cols: int | None, left_out: Sequence[int] = ()) -> Layout:
-    """`solve_grid` of every piece but `left_out` (which stay unplaced), the grid inferred
-    from all pieces when not given (rows and cols may then come out swapped)."""
-    n = costs.n_pieces
-    if not left_out:
-        return solve_grid(costs, rows, cols)
-    keep = [p for p in range(n) if p not in set(left_out)]
-    inferred = rows is None
-    if inferred:
-        rows, cols = infer_grid([sum(k is SideKind.FLAT for k in costs.kinds[4 * p : 4 * p + 4]) for p in range(n)])
-    return solve_grid(costs.subset(keep), rows, cols, inferred=inferred).renumbered(keep, n)
 
 
 def solve_layout(

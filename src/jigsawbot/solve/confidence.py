@@ -264,6 +264,13 @@ def _outline_probability(model: "Model", x: np.ndarray) -> np.ndarray:
     return np.where(x[:, PIECE_FEATURES.index("too_many_flats")] > 0, np.minimum(p, IMPOSSIBLE), p)
 
 
+def doubtful_pieces(outline_confidence: np.ndarray) -> tuple[int, ...]:
+    """The pieces to leave out of the layout: those whose outline confidence is below
+    `DOUBTFUL_BELOW`, unless fewer than two pieces would be left."""
+    out = tuple(int(p) for p in np.flatnonzero(np.asarray(outline_confidence) < DOUBTFUL_BELOW))
+    return () if len(outline_confidence) - len(out) < 2 else out
+
+
 def piece_confidence(pieces: Sequence[PieceFeatures], costs: SideCosts, calibration: Calibration | None = None) -> np.ndarray:
     """(N,) every piece's outline confidence (module docstring)."""
     cal = default_calibration() if calibration is None else calibration
@@ -318,7 +325,7 @@ def fit_calibration(runs: Sequence[dict]) -> Calibration:
 def run_sides(run: dict, outline: Model, x: np.ndarray | None = None, drop_doubtful: bool = True):
     """A run's side features, first candidates and whether those are right, with the
     layout that `solve` makes of it (doubtful pieces left out): (x, first, right)."""
-    from jigsawbot.solve import doubtful_pieces, layout_without
+    from jigsawbot.solve.layout import layout_without
 
     if x is None:
         x = piece_features(run["features"], run["costs"])

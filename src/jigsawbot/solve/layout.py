@@ -35,6 +35,7 @@ Wolfson et al. 1988):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -524,3 +525,16 @@ def solve_grid(costs: SideCosts, rows: int | None = None, cols: int | None = Non
         unplaced=tuple(p for p in range(n) if p not in placed),
         cost=solver.total(cells),
     )
+
+
+def layout_without(costs: SideCosts, rows: int | None, cols: int | None, left_out: Sequence[int] = ()) -> Layout:
+    """`solve_grid` of every piece but `left_out` (which stay unplaced), the grid inferred
+    from all pieces when not given (rows and cols may then come out swapped)."""
+    n = costs.n_pieces
+    if not left_out:
+        return solve_grid(costs, rows, cols)
+    keep = [p for p in range(n) if p not in set(left_out)]
+    inferred = rows is None
+    if inferred:
+        rows, cols = infer_grid([sum(k is SideKind.FLAT for k in costs.kinds[4 * p : 4 * p + 4]) for p in range(n)])
+    return solve_grid(costs.subset(keep), rows, cols, inferred=inferred).renumbered(keep, n)

@@ -41,7 +41,7 @@ SOLUTION_SCHEMA_VERSION = 2
 `unplaced[].code`; the same fields in `outlines.json` (schema 1)."""
 
 NOT_IN_LAYOUT = "not in layout: the solver found no slot where its sides fit better than leaving it out"
-DOUBTFUL = ("doubtful outline: its outline and corners are right with confidence {:.2f} only (below {}), so it was left "
+DOUBTFUL = ("doubtful outline: its outline and corners are right with confidence {:.3f} only (below {}), so it was left "
             "out of the layout; check it in pieces.png (orange), take its picture again, or keep it with --use-doubtful")
 """`unplaced[].reason`, for a person; `unplaced[].code` (`not_in_layout`, `doubtful_outline`) is for a program."""
 
