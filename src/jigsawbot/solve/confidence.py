@@ -133,7 +133,9 @@ def side_features(costs: SideCosts, outline_logit: np.ndarray, layout=None) -> t
     m = costs.mate_cost()
     s = len(m)
     best, med = _best_costs(costs)
-    order = np.argsort(m, axis=1, kind="stable")[:, :2]
+    two = np.argpartition(m, 1, axis=1)[:, :2]  # the two lowest of each row (not a full sort: S can be 4000)
+    swap = m[np.arange(s)[:, None], two][:, 1] < m[np.arange(s)[:, None], two][:, 0]
+    order = np.where(swap[:, None], two[:, ::-1], two)
     first = np.where(np.isfinite(best), order[:, 0], -1)
     rows = np.arange(s)
     c1 = m[rows, order[:, 0]]

@@ -104,7 +104,7 @@ def outlines_json(found, sol) -> dict:
         })
     feats = [piece.features for piece in found]
     scales = None if sol.scales is None else np.asarray(sol.scales, float)
-    sides = plane_sides(feats, getattr(sol, 'clearance', 0.0), scales=scales)  # the solver's own frame: (u, -v), common scale, its clearance
+    sides = plane_sides(feats, sol.clearance, scales=scales)  # the solver's own frame: (u, -v), common scale, its clearance
     ids = [piece.id for piece in found]
     fits = []
     for a, side_a, b, side_b in sol.layout.adjacent_pairs():
