@@ -13,7 +13,8 @@ all-pairs side costs (`costs.SideCosts`), the grid (`layout.Layout`: piece index
 and its quarter turns) and each placed piece's turn in degrees.
 
 Modules: `costs` (all-pairs side costs: vectorised pre-filter, ICP refinement),
-`layout` (grid inference and the border-first global solver).
+`layout` (grid inference and the border-first global solver), `confidence` (how sure
+it is of each piece's outline and each side's first candidate, calibrated).
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from jigsawbot.solve.confidence import DOUBTFUL_BELOW, Confidence, confidences, doubtful_pieces, piece_confidence
 from jigsawbot.solve.costs import REFINE_MIN, SideCosts, side_costs
-from jigsawbot.solve.layout import Layout, SolveError, infer_grid, solve_grid
+from jigsawbot.solve.layout import Layout, SolveError, infer_grid, layout_without, solve_grid
 from jigsawbot.solve.scale import image_scales as estimate_image_scales
+from jigsawbot.solve.scale import set_clearance
 from jigsawbot.vision.corner import PieceFeatures
 from jigsawbot.workers import WorkerSet
 
@@ -45,12 +48,18 @@ def turn_into_layout_deg(features: PieceFeatures, rot: int) -> float:
 class Solution:
     """costs: all-pairs side costs. layout: the grid. rotation_deg[p]: piece p's turn into
     the layout (None if unplaced). scales[p]: the factor that brought piece p's image to
-    the set's common scale before the costs (None if not estimated)."""
+    the set's common scale before the costs (None if not estimated). confidence: each
+    piece's and side's (`confidence.Confidence`). left_out: the doubtful pieces kept out
+    of the layout (`drop_doubtful`)."""
 
     costs: SideCosts
     layout: Layout
     rotation_deg: tuple[float | None, ...]
     scales: tuple[float, ...] | None = None
+    confidence: Confidence | None = None
+    left_out: tuple[int, ...] = ()
+    clearance: float = 0.0
+    """The fit clearance the costs were scored at (given, or estimated: `estimate_clearance`)."""
 
 
 def solve_layout(
@@ -61,6 +70,8 @@ def solve_layout(
     progress: Callable[[int, int], None] | None = None,
     workers: int | WorkerSet = 1,
     image_scales: bool = True,
+    drop_doubtful: bool = False,
+    estimate_clearance: bool = False,
 ) -> Solution:
     """Side costs, then the global layout (see the module docstring). clearance: the fit
     gap between mated outlines, in the pieces' units (`costs.side_costs`); workers:
@@ -75,15 +86,22 @@ def solve_layout(
     scales = None
     if image_scales:
         first = side_costs(pieces, clearance=clearance, refine_top=REFINE_MIN, progress=progress, workers=workers)
-        scales = estimate_image_scales(pieces, first, clearance)
+        gaps: list[float] = []
+        scales = estimate_image_scales(pieces, first, clearance, gaps=gaps)
+        if estimate_clearance:
+            clearance = set_clearance(gaps, pieces, clearance)
     costs = side_costs(pieces, clearance=clearance, progress=progress, workers=workers, scales=scales)
-    layout = solve_grid(costs, rows, cols)
+    outline = piece_confidence(pieces, costs)
+    left_out = doubtful_pieces(outline) if drop_doubtful else ()
+    layout = layout_without(costs, rows, cols, left_out)
+    conf = confidences(pieces, costs, layout)
     turns: list[float | None] = [None] * len(pieces)
     for p in range(len(pieces)):
         pos = layout.position(p)
         if pos is not None:
             turns[p] = turn_into_layout_deg(pieces[p], pos[2])
-    return Solution(costs=costs, layout=layout, rotation_deg=tuple(turns), scales=None if scales is None else tuple(float(k) for k in scales))
+    return Solution(costs=costs, layout=layout, rotation_deg=tuple(turns), scales=None if scales is None else tuple(float(k) for k in scales),
+                    confidence=conf, left_out=left_out, clearance=float(clearance))
 
 
-__all__ = ["Layout", "SideCosts", "Solution", "SolveError", "infer_grid", "side_costs", "solve_grid", "solve_layout", "turn_into_layout_deg"]
+__all__ = ["Confidence", "Layout", "SideCosts", "Solution", "SolveError", "doubtful_pieces", "infer_grid", "layout_without", "side_costs", "solve_grid", "solve_layout", "turn_into_layout_deg"]
