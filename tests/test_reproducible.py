@@ -89,6 +89,6 @@ def test_seed_1_reproduces_the_committed_row(seed_1):
                     "the last digits differ there (the outcome is checked above)")
     now, committed = seed_1
     for field in RESULT_FIELDS:
-        if field not in TIMINGS:
+        if field not in TIMINGS and field in committed:  # a field added since the row was made is not compared
             assert str(now[field]) == committed[field], f"{field}: now {now[field]!r}, committed {committed[field]!r}"
     _same(json.loads(now["extra"]), json.loads(committed["extra"]))

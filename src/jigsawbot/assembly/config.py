@@ -67,6 +67,15 @@ class AssemblyConfig:
     max_alpha_rad: float = deg(6.0)
     elbow_margin_m: float = mm(0.5)
     """A push-in stopped this far short of its end counts as an elbow hit."""
+    resting_elbow_check: bool = True
+    """Beyond the paper: a push-in that reached its end with one finger's tip loaded
+    (an elbow that landed on Piece 1 within `elbow_margin_m` of the end) is an elbow
+    hit as well, removed by the rotation about J before the tilt back."""
+    elbow_free_fraction: float = 0.3
+    elbow_free_hold_s: float = 0.03
+    """Choice: while turning about J (eq. 17-20), the elbow counts as free once the
+    fingers' tip-force difference on the hit's side has stayed below this fraction of
+    its peak (and below the contact threshold) for this long."""
     hover_m: float = mm(1.2)
     """Height of the piece above the table for the final centring: below the
     convexity's full depth, above the magnets' reach."""
@@ -121,7 +130,7 @@ class AssemblyConfig:
     """Beyond the paper: between two centring passes, lean the piece on the seam with the
     wrist's yaw free to give way, so the seams turn parallel (removes the rotation error
     the elbow hit leaves)."""
-    align_passes: int = 3
+    align_passes: int = 6
     """At most this many alignment passes, each followed by a centring pass."""
     align_settled_rad: float = deg(0.25)
     """An alignment pass that turned less than this ends the alignment."""

@@ -67,8 +67,19 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
     )
     # The push ends with the tip still clear of the table, so being stopped short of
     # it means an elbow landed on Piece 1: a rotation error (Section 4.3.1).
-    if push.stopped_by_condition and push.measured.z - target.z > cfg.elbow_margin_m:
-        diff = seam.s * push.force.tip_difference_n  # finger 1 sits on +X_obj when s = +1
+    diff = seam.s * push.force.tip_difference_n  # finger 1 sits on +X_obj when s = +1
+    stopped_short = push.stopped_by_condition and push.measured.z - target.z > cfg.elbow_margin_m
+    # Beyond the paper: an elbow can also land in the push's last `elbow_margin_m`, too
+    # late to stop it short but bearing all the same: the push ends with one finger's tip
+    # loaded (a tip-force difference) and the piece held up. Left there, the tilt back
+    # turns that elbow down onto Piece 1's top and the piece ends up sitting on it.
+    resting = (
+        cfg.resting_elbow_check and not stopped_short and abs(diff) > ctx.contact_n
+        and ctx.up_force(push.force, push.measured) > ctx.contact_n
+    )
+    if stopped_short or resting:
+        if resting:
+            ctx.log.events.append({"name": "elbow_resting", "time_s": push.time_s})
         if abs(diff) > ctx.contact_n:
             sides = ["right" if diff > 0 else "left"]
         else:
@@ -133,10 +144,19 @@ def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str) -> Steps[b
     lost = ctx.lost_up()
     # Turning the wrong way drives the elbow harder into Piece 1: stop at once.
     harder = lambda f, m, c: ctx.up_force(f, m) > pressed + ctx.contact_n
+    # The elbow's own signature is the fingers' tip-force difference (the hit was told
+    # from it). Once the elbow slides off Piece 1's top that difference collapses, even
+    # where the piece, pushed down by the servo's compliance, drops onto another support
+    # (the table under the convexity) that keeps an upward force above `loss_n`. So the
+    # elbow is free when the difference has stayed below `elbow_free_fraction` of the
+    # largest seen while turning (and below the contact threshold) for
+    # `elbow_free_hold_s`; the upward force lost altogether frees it at once.
+    elbow = _ElbowWatch(ctx, seam.s * sign)
+    freed_by = lambda f, m, c: lost(f, m, c) or elbow.free(f)
     r = yield from ctx.motion.rotate_about_steps(
-        seam.tip_top(), yaw=here.yaw + sign * cfg.max_alpha_rad, until=lambda f, m, c: lost(f, m, c) or harder(f, m, c)
+        seam.tip_top(), yaw=here.yaw + sign * cfg.max_alpha_rad, until=lambda f, m, c: freed_by(f, m, c) or harder(f, m, c)
     )
-    freed_now = r.stopped_by_condition and lost(r.force, r.measured, r.commanded)
+    freed_now = r.stopped_by_condition and (lost(r.force, r.measured, r.commanded) or elbow.freed)
     now = ctx.motion.target
     alpha = now.yaw - here.yaw
     # The streamed arc is the rigid rotation eq. (17)-(20) describes: J = the tip on
@@ -155,6 +175,31 @@ def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str) -> Steps[b
         yield from ctx.motion.rotate_about_steps(seam.tip_top(), yaw=here.yaw)
     ctx.end(rec, "ok" if freed else "not_freed", side=side, alpha_deg=math.degrees(alpha))
     return freed
+
+
+class _ElbowWatch:
+    """Tells, tick by tick while the wrist turns about J, whether the elbow on Piece 1 has
+    come free: the tip-force difference on the hit's side (`side_sign` * difference > 0
+    while it bears) has fallen below `elbow_free_fraction` of its peak, and below the
+    contact threshold, for `elbow_free_hold_s` in a row."""
+
+    def __init__(self, ctx: Context, side_sign: float):
+        self.ctx, self.sign = ctx, side_sign
+        self.peak = 0.0
+        self.quiet_s = 0.0
+        self.freed = False
+
+    def free(self, f) -> bool:
+        cfg = self.ctx.config
+        bearing = self.sign * f.tip_difference_n  # > 0 while the hit side's elbow bears
+        self.peak = max(self.peak, bearing)
+        limit = min(self.ctx.contact_n, cfg.elbow_free_fraction * self.peak)
+        if self.peak > self.ctx.contact_n and bearing < limit:
+            self.quiet_s += cfg.motion.control_period_s
+        else:
+            self.quiet_s = 0.0
+        self.freed = self.quiet_s >= cfg.elbow_free_hold_s
+        return self.freed
 
 
 def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:

@@ -12,6 +12,7 @@ import datetime as _dt
 import html
 import json
 import math
+import statistics
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -240,13 +241,21 @@ def build_report(out_dir: Path, summary: Summary) -> list:
     for name, path in summary.plots.items():
         blocks += [Para(captions.get(name, name)), Image(Path(path).name, name)]
     blocks += [Heading("Summary by grid cell"), summary_table(cells)]
-    puzzles = _puzzle_table(rows)
-    if puzzles is not None:
-        blocks += [Heading("Whole puzzles"), Para(
-            "Each trial a whole puzzle, the errors injected at every placement: whole puzzles in tolerance, "
-            "pieces in tolerance, the worst piece, the worst push on a placed neighbour and the slips. (In the "
-            "tables above, a puzzle trial's position error is its worst piece's, and its Piece 1 displacement "
-            "the worst push.)"), puzzles]
+    optional = (
+        ("Each seed's own tolerance", seed_tolerance_table(rows),
+         "Eq. (26)-(27) for each seed's own pair (`tolerance_deg` in trials.csv: the pseudo radius of that seam's "
+         "concavity, a = |P1G1| of the moving side, the controller's tilt and the cell's tool), beside the outcome "
+         "at each injected error: ok, or the failure reason; `e` marks an elbow hit whose rotation error was "
+         "removed by the rotation about J (eq. 17-20), `e!` one that was not." + _own_tolerance_summary(rows)),
+        ("Whole puzzles", _puzzle_table(rows),
+         "Each trial a whole puzzle, the errors injected at every placement: whole puzzles in tolerance, "
+         "pieces in tolerance, the worst piece, the worst push on a placed neighbour and the slips. (In the "
+         "tables above, a puzzle trial's position error is its worst piece's, and its Piece 1 displacement "
+         "the worst push.)"),
+    )
+    for title, table, text in optional:
+        if table is not None:
+            blocks += [Heading(title), Para(text), table]
     reasons = Counter()
     for c in cells:
         for item in filter(None, (c["failure_reasons"] or "").split(";")):
@@ -261,6 +270,64 @@ def build_report(out_dir: Path, summary: Summary) -> list:
         blocks.append(Table(("error", "trials"), [(e[:300], str(n)) for e, n in crashes.most_common(10)]))
     blocks.append(Para("Files: `trials.csv` (one row per trial), `summary.csv`, `summary.json`, `sweep.json`."))
     return blocks
+
+
+def _own_tolerance_summary(rows) -> str:
+    """' Over the seeds: median ... ; beyond its own tolerance, k of n trials succeeded.'"""
+    per_seed, beyond, beyond_ok = {}, 0, 0
+    for r in rows:
+        if r.get("status") == STATUS_CRASHED or r.get("tolerance_deg") in (None, ""):
+            continue
+        tol = float(r["tolerance_deg"])
+        per_seed[r["seed"]] = tol
+        if float(r["rot_error_deg"]) > tol:
+            beyond += 1
+            beyond_ok += str(r.get("success")) == "True"
+    if not per_seed:
+        return ""
+    v = sorted(per_seed.values())
+    text = f" Over the {len(v)} seeds: median {statistics.median(v):.2f}°, from {v[0]:.2f}° to {v[-1]:.2f}°."
+    if beyond:
+        text += f" Injected errors beyond the seed's own tolerance: {beyond_ok} of {beyond} trials succeeded."
+    return text
+
+
+def seed_tolerance_table(rows) -> "Table | None":
+    """Per seed: the moving side's kind, its own eq. (26)-(27) tolerance and the outcome
+    at each injected error; None when no row holds a tolerance (older sweeps, puzzles)."""
+    ok_rows = [r for r in rows if r.get("status") != STATUS_CRASHED and r.get("tolerance_deg") not in (None, "")]
+    if not ok_rows:
+        return None
+    one_trans = len({(r["trans_error_mm"], r.get("clearance_mm", "")) for r in ok_rows}) == 1
+
+    def column(r):
+        rot, trans = float(r["rot_error_deg"]), float(r["trans_error_mm"])
+        label = f"{rot:g}°" if one_trans else f"{rot:g}° / {trans:g} mm" + (f" / {r['clearance_mm']} mm" if r.get("clearance_mm") else "")
+        return (rot, trans, str(r.get("clearance_mm", ""))), label
+
+    columns = dict(sorted({column(r) for r in rows if r.get("status") != STATUS_CRASHED}))
+    by_seed: dict[int, dict] = {}
+    for r in rows:
+        seed = int(float(r["seed"]))
+        entry = by_seed.setdefault(seed, {"kind": "", "tol": None, "cells": {}})
+        if r.get("tolerance_deg") not in (None, ""):
+            entry["tol"] = float(r["tolerance_deg"])
+        try:
+            entry["kind"] = entry["kind"] or json.loads(r.get("extra") or "{}").get("moving_side_kind", "")
+        except ValueError:
+            pass
+        if r.get("status") == STATUS_CRASHED:
+            text = "crashed"
+        else:
+            text = "ok" if str(r.get("success")) == "True" else (r.get("failure_reason") or "failed")
+            if r.get("elbow_hit") not in (None, ""):
+                text += " e" if str(r.get("rotation_error_removed")) == "True" else " e!"
+        entry["cells"][column(r)[0]] = text
+    out = [
+        (str(seed), e["kind"] or "?", _f(e["tol"], ".2f"), *(e["cells"].get(k, "") for k in columns))
+        for seed, e in sorted(by_seed.items())
+    ]
+    return Table(("seed", "moving side", "own tolerance (°)", *columns.values()), out)
 
 
 def _puzzle_table(rows) -> "Table | None":

@@ -136,6 +136,7 @@ def run_assembly(
     if done.used_plan is not None:
         result["plan"] = done.used_plan.to_dict()
     result.update(_score_assembly(truth, done, job.motion))
+    result["tolerance_deg"] = seam_tolerance_deg(cell, truth, config.assembly.tilt_rad)
     result["sim_time_s"] = cell.time_s
     result["wall_time_s"] = time.perf_counter() - wall0
     if writer is not None:
@@ -145,6 +146,19 @@ def run_assembly(
         _write_outputs(out, result, job.history, done.images, cell)
     cell.close()
     return result
+
+
+def seam_tolerance_deg(cell, truth, tilt_rad: float) -> float | None:
+    """The run's own eq. (26)-(27) tolerance: the largest rotation error whose contact
+    point error stays within the pseudo radius of this pair's concavity
+    (`jigsawbot.experiments.tolerance.pair_tolerance_deg`), from the puzzle's drawing:
+    scoring, never seen by the controller."""
+    from jigsawbot.experiments.tolerance import pair_tolerance_deg
+
+    if truth.moving is None or truth.stationary is None:
+        return None
+    moving, stationary = truth.placement(truth.moving).piece.id, truth.placement(truth.stationary).piece.id
+    return pair_tolerance_deg(cell.puzzle, stationary, moving, tilt_rad)
 
 
 def score_perception(cell, truth, done: JobResult) -> dict:

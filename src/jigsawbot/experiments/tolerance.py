@@ -33,10 +33,31 @@ def cell_geometry(puzzle: Puzzle, stationary: int, moving: int, tilt_rad: float,
     controller's tilt."""
     piece = puzzle.pieces[moving]
     side = puzzle.shared_side(moving, stationary)
-    blank = puzzle.pieces[stationary].sides[side.neighbour[1]]
+    other = puzzle.pieces[stationary].sides[side.neighbour[1]]
+    # The concavity is the stationary piece's for a tab that moves (the paper's case),
+    # the moving piece's own when its side is the blank.
+    blank = side if side.kind == SideKind.BLANK else other
     a = float(np.linalg.norm(side.centroid))  # the piece frame's origin is G1
     g = replace(paper.PaperGeometry(), a_m=a, l_m=a, b_m=handle_length_m, f_m=f_m, t_m=piece.thickness_m, theta_rad=tilt_rad)
     return g, pseudo_radius_m(blank)
+
+
+def pair_tolerance_deg(puzzle: Puzzle, stationary: int, moving: int, tilt_rad: float | None = None) -> float | None:
+    """Eq. (26)-(27)'s largest rotation error for this pair of the simulated cell, in
+    degrees, with the tilt `tilt_rad` (default: the controller's) and the cell's tool
+    (`cell_geometry`); None when their seam has no concavity (a flat side)."""
+    from jigsawbot.assembly.config import AssemblyConfig
+    from jigsawbot.sim.config import CellConfig
+
+    side = puzzle.shared_side(moving, stationary)
+    other = puzzle.pieces[stationary].sides[side.neighbour[1]]
+    if SideKind.BLANK not in (side.kind, other.kind):
+        return None
+    pc = puzzle.config
+    tool = CellConfig().drawing(pc.thickness_m, pc.clearance_m).tool
+    tilt = AssemblyConfig().tilt_rad if tilt_rad is None else tilt_rad
+    g, radius = cell_geometry(puzzle, stationary, moving, tilt, tool.handle_length_m, tool.f_m)
+    return math.degrees(paper.max_rotation_error(radius, g))
 
 
 def tab_into_blank_pair(puzzle) -> tuple[int, int]:

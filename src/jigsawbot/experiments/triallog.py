@@ -29,6 +29,7 @@ RESULT_FIELDS = (
     "peak_force_n",
     "rotation_error_removed",  # bool, or None when no elbow hit occurred
     "elbow_hit",  # bool or None
+    "tolerance_deg",  # the pair's own eq. (26)-(27) tolerance, or None (no concavity)
     "sim_time_s",
     "wall_time_s",  # the trial's own wall time; the engine's is runner_wall_time_s
 )
