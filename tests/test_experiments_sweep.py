@@ -287,3 +287,21 @@ def test_a_puzzle_sweep_runs_resumes_and_reports(tmp_path):
     report = (out / "report.md").read_text()
     assert "PuzzleTrial(grid=2x2, cut=regular)" in report
     assert "| 2x2 | regular | 0 | 0 | 1 / 1 | 4 / 4 |" in report
+
+
+def test_the_report_puts_each_seeds_own_tolerance_beside_its_outcomes():
+    from jigsawbot.experiments.report import seed_tolerance_table
+    from jigsawbot.experiments.triallog import make_row
+
+    def row(rot, seed, success, tol, elbow=None, removed=None, reason=""):
+        r = make_row(TrialSpec(rot, 0.0, None, seed, seed), "ok", result={
+            "success": success, "failure_reason": reason, "tolerance_deg": tol, "elbow_hit": elbow,
+            "rotation_error_removed": removed, "moving_side_kind": "tab"})
+        return {k: str(v) for k, v in r.items()}
+
+    rows = [row(0.0, 0, True, 6.1), row(6.0, 0, True, 6.1, "left", True), row(0.0, 1, True, 7.4),
+            row(6.0, 1, False, 7.4, "left", False, "not_seated")]
+    table = seed_tolerance_table(rows)
+    assert table.header == ("seed", "moving side", "own tolerance (°)", "0°", "6°")
+    assert table.rows == [("0", "tab", "6.10", "ok", "ok e"), ("1", "tab", "7.40", "ok", "not_seated e!")]
+    assert seed_tolerance_table([{**r, "tolerance_deg": ""} for r in rows]) is None  # an older sweep: no table

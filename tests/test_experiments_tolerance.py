@@ -44,3 +44,20 @@ def test_tolerance_command():
     assert "3.98 deg" in out.output
     bad = CliRunner().invoke(app, ["tolerance", "--pseudo-radius-in", "0"])
     assert bad.exit_code != 0
+
+
+def test_each_pair_has_its_own_tolerance_whichever_piece_moves():
+    """`pair_tolerance_deg` (trials.csv's `tolerance_deg`) is eq. (26)-(27) for the pair
+    the cell draws: for a tab that moves it is `tolerance_table`'s value; with the roles
+    swapped the concavity is on the moving piece and the tolerance is still found."""
+    from jigsawbot.experiments.tolerance import pair_tolerance_deg, tab_into_blank_pair
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+
+    puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=0))
+    stationary, moving = tab_into_blank_pair(puzzle)
+    table = tolerance_table(0.25, range(1))["cell"]["pieces"][0]["max_rotation_error_deg"]
+    assert pair_tolerance_deg(puzzle, stationary, moving) == pytest.approx(table)
+    swapped = pair_tolerance_deg(puzzle, moving, stationary)
+    assert swapped is not None and 3.0 < swapped < 15.0
+    # a steeper tilt lengthens eq. (26)-(27)'s lever T + l: less tolerance
+    assert pair_tolerance_deg(puzzle, stationary, moving, tilt_rad=math.radians(30)) < table
