@@ -241,30 +241,37 @@ def test_the_force_monitor_removes_the_gains_of_raw_readings_only():
 
 def test_the_elbow_counts_as_free_once_its_tip_difference_has_collapsed():
     """Turning about J after an elbow hit (eq. 17-20): the elbow is free when the hit side's
-    tip-force difference has fallen well below its peak and stayed there, even though an
-    upward force remains (the piece resting on another support); a dip of one tick in the
-    noise, or a difference that never rose above the contact threshold, frees nothing."""
+    tip-force difference has fallen well below its peak and the upward force well below
+    its own, both for a while, even though some upward force remains (the piece resting
+    on another support); a dip of one tick in the noise, a difference that only moved
+    towards the grip axis while the load stayed, or one that never rose above the
+    contact threshold, frees nothing."""
     from types import SimpleNamespace
 
     from jigsawbot.assembly.config import AssemblyConfig
+    from jigsawbot.assembly.context import Context
     from jigsawbot.assembly.fine import _ElbowWatch
     from jigsawbot.assembly.forces import GripperForce
 
     cfg = AssemblyConfig()
-    ctx = SimpleNamespace(config=cfg, contact_n=0.8)
+    ctx = SimpleNamespace(config=cfg, contact_n=0.8, up_force=Context.up_force)
+    level = ArmPose(0.0, 0.0, 0.1, 0.0, 0.0, 0.0)  # the gripper's z is world z: the tips carry the upward force
 
-    def f(diff, up=0.6):  # finger 1 minus finger 0 tip force, both tips carrying `up` in all
+    def f(diff, up):  # finger 1 minus finger 0 tip force, both tips carrying `up` in all
         return GripperForce(0.0, (up / 2 - diff / 2, 0.0, 0.0, up / 2 + diff / 2, 0.0, 0.0))
 
     ticks_to_free = math.ceil(cfg.elbow_free_hold_s / cfg.motion.control_period_s - 1e-9)
     left = _ElbowWatch(ctx, side_sign=-1.0)  # a left elbow (s = +1): finger 0's tip loaded, difference < 0
-    assert not any(left.free(f(-2.5)) for _ in range(20))
-    assert not left.free(f(-0.1)) and not left.free(f(-2.4))  # one quiet tick in the noise: still bearing
-    states = [left.free(f(-0.1)) for _ in range(ticks_to_free)]
+    assert not any(left.free(f(-2.5, 1.2), level) for _ in range(20))
+    assert not left.free(f(-0.1, 0.3), level) and not left.free(f(-2.4, 1.2), level)  # one quiet tick: still bearing
+    states = [left.free(f(-0.1, 0.3), level) for _ in range(ticks_to_free)]
     assert states[-1] and not any(states[:-1]) and left.freed
+    # the difference gone but the load still there: the elbow moved towards the axis, not off
+    moved = _ElbowWatch(ctx, side_sign=-1.0)
+    assert not any(moved.free(f(-2.5, 1.2), level) for _ in range(20)) and not any(moved.free(f(0.0, 1.1), level) for _ in range(20))
     # the other side's signature is not this elbow coming free
     right = _ElbowWatch(ctx, side_sign=+1.0)
-    assert not any(right.free(f(-2.5)) for _ in range(20)) and not any(right.free(f(0.0)) for _ in range(20))
+    assert not any(right.free(f(-2.5, 1.2), level) for _ in range(20)) and not any(right.free(f(0.0, 0.2), level) for _ in range(20))
     # a difference that never bore (below the contact threshold) is not a freed elbow
     weak = _ElbowWatch(ctx, side_sign=-1.0)
-    assert not any(weak.free(f(-0.5)) for _ in range(5)) and not any(weak.free(f(0.0)) for _ in range(20))
+    assert not any(weak.free(f(-0.5, 1.2), level) for _ in range(5)) and not any(weak.free(f(0.0, 0.2), level) for _ in range(20))

@@ -72,10 +72,12 @@ class AssemblyConfig:
     (an elbow that landed on Piece 1 within `elbow_margin_m` of the end) is an elbow
     hit as well, removed by the rotation about J before the tilt back."""
     elbow_free_fraction: float = 0.3
+    elbow_relief_fraction: float = 0.5
     elbow_free_hold_s: float = 0.03
     """Choice: while turning about J (eq. 17-20), the elbow counts as free once the
-    fingers' tip-force difference on the hit's side has stayed below this fraction of
-    its peak (and below the contact threshold) for this long."""
+    fingers' tip-force difference on the hit's side has stayed below `elbow_free_fraction`
+    of its peak (and below the contact threshold), and the upward force below
+    `elbow_relief_fraction` of its peak, for `elbow_free_hold_s`."""
     hover_m: float = mm(1.2)
     """Height of the piece above the table for the final centring: below the
     convexity's full depth, above the magnets' reach."""

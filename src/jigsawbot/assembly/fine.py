@@ -88,7 +88,7 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
         ctx.event(f"elbow_hit_{ctx.log.elbow_hit}", push)
         ctx.end(rec, "elbow_hit", side=ctx.log.elbow_hit)
         for side in sides:
-            if (yield from _remove_rotation_error_steps(ctx, seam, side)):
+            if (yield from _remove_rotation_error_steps(ctx, seam, side, watch_elbow=len(sides) == 1)):
                 ctx.log.elbow_hit = side
                 break
         rec = ctx.begin(Phase.PUSH_IN)
@@ -130,11 +130,14 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
         yield from centre_in_clearance_steps(ctx, seam)
 
 
-def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str) -> Steps[bool]:
+def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str, watch_elbow: bool = True) -> Steps[bool]:
     """Eq. (17)-(20): rotate about the contact point J until the elbow comes free. A
     right (+X_obj) elbow on Piece 1 means that side reaches too far along -Y_obj; a
     counter-clockwise alpha moves it back along +Y_obj. Returns whether the elbow
-    came free; if not, the wrist turns back to where it was."""
+    came free; if not, the wrist turns back to where it was. `watch_elbow`: also tell
+    the elbow free by its own signature (`_ElbowWatch`); only for a hit whose side the
+    tip-force difference told (near the grip axis that difference is too weak to
+    follow, and the upward force's loss alone frees the elbow, as in the paper)."""
     plan = seam.plan
     cfg = ctx.config
     rec = ctx.begin(Phase.ROTATE)
@@ -149,10 +152,11 @@ def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str) -> Steps[b
     # where the piece, pushed down by the servo's compliance, drops onto another support
     # (the table under the convexity) that keeps an upward force above `loss_n`. So the
     # elbow is free when the difference has stayed below `elbow_free_fraction` of the
-    # largest seen while turning (and below the contact threshold) for
-    # `elbow_free_hold_s`; the upward force lost altogether frees it at once.
+    # largest seen while turning (and below the contact threshold), and the upward
+    # force below `elbow_relief_fraction` of its largest, for `elbow_free_hold_s`; the
+    # upward force lost altogether frees it at once.
     elbow = _ElbowWatch(ctx, seam.s * sign)
-    freed_by = lambda f, m, c: lost(f, m, c) or elbow.free(f)
+    freed_by = (lambda f, m, c: lost(f, m, c) or elbow.free(f, m)) if watch_elbow else lost
     r = yield from ctx.motion.rotate_about_steps(
         seam.tip_top(), yaw=here.yaw + sign * cfg.max_alpha_rad, until=lambda f, m, c: freed_by(f, m, c) or harder(f, m, c)
     )
@@ -181,20 +185,26 @@ class _ElbowWatch:
     """Tells, tick by tick while the wrist turns about J, whether the elbow on Piece 1 has
     come free: the tip-force difference on the hit's side (`side_sign` * difference > 0
     while it bears) has fallen below `elbow_free_fraction` of its peak, and below the
-    contact threshold, for `elbow_free_hold_s` in a row."""
+    contact threshold, and the upward force below `elbow_relief_fraction` of its peak
+    (the elbow's load is gone, not only moved towards the grip axis), both for
+    `elbow_free_hold_s` in a row."""
 
     def __init__(self, ctx: Context, side_sign: float):
         self.ctx, self.sign = ctx, side_sign
         self.peak = 0.0
+        self.peak_up = 0.0
         self.quiet_s = 0.0
         self.freed = False
 
-    def free(self, f) -> bool:
+    def free(self, f, pose) -> bool:
         cfg = self.ctx.config
         bearing = self.sign * f.tip_difference_n  # > 0 while the hit side's elbow bears
+        up = self.ctx.up_force(f, pose)
         self.peak = max(self.peak, bearing)
+        self.peak_up = max(self.peak_up, up)
         limit = min(self.ctx.contact_n, cfg.elbow_free_fraction * self.peak)
-        if self.peak > self.ctx.contact_n and bearing < limit:
+        relieved = up < cfg.elbow_relief_fraction * self.peak_up
+        if self.peak > self.ctx.contact_n and bearing < limit and relieved:
             self.quiet_s += cfg.motion.control_period_s
         else:
             self.quiet_s = 0.0
