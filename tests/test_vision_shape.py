@@ -140,3 +140,26 @@ def test_table_scan_finds_every_blob_on_a_compressed_image():
         assert np.hypot(*(np.array(nearest.centroid_px) - v.centroid_px)) < 2.0
         assert abs(nearest.area_px - Polygon(v.outline_px).area) / Polygon(v.outline_px).area < 0.08
     assert find_blobs(np.full((256, 256), 128, np.uint8)) == []
+
+
+def test_a_centred_view_takes_the_piece_at_its_centre_of_two_whole_ones():
+    """A view centred over one piece with a neighbour whole in a corner (irregular cuts
+    lie closer): `centred=True` takes the middle one; without it, or with the two about
+    as far from the centre, SHAPE refuses to choose."""
+    import cv2
+
+    from jigsawbot.errors import AmbiguousImage
+    from jigsawbot.vision.shape import extract_shape
+
+    img = np.full((256, 256), 200, np.uint8)
+    cv2.rectangle(img, (98, 98), (158, 158), 40, -1)  # the piece the camera was centred on
+    cv2.rectangle(img, (10, 10), (60, 60), 40, -1)  # a neighbour, whole, in a corner
+    shape = extract_shape(img, centred=True)
+    assert abs(shape.centroid_px[0] - 128) < 1.5 and abs(shape.centroid_px[1] - 128) < 1.5
+    with pytest.raises(AmbiguousImage):
+        extract_shape(img)
+    both = np.full((256, 256), 200, np.uint8)
+    cv2.rectangle(both, (40, 100), (95, 155), 40, -1)
+    cv2.rectangle(both, (160, 100), (215, 155), 40, -1)
+    with pytest.raises(AmbiguousImage):
+        extract_shape(both, centred=True)

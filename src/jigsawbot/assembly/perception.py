@@ -173,7 +173,7 @@ class Perception:
             arm = self.look_at(target)
             image = self.camera.capture()
             try:
-                shape = extract_shape(image)
+                shape = extract_shape(image, centred=True)
             except NoPieceFound:
                 shape = None
                 # Still cut by the border (the scan's centre was rough): move towards the

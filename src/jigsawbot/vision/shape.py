@@ -481,6 +481,7 @@ def extract_shape(
     spacing_px: float = 0.5,
     min_piece_fraction: float = 0.1,
     min_area_px: float = DEFAULT_MIN_AREA_PX,
+    centred: bool = False,
 ) -> PieceShape:
     """SHAPE: the boundary of the one whole piece in `image`, sub-pixel.
 
@@ -488,6 +489,9 @@ def extract_shape(
     spacing_px: arc-length spacing of the returned curve, pixels.
     min_piece_fraction: regions smaller than this fraction of the largest region are
         dust, not pieces. min_area_px: absolute floor for a piece, pixels squared.
+    centred: the camera was centred over the piece wanted (the cell's views): of several
+        whole pieces, the one whose centre of gravity is nearest the image centre, if it
+        is less than half as far as the next; the others are neighbours in view.
 
     A piece is a region of plausible size, solidity and outline smoothness (`Region`).
     Regions cut by the image border are partial pieces and are ignored; a piece that
@@ -512,6 +516,12 @@ def extract_shape(
         )
     whole_largest = max(r.area_px for r in whole)
     rivals = [r for r in whole if r.area_px >= 0.25 * whole_largest]
+    if len(rivals) > 1 and centred:
+        mid = np.array([(f.shape[1] - 1) / 2.0, (f.shape[0] - 1) / 2.0])
+        by_distance = sorted(rivals, key=lambda r: float(np.linalg.norm(np.asarray(r.centroid_px) - mid)))
+        d0, d1 = (float(np.linalg.norm(np.asarray(r.centroid_px) - mid)) for r in by_distance[:2])
+        if d0 < 0.5 * d1:
+            rivals = by_distance[:1]
     if len(rivals) > 1:
         raise AmbiguousImage(
             f"{len(rivals)} whole pieces in the image (centroids "

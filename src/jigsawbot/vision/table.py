@@ -41,7 +41,7 @@ def square_features(image: np.ndarray, cam: CameraModel) -> PieceFeatures:
     shares one isotropic scale of `cam.projection` metres a pixel: what the global solver
     compares across pieces. The image is a top view (turned, not mirrored), so the shapes
     are the pieces' own."""
-    return find_corners(extract_shape(to_square_image(image, cam.xscale)))
+    return find_corners(extract_shape(to_square_image(image, cam.xscale), centred=True))
 
 
 @dataclass(frozen=True)
