@@ -64,6 +64,13 @@ class FailureReason(StrEnum):
     NEIGHBOUR_PUSHED = "neighbour_pushed"
     """The score's: every piece in tolerance, but a placed piece was moved more than 1 mm
     at some time after it was placed."""
+    # the whole puzzle's seeing and solving, before any piece moves: the error's class name
+    # (`PuzzleJob._run` records `type(exc).__name__` for an error that carries no reason)
+    NO_PIECE_FOUND = "NoPieceFound"
+    AMBIGUOUS_IMAGE = "AmbiguousImage"
+    """A view held more than one whole piece, or CORNER took one region for touching pieces."""
+    VISION_ERROR = "VisionError"
+    CONFIG_ERROR = "ConfigError"
     # a bug (any exception that is not jigsawbot's own): the run ends cleanly, with its files
     INTERNAL_ERROR = "internal_error"
     NOT_ATTEMPTED = "not_attempted"
