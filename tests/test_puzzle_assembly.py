@@ -96,9 +96,7 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
         # The new piece as fitted onto its neighbour: where the plan puts it in the
         # moved block, then turned by the neighbour's own extra turn about the seam.
         fitted = planned[(0, 1)].moved(block)
-        c = np.array([0.12, 0.22])
-        turn = Pose2(0.0, 0.0, math.radians(extra_deg))
-        fitted = fitted.moved(Pose2(*(c - turn.apply(c[None])[0]), turn.theta))
+        fitted = fitted.moved(Pose2.about((0.12, 0.22), math.radians(extra_deg)))
         for hold, expect in ((True, want_deg), (False, 0.0)):
             job.config = PuzzleJobConfig(1, 2, hold_yaw_to_plan=hold)
             rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)

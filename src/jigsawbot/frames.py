@@ -42,6 +42,13 @@ class Pose2:
         return Pose2(float(t[0]), float(t[1]), wrap_angle(-self.theta))
 
     @staticmethod
+    def about(point, theta_rad: float) -> "Pose2":
+        """A turn by `theta_rad` about `point` (2,), which stays where it is."""
+        c = np.asarray(point, float)
+        t = c - rot2(theta_rad) @ c
+        return Pose2(float(t[0]), float(t[1]), float(theta_rad))
+
+    @staticmethod
     def fit(src: np.ndarray, dst: np.ndarray) -> "Pose2":
         """Least-squares rigid transform (Kabsch in 2-D) taking `src` points onto `dst`."""
         src = np.asarray(src, float)

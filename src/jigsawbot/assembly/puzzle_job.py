@@ -103,6 +103,12 @@ def _seam_pairs(moving: SeenPiece, rot: int, slot, placed: dict, rots: dict, cle
     return pairs, dirs
 
 
+def _free_move_plan(piece: SeenPiece, pose: Pose2) -> MatePlan:
+    """The `MatePlan` of a free move (`FreePlacement`: no seam) of `piece` by `pose`: its
+    side 0 and that side's own landing point only orient the grasp."""
+    return plan_for_move(piece, pose, 0, pose.apply(piece.side_centre(0)[None])[0])
+
+
 def plan_assembly(
     pieces: list[SeenPiece], layout, rotation_deg, clearance_m: float, area_min, area_max
 ) -> list[SlotPlan]:
@@ -438,10 +444,8 @@ class PuzzleJob:
                 if log.failure_reason is None:
                     rec.success, rec.failure_reason, rec.message = True, None, ""
                     left = self.staged[sp.piece].moved(pose)
-                    if trim:  # the centring turned it on by the trim, about its handle
-                        turn = Pose2(0.0, 0.0, trim)
-                        left = left.moved(Pose2(*(left.centroid_m - turn.apply(left.centroid_m[None])[0]), trim))
-                    self.placed[sp.slot] = left
+                    # The centring turned it on by the trim, about its handle.
+                    self.placed[sp.slot] = left.moved(Pose2.about(left.centroid_m, trim))
                     self._on_placed(sp.piece, self.staged[sp.piece].centroid_m)
                     break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
@@ -483,8 +487,7 @@ class PuzzleJob:
         yaw trim of the drift control)."""
         moving = self.staged[sp.piece]
         if not neighbours:
-            # Free placement: the planned pose; its side 0 only orients the grasp.
-            return plan_for_move(moving, sp.pose, 0, sp.pose.apply(moving.side_centre(0)[None])[0]), sp.pose, None, 0.0
+            return _free_move_plan(moving, sp.pose), sp.pose, None, 0.0
         self._reobserve(neighbours, rec, sp.slot)
         pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.cell.drawing.clearance_m)
         pose, _ = fit_reversed_sides(pairs)
@@ -591,8 +594,7 @@ class PuzzleJob:
         job = self.cell
         self._progress(f"the piece in slot {nb[0]},{nb[1]} was found moved {worst_mm:.2f} mm (more than the clearance): "
                        "setting it back where it was left")
-        move = Pose2.fit(now.outline_m, believed.outline_m)
-        plan = plan_for_move(now, move, 0, move.apply(now.side_centre(0)[None])[0])
+        plan = _free_move_plan(now, Pose2.fit(now.outline_m, believed.outline_m))
         log = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion).run(plan)
         rec.logs.append(log)
         rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})

@@ -518,10 +518,9 @@ def extract_shape(
     rivals = [r for r in whole if r.area_px >= 0.25 * whole_largest]
     if len(rivals) > 1 and centred:
         mid = np.array([(f.shape[1] - 1) / 2.0, (f.shape[0] - 1) / 2.0])
-        by_distance = sorted(rivals, key=lambda r: float(np.linalg.norm(np.asarray(r.centroid_px) - mid)))
-        d0, d1 = (float(np.linalg.norm(np.asarray(r.centroid_px) - mid)) for r in by_distance[:2])
+        (d0, nearest), (d1, _) = sorted(((float(np.linalg.norm(np.asarray(r.centroid_px) - mid)), k) for k, r in enumerate(rivals)))[:2]
         if d0 < 0.5 * d1:
-            rivals = by_distance[:1]
+            rivals = [rivals[nearest]]
     if len(rivals) > 1:
         raise AmbiguousImage(
             f"{len(rivals)} whole pieces in the image (centroids "
