@@ -37,3 +37,29 @@ def test_calibration_recovers_the_camera_from_a_perturbed_drawing(cell, dx_mm, d
     assert abs(fit.projection / true.projection - 1) < 0.01
     assert abs(fit.xscale / true.xscale - 1) < 0.01
     assert math.hypot(fit.x_offset - true.x_offset, fit.y_offset - true.y_offset) < 0.5e-3
+
+
+def test_calibration_measures_the_scale_at_the_top_faces_to_a_tenth_of_a_percent(cell):
+    """The scale error is what chains along a puzzle: every piece is seen that much too
+    large, and a 10 x 10 plan built from seen seams ran 0.1 mm a pitch long while
+    calibration was 0.45 % off (the target's dark wall in an off-axis view, and images
+    taken before the arm had stopped)."""
+    from jigsawbot.sim import Truth
+
+    drawing = cell.drawing()
+    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, drawing)
+    job.motion.tare()
+    fit = calibrate_camera(cell.robot, cell.camera, job.motion, job.nominal_camera(), drawing.calibration_target_xy_m).camera
+    true = Truth(cell).camera_model(plane_z_m=drawing.piece_thickness_m)
+    assert abs(fit.projection / true.projection - 1) < 1e-3
+    assert abs(fit.xscale / true.xscale - 1) < 1e-3
+
+
+def test_settle_waits_until_the_arm_is_still(cell):
+    from jigsawbot.hardware import ArmPose
+
+    job = AssemblyJob(cell.robot, cell.gripper, cell.camera, cell.sensors, cell.drawing())
+    here = job.motion.target
+    job.motion.move(ArmPose(here.x + 0.015, here.y, here.z, here.yaw, 0.0, 0.0))
+    m = job.motion.settle()
+    assert abs(m.x - (here.x + 0.015)) < 0.1e-3  # 0.1 s after the ramp it was still 1.5 mm short

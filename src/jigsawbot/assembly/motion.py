@@ -250,6 +250,30 @@ class Motion:
             raws.append(self.monitor.last_raw)
         return raws
 
+    def settle(self, min_s: float = 0.1, still_m_s: float = 1e-3, timeout_s: float = 1.0) -> ArmPose:
+        """Hold the set-point for at least `min_s` and until the arm is still: its measured
+        x, y move slower than `still_m_s` over three ticks running, or `timeout_s` passes.
+        Returns the pose measured then. For an exposure: an image and the encoders are
+        not read at the same instant, so a moving arm puts the camera elsewhere than its
+        reading (0.1 s after a 15 mm move the servo was still creeping at about 20 mm/s, and
+        calibration measured PROJECTION 0.15 % long from it)."""
+        return self.run(self.settle_steps(min_s, still_m_s, timeout_s))
+
+    def settle_steps(self, min_s: float = 0.1, still_m_s: float = 1e-3, timeout_s: float = 1.0) -> Steps[ArmPose]:
+        period = self.config.control_period_s
+        still_m = still_m_s * period
+        yield from self.hold_steps(min_s)
+        last, quiet = self._measured, 0
+        for _ in range(max(1, round((timeout_s - min_s) / period))):
+            if quiet >= 3:
+                break
+            yield
+            self._read()
+            now = self._measured
+            quiet = quiet + 1 if math.hypot(now.x - last.x, now.y - last.y) < still_m else 0
+            last = now
+        return self._measured
+
     def tare(self, duration_s: float = 0.15) -> None:
         """Offset compensation: settle, then take the mean reading as zero."""
         self.run(self.tare_steps(duration_s))

@@ -100,8 +100,7 @@ class Perception:
         ax, ay = self.arm_xy_for_camera_at(xy)
         here = self.motion.target
         self.motion.move(ArmPose(ax, ay, max(here.z, self.config.travel_z_m), here.yaw, 0.0, 0.0))
-        self.motion.hold(0.1)  # let the arm settle before the exposure
-        m = self.robot.measured()
+        m = self.motion.settle()  # the arm still before the exposure
         return m.x, m.y
 
     def scan(self) -> ScanReport:
@@ -220,8 +219,7 @@ def calibrate_camera(
             ax = target_xy[0] + nominal.x_offset + dx
             ay = target_xy[1] + nominal.y_offset + dy
             motion.move(ArmPose(ax, ay, max(here.z, travel_z_m), here.yaw, 0.0, 0.0))
-            motion.hold(0.1)
-            m = robot.measured()
+            m = motion.settle()
             shape = extract_shape(camera.capture())
             obs.append(Observation(0, shape.centroid_px[0], shape.centroid_px[1], m.x, m.y))
     return calibrate(obs, known_points={0: tuple(target_xy)}, center_px=(cols / 2.0, rows / 2.0))

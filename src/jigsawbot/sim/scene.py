@@ -163,14 +163,24 @@ def _add_table(spec, config: CellConfig) -> None:
     spec.visual.quality.shadowsize = 1
 
 
+_TARGET_PRINT_M = 1e-4
+"""Thickness of the calibration target's printed disc (choice: a print is flat)."""
+
+
 def _add_calibration_target(spec, config: CellConfig, thickness_m: float) -> None:
-    """A dark disc fixed to the table, its top at the pieces' top-face height."""
+    """A dark disc printed flat on a plinth fixed to the table, the print at the pieces'
+    top-face height. Only the print is drawn: a dark solid as tall as a piece showed its
+    wall to an off-axis camera, the blob's centre of gravity lagged the print's by a
+    share of the wall (toward the optical axis), and calibration measured PROJECTION
+    0.45 % too long at the top face, which made every piece seen from it as large
+    (`docs/puzzle.md`, "The scale of the camera")."""
     x, y = config.calibration_target_xy_m
-    kw = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[config.calibration_target_radius_m, thickness_m / 2, 0],
-              pos=[x, y, thickness_m / 2])
+    r = config.calibration_target_radius_m
     _geom(spec.worldbody, spec, "collision", name="table/calibration_target",
-          contype=_CONTACT_WORLD[0], conaffinity=_CONTACT_WORLD[1], **kw)
-    _geom(spec.worldbody, spec, "visual", name="table/calibration_target_visual", rgba=[*config.piece.top_rgb, 1.0], **kw)
+          type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, thickness_m / 2, 0], pos=[x, y, thickness_m / 2],
+          contype=_CONTACT_WORLD[0], conaffinity=_CONTACT_WORLD[1])
+    _geom(spec.worldbody, spec, "visual", name="table/calibration_target_visual", rgba=[*config.piece.top_rgb, 1.0],
+          type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, _TARGET_PRINT_M / 2, 0], pos=[x, y, thickness_m - _TARGET_PRINT_M / 2])
 
 
 def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
