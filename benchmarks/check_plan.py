@@ -3,7 +3,7 @@
 solve and plan steps on a generated R x C cell, then fits the planned poses rigidly onto
 the true solved layout and prints, as JSON, each slot's position and rotation error and
 how much larger the pieces' outlines are seen than they are (area difference over the
-perimeter, and the square root of the area ratio):
+perimeter, and the square root of the area ratio), and the plan's scale against the truth:
 
     MUJOCO_GL=egl python benchmarks/check_plan.py --grid 10x10 --seed 81
 """
@@ -64,7 +64,14 @@ def main() -> None:
         true_poly, seen_poly = shapely.Polygon(piece.outline_points()), shapely.Polygon(pj.staged[sp.piece].outline_m)
         dilation.append((seen_poly.area - true_poly.area) / true_poly.length * 1e3)
         ratio.append(math.sqrt(seen_poly.area / true_poly.area))
-    err = _errors(rigid_fit(solved, planned), solved, planned)
+    fit = rigid_fit(solved, planned)
+    err = _errors(fit, solved, planned)
+    # The plan's scale against the truth: the least-squares similarity between the solved
+    # and the planned centres (after the rigid fit), 1 when the pitch is right.
+    a = np.array([[solved[k].x, solved[k].y] for k in solved])
+    b = np.array([(lambda p: [p.x, p.y])(fit.inverse().compose(planned[k])) for k in solved])
+    a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
+    scale = float((a0 * b0).sum() / (a0 * a0).sum())
     pos = [[None] * cols for _ in range(rows)]
     rot = [[None] * cols for _ in range(rows)]
     for sp in res.puzzle_plan:
@@ -75,6 +82,7 @@ def main() -> None:
         "plan_position_error_mm": pos, "plan_rotation_error_deg": rot,
         "outline_dilation_mm": {"median": float(np.median(dilation)), "min": float(min(dilation)), "max": float(max(dilation))},
         "outline_size_ratio_median": float(np.median(ratio)),
+        "plan_scale": scale,
         "versions": versions(),
     }, indent=1))
     cell.close()
