@@ -12,7 +12,9 @@ state over; its wall time is reported):
 - `static_all_geoms`: the piece's free joint removed (a static body), every geom kept;
 - `static_visual_only`: a static body with only its visual mesh (what the camera needs;
   nothing can touch it);
-- `world_visual_only`: the visual mesh moved into the world body, the piece's body gone.
+- `world_visual_only`: the visual mesh moved into the world body, the piece's body gone;
+- `world_visual_empty_body`: the same, with the piece's body kept, empty and static, so
+  that the bodies keep their order (see `docs/results/README.md` on why the order matters).
 
 Steps are `mj_step(model, data, 5)` (one control tick; the cell's own per-tick Python
 work left out, so that every case runs the same loop), in round-robin blocks, each figure
@@ -64,13 +66,15 @@ def fused(cell, way: str, keep: int = 2):
         for g in list(body.geoms):
             if not g.name.endswith("/visual"):
                 spec.delete(g)
-        if way == "world_visual_only":
+        if way in ("world_visual_only", "world_visual_empty_body"):
             (vis,) = list(body.geoms)
             g = spec.worldbody.add_geom()
             g.name, g.type, g.meshname = f"{name}/fused", vis.type, vis.meshname
             g.pos, g.quat, g.rgba = xpos, xquat, list(vis.rgba)
             g.group, g.contype, g.conaffinity = vis.group, 0, 0
-            spec.delete(body)
+            spec.delete(vis)
+            if way == "world_visual_only":
+                spec.delete(body)
     t0 = time.perf_counter()
     m2, d2 = spec.recompile(m, d)
     wall = time.perf_counter() - t0
@@ -90,7 +94,7 @@ def main() -> int:
     rows, cols = (int(v) for v in args.grid.lower().split("x"))
     two = build(1, 2)
     cases = {"two_pieces": (two.physics.model, two.physics.data, None)}
-    ways = ("static_all_geoms", "static_visual_only", "world_visual_only")
+    ways = ("static_all_geoms", "static_visual_only", "world_visual_only", "world_visual_empty_body")
     for way in ways:  # each from a fresh cell: a recompile changes the spec in place
         big = build(rows, cols)
         if way == ways[0]:
