@@ -275,10 +275,22 @@ def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Wat
     out["pieces_placed"] = len(placed)
     # Rigid fit of the assembled pieces onto the solved puzzle.
     errors: dict[int, tuple[float, float]] = {}
+    offsets: dict[int, list[float]] = {}
     if placed:
         solved = {r.piece: puzzle.pieces[ids[r.piece]].solved_pose for r in placed}
         now = {r.piece: truth.piece2world(names_by_view[r.piece]) for r in placed}
-        errors = _errors(rigid_fit(solved, now), solved, now)
+        fit = rigid_fit(solved, now)
+        errors = _errors(fit, solved, now)
+        # Each piece's offset from where the fit wants it, in the solved puzzle's frame
+        # (x along its columns, y along its rows), and the block's scale: the least-squares
+        # similarity of the placed centres onto the solved ones (1 when the pitch is right).
+        back = {k: fit.inverse().compose(now[k]) for k in solved}
+        offsets = {k: [1e3 * (back[k].x - solved[k].x), 1e3 * (back[k].y - solved[k].y)] for k in solved}
+        if len(solved) >= 2:
+            a = np.array([[solved[k].x, solved[k].y] for k in solved])
+            b = np.array([[back[k].x, back[k].y] for k in solved])
+            a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
+            out["block_scale"] = float((a0 * b0).sum() / (a0 * a0).sum())
     slipped_names = {e.piece for e in truth.slip_events}
     per_piece = []
     for r in done.pieces:
@@ -302,6 +314,7 @@ def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Wat
             "success": ok,
             "failure_reason": reason,
             "position_error_mm": None if pos is None else pos * 1e3,
+            "error_xy_mm": offsets.get(r.piece),
             "rotation_error_deg": None if rot is None else math.degrees(rot),
             "tilt_error_deg": tilt,
             "max_push_mm": 1e3 * watcher.worst_m.get(name, 0.0) if name else None,
