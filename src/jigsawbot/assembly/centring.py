@@ -145,7 +145,7 @@ def _align_rotation_steps(ctx: Context, seam: Seam, rec: PhaseRecord) -> Steps[f
         gain_rad_per_n_s=deg(4.0),
         deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
         max_rate_rad_s=deg(2.0),
-        duration_s=3.0,
+        duration_s=cfg.align_s if seam.second_normal_xy is None else cfg.pocket_align_s,
     )
     back = ctx.motion.target
     yield from ctx.motion.move_steps(ctx.offset_xy(back, (lean + ctx.clearance_m) * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)

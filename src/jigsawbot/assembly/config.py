@@ -136,6 +136,14 @@ class AssemblyConfig:
     """At most this many alignment passes, each followed by a centring pass."""
     align_settled_rad: float = deg(0.25)
     """An alignment pass that turned less than this ends the alignment."""
+    align_s: float = 3.0
+    """Choice: one alignment pass lets the yaw give way for at most this long."""
+    pocket_align_s: float = 1.0
+    """... and in an L-shaped pocket, once the piece is down, for at most this long. There
+    the second seam's interlock is engaged: the seam's own twist turns the piece within
+    the first second, and what the fingers feel after that is the second neighbour's
+    reaction, which keeps the wrist creeping and levers that neighbour round with it (a
+    3 x 3 at 2 deg + 1 mm, seed 4: 0.2 deg a pass over the last two seconds)."""
 
     def __post_init__(self):
         if not 0 < self.tilt_rad < deg(45):
