@@ -136,6 +136,17 @@ class AssemblyConfig:
     """At most this many alignment passes, each followed by a centring pass."""
     align_settled_rad: float = deg(0.25)
     """An alignment pass that turned less than this ends the alignment."""
+    pocket_bearing_turns: int = 3
+    """In an L-shaped pocket, at most this many turns of the piece away from the second
+    neighbour when its second side lands on that neighbour's top during the tilt back
+    (`fine._tilt_back_in_pocket`); 0: the tilt back unwatched."""
+    pocket_bearing_sigmas: float = 2.0
+    """Choice: that landing is a tip-force difference over this many times the contact
+    threshold."""
+    pocket_bearing_turn_rad: float = deg(0.5)
+    pocket_bearing_rise_rad: float = deg(1.0)
+    """Choice: each turn is this much yaw about the first seam's bottom edge (the far end
+    moves 0.35 mm, half the paper's clearance), after rising back this much in pitch."""
     align_s: float = 3.0
     """Choice: one alignment pass lets the yaw give way for at most this long."""
     pocket_align_s: float = 1.0

@@ -110,7 +110,11 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
         here.x, here.y, here.z, theta, plan.a_m, tool.handle_length_m, tool.f_m + tool.piece_thickness_m,
         theta, ctx.log.rotation_removed_rad, beta,
     )
-    yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance)
+    if seam.second_normal_xy is not None and cfg.pocket_bearing_turns:
+        turned = yield from _tilt_back_in_pocket_steps(ctx, seam)
+        rec.detail["pocket_turn_deg"] = math.degrees(turned)
+    else:
+        yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance)
     end = ctx.motion.target
     ctx.end(rec, target=[expected.x, expected.y, expected.z], reached=[end.x, end.y, end.z])
 
@@ -237,3 +241,46 @@ def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
     back = ctx.motion.target
     yield from ctx.motion.move_steps(ArmPose(start.x, start.y, back.z, back.yaw, back.pitch, back.roll), speed_m_s=cfg.motion.contact_speed_m_s)
     ctx.end(rec, turned_deg=math.degrees(turned))
+
+
+def away_from_second_neighbour(y_obj: np.ndarray, n2: np.ndarray) -> float:
+    """The sign of the yaw turn (about a point on the first seam) that takes the far end
+    of the moving piece's second side away from the second neighbour: a turn d moves a
+    point r from the pivot by d (-r_y, r_x), and the far end lies about a side along Y_obj
+    (from the first seam into the moving piece), so it moves along n2 (towards the second
+    neighbour) by d * (perp(Y_obj) . n2)."""
+    return -math.copysign(1.0, -float(y_obj[1]) * float(n2[0]) + float(y_obj[0]) * float(n2[1]))
+
+
+def _tilt_back_in_pocket_steps(ctx: Context, seam: Seam) -> Steps[float]:
+    """Beyond the paper, in an L-shaped pocket: the tilt back, watched for the second side
+    coming down onto the second neighbour's top. Turning about the first seam's bottom
+    edge, the second side comes down vertically beside the second neighbour; if the piece
+    is still turned (what the elbow hit and the tilted alignment left), that side's far
+    end, a whole side from the first seam, reaches over the second neighbour and lands on
+    its top, off the grip axis: a tip-force difference, which a clean tilt back does not
+    show. Left alone the tilt back presses on, and the piece ends sitting on the
+    neighbour (`not_seated`) or, pressed in, pushes it away. So the tilt back stops on that
+    difference, rises back a little, turns the piece about the seam's bottom edge by
+    `pocket_bearing_turn_rad`, the way that takes the far end away from the second
+    neighbour, and tilts back again; after `pocket_bearing_turns` such turns it finishes
+    unwatched, as before. Returns the yaw turned (rad)."""
+    cfg = ctx.config
+    y_obj = seam.plan.y_obj()
+    n2 = np.asarray(seam.second_normal_xy, float)
+    away = away_from_second_neighbour(y_obj, n2)
+    bearing = lambda f, m, c: abs(f.tip_difference_n) > cfg.pocket_bearing_sigmas * ctx.contact_n
+    rise = math.copysign(cfg.pocket_bearing_rise_rad, ctx.motion.target.pitch)  # back towards the tilt
+    slow = cfg.motion.contact_angular_speed_rad_s
+    turned = 0.0
+    for _ in range(cfg.pocket_bearing_turns):
+        r = yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance, until=bearing)
+        if not r.stopped_by_condition:
+            return turned
+        ctx.event("second_side_bears", r)
+        yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), pitch=ctx.motion.target.pitch + rise, angular_speed_rad_s=slow)
+        step = away * cfg.pocket_bearing_turn_rad
+        yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), yaw=ctx.motion.target.yaw + step, angular_speed_rad_s=slow)
+        turned += step
+    yield from ctx.motion.rotate_about_steps(seam.p1_bottom(), pitch=0.0, comply=cfg.compliance)
+    return turned
