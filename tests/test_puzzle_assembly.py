@@ -108,26 +108,6 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
     assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
 
 
-def test_the_trim_in_a_pocket_is_measured_from_the_fit_onto_the_first_seam():
-    """In a pocket whose second neighbour lies turned 1 deg from the first, the fit onto
-    both seams is a compromise between them; the centring aligns the piece on the first
-    seam, so the drift control's trim starts from the fit onto that seam alone
-    (`aligned_pose`), which is the first neighbour's turn. With one seam it is the fit."""
-    from jigsawbot.assembly.puzzle_job import aligned_pose
-    from jigsawbot.vision.match import fit_reversed_sides
-
-    out = _outline()
-    first, second = out[100:201], out[200:301]  # the tab side, then the flat top
-    at_first = Pose2(0.003, -0.002, math.radians(0.3))
-    at_second = Pose2.about(at_first.apply(np.array([[0.02, 0.02]]))[0], math.radians(1.0)).compose(at_first)
-    pairs = [(at_first.apply(first)[::-1], first), (at_second.apply(second)[::-1], second)]
-    both, _ = fit_reversed_sides(pairs)
-    assert abs(math.degrees(both.theta - at_first.theta)) > 0.2  # the compromise lies off the first seam
-    aligned = aligned_pose(pairs, both)
-    assert math.degrees(aligned.theta) == pytest.approx(0.3, abs=0.02)
-    assert aligned_pose(pairs[:1], both) is both
-
-
 def test_grid_option_is_checked_before_any_work(tmp_path):
     from jigsawbot.experiments.puzzle_run import parse_grid
 

@@ -109,17 +109,6 @@ def _free_move_plan(piece: SeenPiece, pose: Pose2) -> MatePlan:
     return plan_for_move(piece, pose, 0, pose.apply(piece.side_centre(0)[None])[0])
 
 
-def aligned_pose(pairs, fitted: Pose2) -> Pose2:
-    """Where the centring's yaw alignment leaves a piece whose sides were fitted onto
-    `pairs` (`_seam_pairs`, the first seam first) at `fitted`: the alignment leans on the
-    first seam only, so the piece ends parallel to the first neighbour's side, not at the
-    compromise the fit onto both seams of a pocket gives. The drift control's trim turns
-    the piece on from there, so it is measured from this pose (`fitted` itself for one
-    seam). Measured from the two-seam fit, a trim of 0.34 deg left a pocket's piece 1 deg
-    off its block (3 x 3 at 2 deg + 1 mm, seed 4)."""
-    return fitted if len(pairs) == 1 else fit_reversed_sides(pairs[:1])[0]
-
-
 def plan_assembly(
     pieces: list[SeenPiece], layout, rotation_deg, clearance_m: float, area_min, area_max
 ) -> list[SlotPlan]:
@@ -513,7 +502,7 @@ class PuzzleJob:
         # (a deferred piece between two) is left to the fit of the target.
         second = [d for d in dirs[1:] if d != (primary + 2) % 4][:1]
         n2 = rot2(pose.theta) @ moving.side_normal(facing(sp.rot, second[0])) if second else None
-        return plan, pose, n2, self._yaw_trim(sp.slot, moving.moved(aligned_pose(pairs, pose)), rec)
+        return plan, pose, n2, self._yaw_trim(sp.slot, moving.moved(pose), rec)
 
     def _block_fit(self) -> Pose2:
         """The placed block's rigid motion from the plan to where the job now believes
