@@ -269,33 +269,33 @@ def test_centre_in_clearance_stands_the_piece_off_the_seam_and_centres_it(align)
     assert rec.detail["standoff_mm"] == pytest.approx(0.762)
 
 
-def test_in_a_pocket_each_alignment_pass_once_down_gives_way_for_at_most_pocket_align_s():
+@pytest.mark.parametrize("second", [False, True])
+def test_in_a_pocket_each_alignment_pass_once_down_gives_way_for_at_most_pocket_align_s(second):
     """In an L-shaped pocket the centring's alignment passes, once the piece is down, give
     the wrist's yaw at most `pocket_align_s` each (after that the fingers feel the second
     neighbour's reaction, and the creep levers that neighbour round); with one neighbour,
     `align_s`. Within that second the seam's own twist still turns the piece parallel:
     a 0.8 deg turn is taken out."""
-    for second in (False, True):
-        cell = seam_cell(SeamGeometry(second_neighbour=second))
-        cell.world.hold_at(cell.robot, offset_uv=(0.0, -mm(0.3)), yaw_off_rad=deg(0.8))
-        config = AssemblyConfig()
-        ctx, seam = _held_context(cell, config)
-        if second:
-            seam = dataclasses.replace(seam, second_normal_xy=tuple(seam.plan.x_obj()))
-        durations = []
-        comply = ctx.motion.yaw_comply_steps
+    cell = seam_cell(SeamGeometry(second_neighbour=second))
+    cell.world.hold_at(cell.robot, offset_uv=(0.0, -mm(0.3)), yaw_off_rad=deg(0.8))
+    config = AssemblyConfig()
+    ctx, seam = _held_context(cell, config)
+    if second:
+        seam = dataclasses.replace(seam, second_normal_xy=tuple(seam.plan.x_obj()))
+    durations = []
+    comply = ctx.motion.yaw_comply_steps
 
-        def recorded(*args, duration_s, **kw):
-            durations.append(duration_s)
-            return comply(*args, duration_s=duration_s, **kw)
+    def recorded(*args, duration_s, **kw):
+        durations.append(duration_s)
+        return comply(*args, duration_s=duration_s, **kw)
 
-        ctx.motion.yaw_comply_steps = recorded
-        centre_in_clearance(ctx, seam)
-        rec = ctx.log.phases[-1]
-        assert rec.name == "centre" and rec.outcome == "ok"
-        assert durations and set(durations) == {config.pocket_align_s if second else config.align_s}
-        _, _, yaw = cell.world.piece_now(cell.robot.measured())
-        assert abs(math.degrees(yaw)) < 0.25, (second, math.degrees(yaw))
+    ctx.motion.yaw_comply_steps = recorded
+    centre_in_clearance(ctx, seam)
+    rec = ctx.log.phases[-1]
+    assert rec.name == "centre" and rec.outcome == "ok"
+    assert durations and set(durations) == {config.pocket_align_s if second else config.align_s}
+    _, _, yaw = cell.world.piece_now(cell.robot.measured())
+    assert abs(math.degrees(yaw)) < 0.25, (second, math.degrees(yaw))
     assert config.pocket_align_s < config.align_s
 
 
