@@ -105,7 +105,7 @@ def _job_with_stub_seeing(monkeypatch, grid, fails):
         result.calibration = SimpleNamespace(camera=SimpleNamespace(projection=1e-4))
 
     monkeypatch.setattr(pj, "perceive_all", perceive_all)
-    monkeypatch.setattr(pj, "seen_on_table", lambda k, f, rows, arm_xy, cam: pieces[k])
+    monkeypatch.setattr(pj, "seen_on_table", lambda k, f, rows, arm_xy, cam, **kw: pieces[k])
     import jigsawbot.solve
 
     solution = SimpleNamespace(layout=SimpleNamespace(**vars(_layout(grid)), unplaced=[]), rotation_deg=[0.0] * n)

@@ -62,13 +62,14 @@ class Seam:
         return self.plan.a_m + self.plan.tab_depth_m
 
     def p1_bottom(self) -> np.ndarray:
-        """P1 on the held piece's bottom face: the seam's edge, the hinge of the tilt back."""
-        return np.array([0.0, -self.s * self.plan.a_m, -(self.tool.link_above_piece_top_m + self.tool.piece_thickness_m)])
+        """P1 on the held piece's bottom face: the seam's edge, the hinge of the tilt back
+        (off the gripper's y axis by `MatePlan.lateral_m` for a handle off the centre)."""
+        return np.array([-self.s * self.plan.lateral_m, -self.s * self.plan.a_m, -(self.tool.link_above_piece_top_m + self.tool.piece_thickness_m)])
 
     def tip_top(self) -> np.ndarray:
         """The lowest tilted point on the top face: the point that meets Piece 1's wall at
         edge 1 (the contact point J of eq. 17-20)."""
-        return np.array([0.0, -self.s * self.tab_reach_m, -self.tool.link_above_piece_top_m])
+        return np.array([-self.s * self.plan.lateral_m, -self.s * self.tab_reach_m, -self.tool.link_above_piece_top_m])
 
 
 class Context:

@@ -378,7 +378,7 @@ class PuzzleJob:
             solution = solve_layout(result.features, cfg.rows, cfg.cols, clearance=job.drawing.clearance_m / cam.projection,
                                     image_scales=False)
             result.solution = solution
-            self.staged = [seen_on_table(k, f, v.image.shape[0], v.arm_xy, cam) for k, (f, v) in enumerate(zip(result.features, result.views))]
+            self.staged = [seen_on_table(k, f, v.image.shape[0], v.arm_xy, cam, handle_radius_m=job.drawing.tool.handle_radius_m) for k, (f, v) in enumerate(zip(result.features, result.views))]
             d = job.drawing
             result.puzzle_plan = plan_assembly(self.staged, solution.layout, solution.rotation_deg, d.clearance_m, d.assembly_min_m, d.assembly_max_m)
         except JigsawbotError as exc:
@@ -445,7 +445,7 @@ class PuzzleJob:
                     rec.success, rec.failure_reason, rec.message = True, None, ""
                     left = self.staged[sp.piece].moved(pose)
                     # The centring turned it on by the trim, about its handle.
-                    self.placed[sp.slot] = left.moved(Pose2.about(left.centroid_m, trim))
+                    self.placed[sp.slot] = left.moved(Pose2.about(left.handle_m, trim))
                     self._on_placed(sp.piece, self.staged[sp.piece].centroid_m)
                     break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
@@ -610,7 +610,7 @@ class PuzzleJob:
         if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
             put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
             try:
-                put.set_down(moving.centroid_m, ins.seam.grasp.yaw_grasp_rad)
+                put.set_down(moving.handle_m, ins.seam.grasp.yaw_grasp_rad)
             finally:
                 release(put.ctx)
         # Re-observe it where it lies now.

@@ -29,6 +29,7 @@ import shapely
 
 from jigsawbot.frames import Pose2
 from jigsawbot.geometry import Piece, convex_partition, prism, solid_prism
+from jigsawbot.geometry.handle import handle_point
 from jigsawbot.sim.config import CellConfig
 
 ARM_JOINTS = ("robot/x", "robot/y", "robot/z", "robot/yaw", "robot/pitch", "robot/roll")
@@ -60,7 +61,8 @@ class PiecePlacement:
     piece: Piece
     piece2world: Pose2
     handle: bool = False
-    """Whether a handle stands at the piece's centre of gravity (the gripper's grasp)."""
+    """Whether a handle stands on the piece (the gripper's grasp): at its centre of gravity
+    where the handle fits there (`geometry.handle.handle_point`)."""
 
 
 def _quat_z(theta: float) -> list[float]:
@@ -239,7 +241,10 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
     )
     if handle:
         h = pc.handle_height_m - piece.thickness_m
-        pos = [0.0, 0.0, piece.thickness_m + h / 2]
+        # At the centre of gravity where the handle's disc fits, else nearest it where it
+        # does (`geometry.handle`: the rule the controller applies to what it sees).
+        hx, hy = (float(v) for v in handle_point(piece.outline_points(), pc.handle_radius_m))
+        pos = [hx, hy, piece.thickness_m + h / 2]
         kw = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[pc.handle_radius_m, h / 2, 0], pos=pos)
         # The collision cylinder is drawn itself (the visual group, the handle's colour)
         # rather than doubled by an identical visual cylinder: MuJoCo's broadphase visits
@@ -259,7 +264,7 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
         )
         site = body.add_site()
         site.name = f"{name}/handle_top"
-        site.pos = [0.0, 0.0, pc.handle_height_m]
+        site.pos = [hx, hy, pc.handle_height_m]
         site.group = 4
 
 

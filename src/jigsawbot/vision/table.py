@@ -2,7 +2,7 @@
 the controller moves by:
 
 * `SeenPiece`: a piece as the camera saw it (outline, four sides and their kinds, centre
-  of gravity), made from CORNER's features by `seen_on_table`; `square_features`: SHAPE
+  of gravity, handle), made from CORNER's features by `seen_on_table`; `square_features`: SHAPE
   and CORNER on a view resampled to square pixels (`jigsawbot.vision.pixels`).
 * `MatePlan`: where the moving piece is, how it mates, where its handle must go, and the
   object frame of Fig. 4, with the paper's injected errors (eq. 25).
@@ -25,6 +25,7 @@ import shapely
 from jigsawbot.errors import VisionError
 from jigsawbot.frames import Pose2, rot2, wrap_angle
 from jigsawbot.geometry import SideKind
+from jigsawbot.geometry.handle import handle_point
 from jigsawbot.paper import CameraModel, rotation_error
 from jigsawbot.vision.corner import PieceFeatures, find_corners, side_centre
 from jigsawbot.vision.match import PAPER_CLEARANCE_M, PlaneFrame, TableMatch, match_on_table
@@ -57,12 +58,20 @@ class SeenPiece:
     centroid_m: np.ndarray
     polarity: str = "dark"
     """How the piece shows against the table ("dark" or "light"), as SHAPE saw it."""
+    handle_at_m: np.ndarray | None = None
+    """Where its handle stands, if not at the centre of gravity (`geometry.handle`)."""
+
+    @property
+    def handle_m(self) -> np.ndarray:
+        """Where the gripper grasps it: its handle (G1)."""
+        return self.centroid_m if self.handle_at_m is None else self.handle_at_m
 
     def moved(self, pose: Pose2) -> "SeenPiece":
         """The same piece moved rigidly by `pose`."""
         return SeenPiece(
             self.index, pose.apply(self.outline_m), tuple(pose.apply(s) for s in self.sides_m), self.kinds,
             pose.apply(self.centroid_m[None])[0], self.polarity,
+            None if self.handle_at_m is None else pose.apply(self.handle_at_m[None])[0],
         )
 
     def side_centre(self, k: int) -> np.ndarray:
@@ -76,24 +85,37 @@ class SeenPiece:
         return np.array([d[1], -d[0]])
 
 
-def seen_on_table(index: int, features: PieceFeatures, camera_rows: int, arm_xy, cam: CameraModel) -> SeenPiece:
+def seen_on_table(index: int, features: PieceFeatures, camera_rows: int, arm_xy, cam: CameraModel,
+                  handle_radius_m: float | None = None) -> SeenPiece:
     """`features` (CORNER on a view resampled to square pixels, `square_features`) mapped
     to table coordinates: back to the camera's pixels with the stretch the resample
     realised (`pixels.to_camera_px`), then eq. (2)-(3) with the arm at `arm_xy`, where the
-    view of `camera_rows` rows was taken."""
+    view of `camera_rows` rows was taken. With `handle_radius_m` (the drawing's), its
+    handle where the cell's rule puts it on the outline seen (`geometry.handle`), when
+    that is not the centre of gravity."""
     stretch = camera_rows / features.shape.image_shape[0]
     frame = PlaneFrame(cam, arm_xy)
 
     def table(points_px):
         return frame.to_plane(to_camera_px(points_px, stretch))
 
+    outline = table(features.shape.contour_px)
+    centroid = table(features.centroid_px)[0]
+    handle = None
+    if handle_radius_m is not None:
+        at = handle_point(outline, handle_radius_m)
+        # The rule's centre of gravity is the outline polygon's, the same point as
+        # SHAPE's centroid up to the pixel mapping: keep SHAPE's where the rule keeps it.
+        if float(np.linalg.norm(at - shapely.Polygon(outline).centroid.coords[0])) > 1e-9:
+            handle = at
     return SeenPiece(
         index,
-        table(features.shape.contour_px),
+        outline,
         tuple(table(s.points_px) for s in features.sides),
         tuple(s.kind for s in features.sides),
-        table(features.centroid_px)[0],
+        centroid,
         features.shape.polarity,
+        handle,
     )
 
 
@@ -113,6 +135,11 @@ class MatePlan:
     tab_depth_m: how far the convexity reaches beyond P1, away from G1.
     moving_area_m2: the moving piece's area (for eq. 1).
     moving_edge_distance_m: the paper's l of eq. (1), from G1 to the nearest outline point.
+    frame_xy: the point Y_obj aims at from P1 before the move, when it is not G1: the
+        centre of gravity of a piece whose handle had to stand off it (`geometry.handle`),
+        so that the object frame stays across the seam as it is with the handle at the
+        centre. G1 then lies off the Y_obj axis through P1 by `lateral_m` along X_obj,
+        which a tilt about X_obj leaves as it is; a is G1's offset along Y_obj.
     """
 
     handle_xy: np.ndarray
@@ -123,17 +150,29 @@ class MatePlan:
     tab_depth_m: float
     moving_area_m2: float
     moving_edge_distance_m: float
+    frame_xy: np.ndarray | None = None
 
     @property
     def a_m(self) -> float:
-        """The paper's a: distance from P1 to G1."""
-        return float(np.linalg.norm(self.handle_xy - self.moving_side_xy))
+        """The paper's a: distance from P1 to G1 (along Y_obj, with `frame_xy`)."""
+        if self.frame_xy is None:
+            return float(np.linalg.norm(self.handle_xy - self.moving_side_xy))
+        b = self.beta_now_rad
+        return float((self.handle_xy - self.moving_side_xy) @ np.array([-math.sin(b), math.cos(b)]))
+
+    @property
+    def lateral_m(self) -> float:
+        """G1's offset off the Y_obj axis through P1, along X_obj (0 without `frame_xy`)."""
+        if self.frame_xy is None:
+            return 0.0
+        b = self.beta_now_rad
+        return float((self.handle_xy - self.moving_side_xy) @ np.array([math.cos(b), math.sin(b)]))
 
     @property
     def beta_now_rad(self) -> float:
-        """The object frame's angle on the table before the move (Y_obj from P1 to G1,
-        Y_obj = (-sin beta, cos beta))."""
-        y = self.handle_xy - self.moving_side_xy
+        """The object frame's angle on the table before the move (Y_obj from P1 to G1, or
+        to `frame_xy`; Y_obj = (-sin beta, cos beta))."""
+        y = (self.handle_xy if self.frame_xy is None else self.frame_xy) - self.moving_side_xy
         return math.atan2(-y[0], y[1])
 
     @property
@@ -178,6 +217,7 @@ class MatePlan:
             "tab_depth_mm": self.tab_depth_m * 1e3,
             "moving_area_mm2": self.moving_area_m2 * 1e6,
             "moving_edge_distance_mm": self.moving_edge_distance_m * 1e3,
+            **({} if self.frame_xy is None else {"frame_xy_m": self.frame_xy.tolist(), "lateral_mm": self.lateral_m * 1e3}),
         }
 
 
@@ -190,15 +230,18 @@ def mate_plan(
     stationary_side_xy,
     rotation_rad: float,
     handle_target_xy,
+    frame_xy=None,
 ) -> MatePlan:
     """The one builder of a `MatePlan`, from the moving piece as seen on the table: its
     outline, its seam's side (polyline) and that side's centre P1, its handle G1 (its
     centre of gravity), the stationary side's centre P2, and the mating motion (rotation
-    theta and the handle's target G3). The tab depth (how far the side reaches beyond P1,
-    away from G1) is at least 0; the area and the nearest outline point to G1 are eq. (1)'s."""
+    theta and the handle's target G3); `frame_xy` (the centre of gravity) for a handle
+    off it. The tab depth (how far the side reaches beyond P1, away from G1 along Y_obj)
+    is at least 0; the area and the nearest outline point to G1 are eq. (1)'s."""
     g1 = np.asarray(handle_xy, float)
     p1 = np.asarray(moving_side_xy, float)
-    u = (g1 - p1) / max(np.linalg.norm(g1 - p1), 1e-12)
+    aim = g1 if frame_xy is None else np.asarray(frame_xy, float)
+    u = (aim - p1) / max(np.linalg.norm(aim - p1), 1e-12)
     tab_depth = float(np.max((p1 - np.asarray(side_m, float)) @ u))
     outline = shapely.Polygon(outline_m)
     return MatePlan(
@@ -210,6 +253,7 @@ def mate_plan(
         tab_depth_m=max(0.0, tab_depth),
         moving_area_m2=float(outline.area),
         moving_edge_distance_m=float(outline.exterior.distance(shapely.Point(*g1))),
+        frame_xy=None if frame_xy is None else aim,
     )
 
 
@@ -217,7 +261,7 @@ def plan_for_move(moving: SeenPiece, pose: Pose2, side: int, stationary_side_xy)
     """The `MatePlan` for moving `moving` by `pose` (where it lies -> where it goes), its
     seam along its side `side` against a stationary side centred at `stationary_side_xy`
     (for a free placement, any side and its own landing point)."""
-    g1 = moving.centroid_m
+    g1 = moving.handle_m
     return mate_plan(
         outline_m=moving.outline_m,
         side_m=moving.sides_m[side],
@@ -226,6 +270,7 @@ def plan_for_move(moving: SeenPiece, pose: Pose2, side: int, stationary_side_xy)
         stationary_side_xy=stationary_side_xy,
         rotation_rad=pose.theta,
         handle_target_xy=pose.apply(g1[None])[0],
+        frame_xy=None if moving.handle_at_m is None else moving.centroid_m,
     )
 
 
