@@ -143,3 +143,19 @@ def test_style_parts():
     assert parse_style("wavy+irregular") == {"wavy", "irregular"}
     with pytest.raises(ConfigError, match="node_jitter"):
         PuzzleConfig(style="irregular", node_jitter=0.5)
+
+
+def test_every_neck_stays_wide_enough_for_the_arm_camera_after_the_clearance():
+    """The cell's pieces (clearance taken off) keep 1 mm of material at their thinnest, two
+    of the arm camera's 0.5 mm pixels: a thinner neck vanishes in the image and SHAPE
+    cuts the tab off (varied-tabs seeds 6 and 9 did, with the old 0.03 `MIN_WALL`)."""
+    from shapely.geometry import Polygon
+
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+
+    for style in ("varied-tabs",):
+        for seed in range(10):
+            for piece in generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=seed, style=style)).pieces:
+                poly = Polygon(piece.outline_points())
+                thin = poly.buffer(-0.0005, join_style="mitre", mitre_limit=4.0)
+                assert thin.geom_type == "Polygon" and thin.area > 0.5 * poly.area, (style, seed)

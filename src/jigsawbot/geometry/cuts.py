@@ -42,9 +42,15 @@ TAB_SHAPES = ("round", "oval", "bulb")
 MIN_CORNER_DEG, MAX_CORNER_DEG = 55.0, 125.0
 MIN_SIDE, MAX_SIDE = 0.5, 1.7  # side length bounds, piece sizes
 MAX_SIDE_RATIO = 2.2  # longest to shortest side of one piece
-MIN_WALL = 0.03
+MIN_WALL = 0.05
 """Thinnest material of a piece (a neck, a corner between two tabs) before the clearance,
-as a fraction of the piece size: a piece shrunk by this much must stay in one part."""
+as a fraction of the piece size: a piece shrunk by this much must stay in one part.
+2 mm at 40 mm: the default clearance (0.76 mm) takes half its width off either side of a
+neck, and what is left (1.2 mm) must still show in the arm camera's 0.5 mm pixels. At
+0.03 a bulb tab's neck kept 0.44 mm: SHAPE cut the tab off (varied-tabs 3 x 3, seeds 6
+and 9: a piece lost its tab and the solver left it out of the layout). Changing it from
+0.03 redrew only varied-tabs 3 x 3s of seeds 6, 7 and 9 of the tuning seeds 0-9 and the
+5 x 5 of seed 1 (irregular and wavy: none)."""
 
 
 def parse_style(style: str) -> frozenset[str]:
