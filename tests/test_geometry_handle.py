@@ -97,3 +97,30 @@ def test_the_cell_builds_the_handle_where_the_rule_puts_it():
     assert np.linalg.norm(at) > 0.005  # moved off the centre of gravity
     assert np.allclose(cell.model.geom("piece1/handle").pos[:2], at)
     assert np.allclose(cell.model.geom("piece2/handle").pos[:2], 0.0)  # piece 0: fits at its centre
+
+
+def _seen_square(skew_deg: float, handle=None):
+    """A 40 mm piece whose side 0 (along y = 0, its centre P1 at the origin) lies so that
+    the line from P1 to the centre of gravity runs `skew_deg` off the side's inward normal."""
+    from jigsawbot.geometry import SideKind
+    from jigsawbot.vision.table import SeenPiece
+
+    t = math.radians(skew_deg)
+    c = np.array([0.02 * math.tan(t), 0.02])  # centre of gravity, P1 at the origin
+    sides = (np.array([[-0.02, 0.0], [0.0, 0.0], [0.02, 0.0]]), np.array([[0.02, 0.0], [0.02, 0.04]]),
+             np.array([[0.02, 0.04], [-0.02, 0.04]]), np.array([[-0.02, 0.04], [-0.02, 0.0]]))
+    outline = np.vstack([s[:-1] for s in sides])
+    return SeenPiece(0, outline, sides, (SideKind.TAB, SideKind.FLAT, SideKind.FLAT, SideKind.FLAT), c, "dark", handle)
+
+
+def test_the_object_frame_runs_across_a_skewed_seam_and_keeps_the_papers_elsewhere():
+    from jigsawbot.frames import Pose2
+    from jigsawbot.vision.table import FRAME_SKEW_MAX_RAD, plan_for_move
+
+    limit = math.degrees(FRAME_SKEW_MAX_RAD)
+    mild = plan_for_move(_seen_square(limit - 2), Pose2(0, 0, 0), 0, np.zeros(2))
+    assert mild.frame_xy is None  # the paper's P1 -> G1, as before
+    assert abs(math.degrees(mild.beta_rad) + (limit - 2)) < 1e-6  # Y_obj = (-sin b, cos b) towards G1
+    steep = plan_for_move(_seen_square(limit + 5), Pose2(0, 0, 0), 0, np.zeros(2))
+    assert steep.frame_xy is not None and abs(math.degrees(steep.beta_rad)) < 1e-6  # across the seam: +y
+    assert steep.lateral_m > 0.003 and math.isclose(steep.a_m, 0.02, rel_tol=1e-9)

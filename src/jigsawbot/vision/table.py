@@ -257,20 +257,36 @@ def mate_plan(
     )
 
 
+FRAME_SKEW_MAX_RAD: float | None = math.radians(10.0)
+"""The whole-puzzle job's object frame: Y_obj from P1 towards the centre of gravity (the
+paper's P1 -> G1), unless that runs more than this off the seam chord's inward normal,
+as on skewed irregular pieces (median 5.5 deg, 10 % over 13.8 deg on the 3 x 3s of seeds
+0-9; the regular cut's at most 9.3 deg): then along that normal, so that the slides
+towards the seam and the searches for the concavity's walls run across and along the
+seam. None: always P1 -> centre of gravity."""
+
+
 def plan_for_move(moving: SeenPiece, pose: Pose2, side: int, stationary_side_xy) -> MatePlan:
     """The `MatePlan` for moving `moving` by `pose` (where it lies -> where it goes), its
     seam along its side `side` against a stationary side centred at `stationary_side_xy`
     (for a free placement, any side and its own landing point)."""
     g1 = moving.handle_m
+    p1 = moving.side_centre(side)
+    aim = moving.centroid_m
+    inward = -moving.side_normal(side)
+    to_aim = aim - p1
+    skew = math.atan2(float(inward[0] * to_aim[1] - inward[1] * to_aim[0]), float(inward @ to_aim))
+    if FRAME_SKEW_MAX_RAD is not None and abs(skew) > FRAME_SKEW_MAX_RAD:
+        aim = p1 + inward * float(np.linalg.norm(to_aim))
     return mate_plan(
         outline_m=moving.outline_m,
         side_m=moving.sides_m[side],
         handle_xy=g1,
-        moving_side_xy=moving.side_centre(side),
+        moving_side_xy=p1,
         stationary_side_xy=stationary_side_xy,
         rotation_rad=pose.theta,
         handle_target_xy=pose.apply(g1[None])[0],
-        frame_xy=None if moving.handle_at_m is None else moving.centroid_m,
+        frame_xy=None if np.array_equal(aim, g1) else aim,
     )
 
 
