@@ -19,10 +19,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import shapely
 
-from jigsawbot.errors import VisionError
+from jigsawbot.errors import AmbiguousImage, VisionError
 from jigsawbot.frames import Pose2, rot2, wrap_angle
 from jigsawbot.geometry import SideKind
 from jigsawbot.geometry.handle import handle_point
@@ -30,7 +31,7 @@ from jigsawbot.paper import CameraModel, rotation_error
 from jigsawbot.vision.corner import PieceFeatures, find_corners, side_centre
 from jigsawbot.vision.match import PAPER_CLEARANCE_M, PlaneFrame, TableMatch, match_on_table
 from jigsawbot.vision.pixels import to_camera_px, to_square_image
-from jigsawbot.vision.shape import extract_shape
+from jigsawbot.vision.shape import extract_shape, normalise
 
 
 # --- a piece as seen -----------------------------------------------------------------
@@ -42,7 +43,43 @@ def square_features(image: np.ndarray, cam: CameraModel) -> PieceFeatures:
     shares one isotropic scale of `cam.projection` metres a pixel: what the global solver
     compares across pieces. The image is a top view (turned, not mirrored), so the shapes
     are the pieces' own."""
-    return find_corners(extract_shape(to_square_image(image, cam.xscale), centred=True))
+    square = to_square_image(image, cam.xscale)
+    try:
+        return find_corners(extract_shape(square, centred=True))
+    except AmbiguousImage:
+        # A handle's light top joined to a blank by a thread of background (on a piece
+        # whose blank reaches near its handle) makes the blank seem to run into the
+        # piece's middle, and CORNER's one-piece test refuses it. Close such threads
+        # and take the handle's disc as piece, then look again; if it is still refused,
+        # it is (as the test says) more than one piece.
+        return find_corners(extract_shape(close_handle_threads(square), centred=True))
+
+
+HANDLE_THREAD_PX = 2
+"""`close_handle_threads`: the radius (pixels) of the closing that joins a handle's disc
+to the piece across a thread of background: threads up to about 4 px (2 mm on the arm
+camera) wide. A blank's mouth is wider (a tab's neck plus the clearance, over 2.7 mm)."""
+
+
+def close_handle_threads(image: np.ndarray) -> np.ndarray:
+    """`image` with the piece mask closed by a disc of `HANDLE_THREAD_PX` and its holes
+    filled, the added pixels painted at the piece's level: a handle's top that touched
+    the outline through a thread of background becomes part of the piece. Written here
+    (an OpenCV closing and a flood fill) because SHAPE, shared with the photo sets, must
+    keep what it sees."""
+    f, _ = normalise(image)
+    mask = (cv2.GaussianBlur(f, (0, 0), 1.0) > 0.5).astype(np.uint8)
+    k = 2 * HANDLE_THREAD_PX + 1
+    closed = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    # Holes: background not reachable from the image border.
+    padded = np.pad((1 - closed).astype(np.uint8), 1, constant_values=1)
+    cv2.floodFill(padded, None, (0, 0), 2)
+    holes = padded[1:-1, 1:-1] == 1
+    add = ((closed > 0) | holes) & (mask == 0)
+    out = np.array(image, copy=True)
+    level = np.median(out[mask > 0], axis=0)
+    out[add] = level.astype(out.dtype)
+    return out
 
 
 @dataclass(frozen=True)
