@@ -169,7 +169,9 @@ def _remove_rotation_error_steps(ctx: Context, seam: Seam, side: str, watch_elbo
         here.x, here.y, here.z, here.yaw, seam.tab_reach_m, ctx.tool.handle_length_m, ctx.tool.f_m,
         cfg.tilt_rad, alpha, wrap_angle(plan.beta_rad),
     )
-    if not np.allclose([now.x, now.y, now.z], [eq.x, eq.y, eq.z], atol=1e-6):
+    # (Eq. 17-20 put J on the gripper's y axis; a handle off the axis through P1, or
+    # an object frame along a skewed seam's normal, moves J off it by `lateral_m`.)
+    if plan.lateral_m == 0.0 and not np.allclose([now.x, now.y, now.z], [eq.x, eq.y, eq.z], atol=1e-6):
         raise AssertionError("rotation arc does not end on eq. (17)-(20)")
     freed = bool(freed_now)
     ctx.log.rotation_error_removed = freed
