@@ -89,6 +89,7 @@ def main() -> None:
         med = [summary[g][f"{'wall' if key == 'wall_time_s' else 'sim'}_s_per_piece_median"] for g in grids]
         ax.plot([_pieces(g) for g in grids], med, marker=marker)
     ax.set_xscale("log")
+    ax.minorticks_off()  # the grids' own ticks only
     ax.set_xticks([_pieces(g) for g in grids], grids)
     ax.set_xlabel("puzzle (pieces, log scale)")
     ax.set_ylabel("seconds per piece")
