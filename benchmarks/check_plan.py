@@ -20,7 +20,7 @@ import shapely
 from jigsawbot.assembly.job import AssemblyJob
 from jigsawbot.assembly.puzzle_job import PuzzleJob, PuzzleJobConfig, PuzzleResult
 from jigsawbot.experiments.provenance import versions
-from jigsawbot.experiments.puzzle_run import _errors, build_puzzle_cell, parse_grid, rigid_fit
+from jigsawbot.experiments.puzzle_run import _errors, block_scale, build_puzzle_cell, parse_grid, rigid_fit
 from jigsawbot.experiments.run import job_config
 from jigsawbot.sim.truth import Truth
 
@@ -66,12 +66,7 @@ def main() -> None:
         ratio.append(math.sqrt(seen_poly.area / true_poly.area))
     fit = rigid_fit(solved, planned)
     err = _errors(fit, solved, planned)
-    # The plan's scale against the truth: the least-squares similarity between the solved
-    # and the planned centres (after the rigid fit), 1 when the pitch is right.
-    a = np.array([[solved[k].x, solved[k].y] for k in solved])
-    b = np.array([(lambda p: [p.x, p.y])(fit.inverse().compose(planned[k])) for k in solved])
-    a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
-    scale = float((a0 * b0).sum() / (a0 * a0).sum())
+    scale = block_scale(fit, solved, planned)  # the plan's scale against the truth
     pos = [[None] * cols for _ in range(rows)]
     rot = [[None] * cols for _ in range(rows)]
     for sp in res.puzzle_plan:

@@ -231,3 +231,13 @@ def test_a_placed_piece_knocked_out_of_place_is_set_back_before_the_next_goes_in
     assert 1.0 < set_back[0]["moved_mm"] < 2.5
     assert knocked["after_mm"] < 0.4  # back where it was left once the next piece is in
     assert result["pieces_in_tolerance"] == 3, [(k, p["failure_reason"]) for k, p in rows.items()]
+
+
+def test_block_scale_reads_a_compressed_block():
+    from jigsawbot.experiments.puzzle_run import block_scale, rigid_fit
+    from jigsawbot.frames import Pose2
+
+    solved = {k: Pose2(0.04 * (k % 3), 0.04 * (k // 3), 0.0) for k in range(9)}
+    moved = Pose2(0.3, 0.2, 0.4)
+    now = {k: moved.compose(Pose2(0.999 * p.x, 0.999 * p.y, 0.0)) for k, p in solved.items()}
+    assert abs(block_scale(rigid_fit(solved, now), solved, now) - 0.999) < 1e-9

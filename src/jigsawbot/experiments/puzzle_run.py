@@ -248,6 +248,17 @@ def rigid_fit(solved: dict, now: dict) -> Pose2:
     return best
 
 
+def block_scale(fit: Pose2, solved: dict, now: dict) -> float:
+    """The scale of the pieces' poses `now` (piece -> Pose2) against the `solved` layout,
+    once `fit` (from `rigid_fit`) is taken off: the least-squares similarity of their
+    centres, 1 when the pitch is right, below 1 for a compressed block."""
+    back = [fit.inverse().compose(now[k]) for k in solved]
+    a = np.array([[solved[k].x, solved[k].y] for k in solved])
+    b = np.array([[p.x, p.y] for p in back])
+    a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
+    return float((a0 * b0).sum() / (a0 * a0).sum())
+
+
 def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Watcher) -> dict:
     """The finished puzzle against the truth: the rigid fit of every placed piece to the
     true solved layout, each piece's errors, the seams, the neighbours' pushes, the
@@ -287,10 +298,7 @@ def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Wat
         back = {k: fit.inverse().compose(now[k]) for k in solved}
         offsets = {k: [1e3 * (back[k].x - solved[k].x), 1e3 * (back[k].y - solved[k].y)] for k in solved}
         if len(solved) >= 2:
-            a = np.array([[solved[k].x, solved[k].y] for k in solved])
-            b = np.array([[back[k].x, back[k].y] for k in solved])
-            a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
-            out["block_scale"] = float((a0 * b0).sum() / (a0 * a0).sum())
+            out["block_scale"] = block_scale(fit, solved, now)
     slipped_names = {e.piece for e in truth.slip_events}
     per_piece = []
     for r in done.pieces:
