@@ -74,6 +74,16 @@ def _jigsawbot(*args, cwd):
     return subprocess.run([*COMMAND, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
+def _square_piece():
+    """A seen square piece of four flat sides, for the drift control's arithmetic."""
+    from jigsawbot.geometry import SideKind
+    from jigsawbot.vision.table import SeenPiece
+
+    out = _outline()
+    sides = tuple(out[k * 100:(k + 1) * 100 + 1] for k in range(3)) + (np.vstack([out[300:], out[:1]]),)
+    return SeenPiece(0, out, sides, (SideKind.FLAT,) * 4, out.mean(axis=0))
+
+
 def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
     """The piece fitted onto a neighbour that an insertion turned by 0.4 deg is turned
     back by that much, whatever the whole block's own turn; a larger turn is limited."""
@@ -81,12 +91,8 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
 
     from jigsawbot.assembly.puzzle_job import PieceRecord, PuzzleJob, PuzzleJobConfig
     from jigsawbot.assembly.vocabulary import Strategy
-    from jigsawbot.geometry import SideKind
-    from jigsawbot.vision.table import SeenPiece
 
-    out = _outline()
-    sides = tuple(out[k * 100:(k + 1) * 100 + 1] for k in range(3)) + (np.vstack([out[300:], out[:1]]),)
-    piece = SeenPiece(0, out, sides, (SideKind.FLAT,) * 4, out.mean(axis=0))
+    piece = _square_piece()
     planned = {(0, 0): piece, (0, 1): piece.moved(Pose2(0.04, 0.0, 0.0))}
     block = Pose2(0.1, 0.2, math.radians(0.3))  # the whole block, moved and turned as one
     job = object.__new__(PuzzleJob)
@@ -241,3 +247,26 @@ def test_block_scale_reads_a_compressed_block():
     moved = Pose2(0.3, 0.2, 0.4)
     now = {k: moved.compose(Pose2(0.999 * p.x, 0.999 * p.y, 0.0)) for k, p in solved.items()}
     assert abs(block_scale(rigid_fit(solved, now), solved, now) - 0.999) < 1e-9
+
+
+def test_xy_trim_moves_a_piece_towards_the_plan_within_its_limit():
+    """Drift control's shift: the plan's centre for the slot, in the block as it now lies,
+    less the centre of the piece as fitted onto its neighbours, limited in length."""
+    from jigsawbot.assembly.puzzle_job import PieceRecord, PuzzleJob, PuzzleJobConfig
+    from jigsawbot.assembly.vocabulary import Strategy
+
+    piece = _square_piece()
+    planned = {(0, 0): piece, (0, 1): piece.moved(Pose2(0.04, 0.0, 0.0))}
+    block = Pose2(0.1, 0.2, math.radians(0.3))
+    job = object.__new__(PuzzleJob)
+    job.planned = planned
+    job.placed = {(0, 0): planned[(0, 0)].moved(block)}
+    for off_mm, limit_mm, expect_mm in (((0.1, 0.0), 0.2, (-0.1, 0.0)), ((0.0, -0.05), 0.2, (0.0, 0.05)), ((0.3, 0.4), 0.2, (-0.12, -0.16))):
+        fitted = planned[(0, 1)].moved(block).moved(Pose2(off_mm[0] * 1e-3, off_mm[1] * 1e-3, 0.0))
+        job.config = PuzzleJobConfig(1, 2, xy_trim_max_m=limit_mm * 1e-3)
+        rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
+        shift = job._xy_trim((0, 1), fitted, rec)
+        assert np.allclose(np.array(shift) * 1e3, expect_mm, atol=1e-6)
+        assert np.allclose(rec.xy_to_plan_mm, [-v for v in off_mm], atol=1e-6)
+    job.config = PuzzleJobConfig(1, 2, hold_xy_to_plan=False)
+    assert job._xy_trim((0, 1), fitted, PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)) == (0.0, 0.0)

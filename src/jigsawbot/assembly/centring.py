@@ -84,11 +84,16 @@ def _centre_xy_steps(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> St
     # the designed clearance, which is the mated gap across the seam. The way out
     # (+Y_obj) is held only by the convexity's shallow undercut, no wall to centre on.
     y_obj, x_obj = plan.y_obj(), plan.x_obj()
+    # The whole puzzle's drift control shifts each stand-off found by force by its
+    # component of the job's shift towards the plan (small: inside the clearance).
+    trim = np.asarray(seam.xy_trim_m, float)
     r = yield from ctx.motion.move_steps(ctx.offset_xy(centre, -mm(3.0) * y_obj), until=ctx.touch_against(-y_obj))
     if r.stopped_by_condition:
         seam_xy = ctx.xy(r.measured)
-        goal = seam_xy + ctx.clearance_m * y_obj
+        goal = seam_xy + (ctx.clearance_m + trim @ y_obj) * y_obj
         rec.detail["standoff_mm"] = ctx.clearance_m * 1e3
+        if trim.any():
+            rec.detail["xy_trim_mm"] = [float(v) * 1e3 for v in trim]
         shift = ((goal - ctx.xy(centre)) @ y_obj) * y_obj
         centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
         rec.detail[f"shift_y{tag}_mm"] = float(((goal - ctx.xy(r.measured)) @ y_obj) * 1e3)
@@ -99,7 +104,7 @@ def _centre_xy_steps(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> St
         n2 = np.asarray(seam.second_normal_xy, float)
         r = yield from ctx.motion.move_steps(ctx.offset_xy(centre, mm(3.0) * n2), until=ctx.touch_against(n2))
         if r.stopped_by_condition:
-            goal = ctx.xy(r.measured) - ctx.clearance_m * n2
+            goal = ctx.xy(r.measured) - (ctx.clearance_m - trim @ n2) * n2
             shift = ((goal - ctx.xy(centre)) @ n2) * n2
             centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
             rec.detail[f"shift_n2{tag}_mm"] = float(((goal - ctx.xy(r.measured)) @ n2) * 1e3)
@@ -114,7 +119,7 @@ def _centre_xy_steps(ctx: Context, seam: Seam, rec: PhaseRecord, tag: str) -> St
         if r.stopped_by_condition:
             hits.append(ctx.xy(r.measured))
     if len(hits) == 2:
-        mid = 0.5 * (hits[0] + hits[1])
+        mid = 0.5 * (hits[0] + hits[1]) + (trim @ x_obj) * x_obj
         shift = ((mid - ctx.xy(centre)) @ x_obj) * x_obj
         centre = ctx.at_xy(centre, ctx.xy(centre) + shift)
         yield from ctx.motion.move_steps(centre, speed_m_s=cfg.motion.contact_speed_m_s)

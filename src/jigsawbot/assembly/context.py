@@ -50,6 +50,10 @@ class Seam:
     """A turn the centring adds after aligning the piece on the seam (`centring`): the
     whole-puzzle job's drift control, from the plan's yaw against the neighbour's seam as
     seen (`jigsawbot.assembly.puzzle_job`); 0 for the two-piece job."""
+    xy_trim_m: tuple[float, float] = (0.0, 0.0)
+    """A shift (table x, y) the centring adds to the stand-offs it finds by force: the
+    whole-puzzle job's drift control towards the plan's position (`centring`); 0 for the
+    two-piece job."""
 
     @property
     def s(self) -> float:

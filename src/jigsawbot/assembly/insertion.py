@@ -84,14 +84,16 @@ class SeamInsertion:
     def log(self) -> AssemblyLog:
         return self.ctx.log
 
-    def run(self, plan: MatePlan, second_normal_xy=None, yaw_trim_rad: float = 0.0) -> AssemblyLog:
+    def run(self, plan: MatePlan, second_normal_xy=None, yaw_trim_rad: float = 0.0, xy_trim_m=(0.0, 0.0)) -> AssemblyLog:
         """Pick, raw positioning, transition, fine assembly, release. Never raises for an
         assembly that goes wrong: the reason is in the returned log. `second_normal_xy`:
-        see `Seam` (an L-shaped pocket); `yaw_trim_rad`: see `Seam` (drift control)."""
+        see `Seam` (an L-shaped pocket); `yaw_trim_rad`, `xy_trim_m`: see `Seam` (drift
+        control)."""
         ctx = self.ctx
         try:
             n2 = None if second_normal_xy is None else (float(second_normal_xy[0]), float(second_normal_xy[1]))
-            seam = self.seam = Seam(plan, pick(ctx, plan), ctx.tool, n2, float(yaw_trim_rad))
+            shift = (float(xy_trim_m[0]), float(xy_trim_m[1]))
+            seam = self.seam = Seam(plan, pick(ctx, plan), ctx.tool, n2, float(yaw_trim_rad), shift)
             self._place(seam)
             release(ctx)
         except (AssemblyFailed, SafetyStop) as exc:

@@ -201,6 +201,14 @@ class PuzzleJobConfig:
     yaw_trim_max_rad: float = math.radians(0.5)
     """Choice: the largest such turn. At 20 mm from the piece's centre it moves the seam
     by 0.17 mm, a fifth of the paper's clearance."""
+    hold_xy_to_plan: bool = True
+    """Drift control: shift each nested piece's stand-offs (and, on one seam, its centre
+    between the concavity's walls) towards where the plan puts it in the block as the
+    block now lies (`PuzzleJob._xy_trim`), instead of one clearance off its neighbours
+    as they are, which passes each seam's few hundredths of a millimetre on down a row."""
+    xy_trim_max_m: float = 0.2e-3
+    """Choice: the largest such shift, a quarter of the paper's clearance: the seam's gap
+    stays at least 0.56 mm."""
 
     def __post_init__(self):
         if self.rows < 1 or self.cols < 1 or self.rows * self.cols < 2:
@@ -234,6 +242,9 @@ class PieceRecord:
     yaw_to_plan_deg: float | None = None
     """... and how far the plan's yaw for this piece was from the pose fitted onto its
     neighbours as they are (the trim asked of the centring, before the limit)."""
+    xy_to_plan_mm: list | None = None
+    """... and how far (table x, y) the plan's position for it was from that pose, once
+    turned by the yaw trim (the shift asked of the centring, before the limit)."""
     logs: list[AssemblyLog] = field(default_factory=list)
     clearance_mm: float = 0.0
     set_back: list[dict] = field(default_factory=list)
@@ -258,6 +269,7 @@ class PieceRecord:
             "plan": self.plan,
             "block_turn_deg": self.block_turn_deg,
             "yaw_to_plan_deg": self.yaw_to_plan_deg,
+            "xy_to_plan_mm": self.xy_to_plan_mm,
             "neighbours_set_back": self.set_back,
             "elbow_hit": next((lg.elbow_hit for lg in self.logs if lg.elbow_hit), None),
             "phases": [ph for lg in self.logs for ph in lg.to_dict()["phases"]],
@@ -433,19 +445,20 @@ class PuzzleJob:
             ins = None
             try:
                 say("re-observing its neighbours" if neighbours else "placing the first piece")
-                plan, pose, n2, trim = self._plan_for(sp, neighbours, rec)
+                plan, pose, n2, trim, shift = self._plan_for(sp, neighbours, rec)
                 plan = self._with_error(plan, k)
                 rec.plan = plan.to_dict()
                 say(f"nesting ({rec.strategy.replace('_', ' ')})")
                 kind = FreePlacement if not neighbours else SeamInsertion
                 ins = kind(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
-                log = ins.run(plan, n2, trim)
+                log = ins.run(plan, n2, trim, shift)
                 rec.logs.append(log)
                 if log.failure_reason is None:
                     rec.success, rec.failure_reason, rec.message = True, None, ""
                     left = self.staged[sp.piece].moved(pose)
-                    # The centring turned it on by the trim, about its handle.
-                    self.placed[sp.slot] = left.moved(Pose2.about(left.handle_m, trim))
+                    # The centring turned it on by the trim, about its handle, and
+                    # shifted its stand-offs by the shift.
+                    self.placed[sp.slot] = left.moved(Pose2.about(left.handle_m, trim)).moved(Pose2(shift[0], shift[1], 0.0))
                     self._on_placed(sp.piece, self.staged[sp.piece].centroid_m)
                     break
                 rec.failure_reason, rec.message = log.failure_reason, log.message
@@ -484,10 +497,10 @@ class PuzzleJob:
     def _plan_for(self, sp: SlotPlan, neighbours, rec: PieceRecord):
         """Re-observe the neighbours, then fit the moving piece's sides onto theirs as
         they are. Returns (plan, staging -> mated pose, second seam's normal or None, the
-        yaw trim of the drift control)."""
+        yaw trim and the shift (table x, y, m) of the drift control)."""
         moving = self.staged[sp.piece]
         if not neighbours:
-            return _free_move_plan(moving, sp.pose), sp.pose, None, 0.0
+            return _free_move_plan(moving, sp.pose), sp.pose, None, 0.0, (0.0, 0.0)
         self._reobserve(neighbours, rec, sp.slot)
         pairs, dirs = _seam_pairs(moving, sp.rot, sp.slot, self.placed, self.rots, self.cell.drawing.clearance_m)
         pose, _ = fit_reversed_sides(pairs)
@@ -502,7 +515,10 @@ class PuzzleJob:
         # (a deferred piece between two) is left to the fit of the target.
         second = [d for d in dirs[1:] if d != (primary + 2) % 4][:1]
         n2 = rot2(pose.theta) @ moving.side_normal(facing(sp.rot, second[0])) if second else None
-        return plan, pose, n2, self._yaw_trim(sp.slot, moving.moved(pose), rec)
+        fitted = moving.moved(pose)
+        trim = self._yaw_trim(sp.slot, fitted, rec)
+        shift = self._xy_trim(sp.slot, fitted.moved(Pose2.about(fitted.handle_m, trim)), rec)
+        return plan, pose, n2, trim, shift
 
     def _block_fit(self) -> Pose2:
         """The placed block's rigid motion from the plan to where the job now believes
@@ -527,6 +543,25 @@ class PuzzleJob:
         rec.block_turn_deg, rec.yaw_to_plan_deg = math.degrees(block.theta), math.degrees(turn)
         lim = self.config.yaw_trim_max_rad
         return float(np.clip(turn, -lim, lim))
+
+    def _xy_trim(self, slot, fitted: SeenPiece, rec: PieceRecord) -> tuple[float, float]:
+        """Drift control: how far (table x, y, m) to shift the piece's stand-offs from its
+        neighbours so that it lies where the plan puts its slot in the block as the block
+        now lies (`_block_fit`): the plan's centre less the centre of `fitted` (the piece
+        fitted onto its neighbours as they are, turned by the yaw trim). The centring
+        applies its components along each seam's normal (and across a single seam); the
+        shift is limited to `PuzzleJobConfig.xy_trim_max_m` in length, inside the
+        clearance, so the force-found seams still set the piece's place."""
+        if not self.config.hold_xy_to_plan or not self.placed:
+            return (0.0, 0.0)
+        want = self._block_fit().apply(self.planned[slot].outline_m).mean(axis=0)
+        d = want - fitted.outline_m.mean(axis=0)
+        rec.xy_to_plan_mm = [float(v) * 1e3 for v in d]
+        n = float(np.linalg.norm(d))
+        lim = self.config.xy_trim_max_m
+        if n > lim:
+            d = d * (lim / n)
+        return (float(d[0]), float(d[1]))
 
     def _reobserve(self, neighbours, rec: PieceRecord, slot, set_back: bool = True) -> None:
         """One image centred on the neighbours; each neighbour's known outline fitted
