@@ -104,14 +104,20 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
         fitted = planned[(0, 1)].moved(block)
         fitted = fitted.moved(Pose2.about((0.12, 0.22), math.radians(extra_deg)))
         for hold, expect in ((True, want_deg), (False, 0.0)):
-            job.config = PuzzleJobConfig(1, 2, hold_yaw_to_plan=hold)
+            job.config = PuzzleJobConfig(1, 2, hold_yaw_to_plan=hold, block_fit_turns=True)
             rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
             trim = job._yaw_trim((0, 1), fitted, rec)
             assert math.degrees(trim) == pytest.approx(expect, abs=1e-6)
     assert rec.block_turn_deg is None  # not asked when drift control is off
-    job.config = PuzzleJobConfig(1, 2)
+    job.config = PuzzleJobConfig(1, 2, block_fit_turns=True)
     job._yaw_trim((0, 1), fitted, rec)
     assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
+    # By default the block is only shifted, never turned: the plan's own yaw is the aim,
+    # so the block's turn is taken out too (0.3 + 1.0 deg asked, the record still shows
+    # the turn a free fit would have followed).
+    job.config = PuzzleJobConfig(1, 2)
+    assert math.degrees(job._yaw_trim((0, 1), fitted, rec)) == pytest.approx(-0.5, abs=1e-6)
+    assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.3, abs=1e-3)
 
 
 def test_grid_option_is_checked_before_any_work(tmp_path):
@@ -263,7 +269,7 @@ def test_xy_trim_moves_a_piece_towards_the_plan_within_its_limit():
     job.placed = {(0, 0): planned[(0, 0)].moved(block)}
     for off_mm, limit_mm, expect_mm in (((0.1, 0.0), 0.2, (-0.1, 0.0)), ((0.0, -0.05), 0.2, (0.0, 0.05)), ((0.3, 0.4), 0.2, (-0.12, -0.16))):
         fitted = planned[(0, 1)].moved(block).moved(Pose2(off_mm[0] * 1e-3, off_mm[1] * 1e-3, 0.0))
-        job.config = PuzzleJobConfig(1, 2, xy_trim_max_m=limit_mm * 1e-3)
+        job.config = PuzzleJobConfig(1, 2, xy_trim_max_m=limit_mm * 1e-3, block_fit_turns=True)
         rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
         shift = job._xy_trim((0, 1), fitted, rec)
         assert np.allclose(np.array(shift) * 1e3, expect_mm, atol=1e-6)

@@ -201,6 +201,9 @@ class PuzzleJobConfig:
     yaw_trim_max_rad: float = math.radians(0.5)
     """Choice: the largest such turn. At 20 mm from the piece's centre it moves the seam
     by 0.17 mm, a fifth of the paper's clearance."""
+    block_fit_turns: bool = False
+    """Drift control: whether the block as it now lies (`PuzzleJob._block_fit`) may be
+    turned from the plan, or only shifted (the choice: see there)."""
     hold_xy_to_plan: bool = True
     """Drift control: shift each nested piece's stand-offs (and, on one seam, its centre
     between the concavity's walls) towards where the plan puts it in the block as the
@@ -520,14 +523,20 @@ class PuzzleJob:
         shift = self._xy_trim(sp.slot, fitted.moved(Pose2.about(fitted.handle_m, trim)), rec)
         return plan, pose, n2, trim, shift
 
-    def _block_fit(self) -> Pose2:
-        """The placed block's rigid motion from the plan to where the job now believes
-        its pieces are (each re-observed one where it was last seen): a least-squares fit
-        over every placed piece's outline, so no one piece's push or turn sets it."""
+    def _block_fit(self, turn: bool | None = None) -> Pose2:
+        """The placed block's motion from the plan to where the job now believes its
+        pieces are (each re-observed one where it was last seen): a least-squares fit over
+        every placed piece's outline, so no one piece's push or turn sets it. A shift
+        only unless `PuzzleJobConfig.block_fit_turns` (or `turn`): a row whose pieces
+        each sit a little aside of the last looks like a turned block, and a fit free to
+        turn would follow it; the pieces on the magnetic table do not turn as one."""
         slots = sorted(self.placed)
         src = np.concatenate([self.planned[s].outline_m[::4] for s in slots])
         dst = np.concatenate([self.placed[s].outline_m[::4] for s in slots])
-        return Pose2.fit(src, dst)
+        if self.config.block_fit_turns if turn is None else turn:
+            return Pose2.fit(src, dst)
+        d = (dst - src).mean(axis=0)
+        return Pose2(float(d[0]), float(d[1]), 0.0)
 
     def _yaw_trim(self, slot, fitted: SeenPiece, rec: PieceRecord) -> float:
         """Drift control: how far to turn the piece, once it is aligned on its seam, so
@@ -540,7 +549,8 @@ class PuzzleJob:
         block = self._block_fit()
         want = block.apply(self.planned[slot].outline_m)
         turn = Pose2.fit(fitted.outline_m, want).theta
-        rec.block_turn_deg, rec.yaw_to_plan_deg = math.degrees(block.theta), math.degrees(turn)
+        # Recorded: the turn a fit free to turn would give (the drift it is kept from following).
+        rec.block_turn_deg, rec.yaw_to_plan_deg = math.degrees(self._block_fit(turn=True).theta), math.degrees(turn)
         lim = self.config.yaw_trim_max_rad
         return float(np.clip(turn, -lim, lim))
 
@@ -630,10 +640,25 @@ class PuzzleJob:
         self._progress(f"the piece in slot {nb[0]},{nb[1]} was found moved {worst_mm:.2f} mm (more than the clearance): "
                        "setting it back where it was left")
         plan = _free_move_plan(now, Pose2.fit(now.outline_m, believed.outline_m))
-        log = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion).run(plan)
+        ins = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
+        log = ins.run(plan)
         rec.logs.append(log)
         rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})
         if log.failure_reason is not None:
+            # A failed placement retreats with the piece still in the fingers; left
+            # there, every later piece would start with it in hand (a 10 x 10 lost six
+            # pieces in a row that way, each stopped at once). Set it down again where it
+            # was lifted from, which it has just left free, and let go whatever happens.
+            self.placed[nb] = now
+            if ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
+                try:
+                    ins.set_down(now.handle_m, ins.seam.grasp.yaw_grasp_rad)
+                except HardwareError:
+                    raise
+                except JigsawbotError as exc:
+                    log.message += f"; setting it down where it was lifted from failed too: {exc}"
+                finally:
+                    release(ins.ctx)
             raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
         self.placed[nb] = self._first_seen[nb] = believed
 
