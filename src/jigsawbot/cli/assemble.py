@@ -27,6 +27,7 @@ def assemble(
     clearance_mm: float = typer.Option(FIT_TOLERANCE_M * 1e3, callback=finite(0.0), help="Fit clearance between the pieces, mm, >= 0 (paper: 0.03 in)."),
     out: Path = typer.Option(Path("out/assembly"), help="Folder for result.json, forces.csv, images, plots (checked before the run)."),
     video: bool = typer.Option(False, "--video", help="Also write assembly.mp4 from the overview camera."),
+    fuse: bool = typer.Option(False, "--fuse", help="With --grid or --pieces: the cell fuses resting pieces far from the gripper into static geometry, so that a large puzzle steps about as fast as a small one (docs/puzzle.md)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
 ) -> None:
     """Scan, MATCH, pick, raw positioning, transition and fine assembly of two pieces;
@@ -63,9 +64,11 @@ def assemble(
         from jigsawbot.experiments.puzzle_run import parse_grid
 
         rows_cols = parse_grid(grid)
+    if fuse and rows_cols is None:
+        raise ConfigError("--fuse needs --grid or --pieces: the two-piece cell has nothing to fuse")
     ensure_output_dir(out)  # before the simulator and controller are even imported
     if rows_cols is not None:
-        _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out, video, as_json, cut, traced)
+        _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out, video, as_json, cut, traced, fuse)
     from jigsawbot.experiments.run import run_assembly
 
     with interrupt_note(f"the assembly did not finish; {out}/result.json is not from this run "
@@ -112,7 +115,7 @@ def _traced_puzzle(folder: Path, block, piece_size_mm: float, clearance_mm: floa
 
 
 def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out: Path, video: bool, as_json: bool, cut: str,
-                     traced=None) -> None:
+                     traced=None, fuse: bool = False) -> None:
     from jigsawbot.experiments.puzzle_run import run_puzzle
 
     rows, cols = rows_cols
@@ -121,7 +124,7 @@ def _assemble_puzzle(rows_cols, seed, rot_error, trans_error, clearance_mm, out:
         result = run_puzzle(rows, cols, seed=seed, rot_error_deg=rot_error, trans_error_mm=trans_error,
                             clearance_mm=clearance_mm, out_dir=out, video=video,
                             progress_level=job_progress_level(as_json), progress_bar=show_progress(), cut=cut,
-                            puzzle=traced)
+                            puzzle=traced, fuse=fuse)
     internal = result.get("failure_reason") == "internal_error"
     if as_json:
         typer.echo(json.dumps(result, default=float))

@@ -11,6 +11,7 @@ the true solved layout and scores each piece.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import statistics
@@ -54,10 +55,11 @@ def parse_grid(text: str) -> tuple[int, int]:
 
 
 def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEFAULT_CLEARANCE_MM, cut: str = "regular",
-                      puzzle=None):
+                      puzzle=None, fuse: bool = False):
     """Every piece of an R x C puzzle of cut style `cut` (`PuzzleConfig.style`), or of
     the given `puzzle` (a traced one, say: `jigsawbot.geometry.traced`), scattered at
-    random (from `seed`) on a `config_for_grid` cell."""
+    random (from `seed`) on a `config_for_grid` cell; with `fuse`, the cell fuses resting
+    pieces far from the gripper (`jigsawbot.sim.fusing`)."""
     from jigsawbot.sim.cell import build_cell
     from jigsawbot.sim.config import config_for_grid
 
@@ -71,6 +73,10 @@ def build_puzzle_cell(rows: int, cols: int, seed: int, clearance_mm: float = DEF
         span = solved.max(axis=0) - solved.min(axis=0)
         size = max(size, float(span[0]) / cols, float(span[1]) / rows)
     config = config_for_grid(rows, cols, piece_size_m=size)
+    if fuse:
+        from jigsawbot.sim.config import FusingConfig
+
+        config = dataclasses.replace(config, fusing=FusingConfig())
     return build_cell(puzzle=puzzle, config=config, seed=seed, pieces=list(range(n)), handles=[True] * n)
 
 
@@ -110,6 +116,7 @@ def run_puzzle(
     cut: str = "regular",
     puzzle=None,
     world_hook=None,
+    fuse: bool = False,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
@@ -119,14 +126,14 @@ def run_puzzle(
     pieces done (in place by the job's own account, failed), its ETA and the last failure.
     `world_hook(cell, truth, record, names_by_view)` is called each time the job is done
     with a piece: the world's side, for a test or a demonstration that disturbs the cell
-    (knocks a placed piece, say); the job never sees it."""
+    (knocks a placed piece, say); the job never sees it. `fuse`: see `build_puzzle_cell`."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
 
     wall0 = time.perf_counter()
     config = job_config(seed, rot_error_deg, trans_error_mm, None)
-    cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut, puzzle)
+    cell = build_puzzle_cell(rows, cols, seed, clearance_mm, cut, puzzle, fuse=fuse)
     if puzzle is not None:
         cut = puzzle.config.style
     out = Path(out_dir) if out_dir is not None else None
@@ -206,6 +213,10 @@ def run_puzzle(
     result["peak_horizontal_force_n"] = job.motion.peak_horizontal_force_n
     result["sim_time_s"] = cell.time_s
     result["wall_time_s"] = time.perf_counter() - wall0
+    if cell.fuser is not None:
+        f = cell.fuser
+        result["fusing"] = {"swaps": f.swaps, "pieces_fused": f.fused_total, "recompile_wall_s": f.recompile_wall_s,
+                            "fused_at_end": len(cell.physics.fused)}
     if writer is not None:
         writer.close()
         result["video"] = str(out / "assembly.mp4")

@@ -44,6 +44,7 @@ class Cell:
         pulls = [mag.k_mag_n_per_m2 * p.piece.area_m2 for p in self.placements]
         self.physics = CellPhysics(self.model, config, self.piece_names, pulls)
         self.data = self.physics.data
+        self.physics.add_model_change(self._model_changed)
         sensor_rng, camera_rng = rng.spawn(2)
         self.sensor_unit = config.sensor.draw(sensor_rng)
         self.port = open_port(self.physics)
@@ -58,6 +59,15 @@ class Cell:
         self.physics.reset_slip()
         self.start_poses = {n: self.piece2world(n) for n in self.piece_names}
         """Every piece's pose once seated (for scoring how far it was pushed)."""
+        self.fuser = None
+        """The `jigsawbot.sim.fusing.Fuser` when `config.fusing` is set."""
+        if config.fusing is not None:
+            from jigsawbot.sim.fusing import Fuser
+
+            self.fuser = Fuser(self, config.fusing)
+
+    def _model_changed(self) -> None:
+        self.model, self.data = self.physics.model, self.physics.data
 
     def name_of(self, piece_id: int) -> str:
         """The scene name of the puzzle piece `piece_id`."""
@@ -74,6 +84,8 @@ class Cell:
         """A disturbance of the world, for tests and demonstrations (a knock): move piece
         `name` by (dx, dy) on the table, waking the parked pieces first as the physics
         asks (`CellPhysics.unpark`)."""
+        if self.fuser is not None:
+            self.fuser.restore([name])
         self.physics.unpark()
         adr = self.model.jnt_qposadr[self.model.body(name).jntadr[0]]
         self.data.qpos[adr:adr + 2] += (dx_m, dy_m)

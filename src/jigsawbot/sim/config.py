@@ -205,6 +205,34 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class FusingConfig:
+    """When pieces are fused and brought back (distances horizontal, from the wrist)."""
+
+    fuse_beyond_m: float = 0.16
+    """A resting piece this far from the wrist is fused. Choice: four 40 mm pitches, so
+    that the pieces within two slots of the one being filled stay dynamic."""
+    unfuse_within_m: float = 0.13
+    """A fused piece this near the wrist becomes a body again (below `fuse_beyond_m`:
+    the gap keeps a piece at the boundary from swapping back and forth)."""
+    near_awake_m: float = 0.09
+    """A fused piece whose centre is this near an awake piece's becomes a body again."""
+    low_m: float = 0.05
+    """Only a wrist whose lowest colliding part (or held piece) is below this height can
+    reach a piece (the handles stand 25 mm high): a wrist passing above at the travel
+    height brings nothing back."""
+    settle_s: float = 2.0
+    """A piece is fused once it has been eligible this long (simulated time): pieces the
+    gripper passes by are not fused and restored at every check."""
+    every_ticks: int = 10
+    """Control ticks between two checks (50 ms at 200 Hz: the wrist covers at most about
+    25 mm in that time at its speed limits, well inside the hysteresis)."""
+
+    def __post_init__(self):
+        if not 0 < self.unfuse_within_m < self.fuse_beyond_m:
+            raise ConfigError(f"FusingConfig: need 0 < unfuse_within_m ({self.unfuse_within_m}) < fuse_beyond_m ({self.fuse_beyond_m})")
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """The whole cell. `staging_min_m`/`staging_max_m` bound where the pieces' centres
     of gravity are put (world x, y): inside both the arm's reach and the camera's reach."""
@@ -234,6 +262,9 @@ class CellConfig:
     """Fixed blocks on the table, each (x, y, half width x, half width y, height) in m:
     none in a real cell's drawing; fault injection puts one in the robot's path."""
     assembly_max_m: tuple[float, float] | None = None
+    fusing: FusingConfig | None = None
+    """Fuse resting pieces far from the gripper into the world body (`jigsawbot.sim.fusing`),
+    or None (every piece a body throughout)."""
 
     def __post_init__(self):
         _check_positive(self, "timestep_s", "control_period_s")

@@ -41,6 +41,11 @@ class CellPort:
 
     def __init__(self, physics: CellPhysics):
         self._physics = physics
+        self._bind()
+        physics.add_model_change(self._bind)
+
+    def _bind(self) -> None:
+        physics = self._physics
         self._axes = as_index(physics.arm_qpos)  # the six axes' qpos, read every control tick
         self._axes_view = buffer_view(physics.data.qpos, self._axes)
 

@@ -98,8 +98,43 @@ class CellPhysics:
         self.model = model
         self.data = mujoco.MjData(model)
         self.config = config
-        m = model
         self.piece_names = list(piece_names)
+        self._pull_of = dict(zip(self.piece_names, (float(f) for f in pull_n)))
+        self.fused: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        """Pieces fused into the world body (`jigsawbot.sim.fusing`): name -> (position,
+        quaternion) where each lies; they are not in `piece_names` while fused."""
+        self._on_model_change: list = []
+        self.magnet_scale = np.zeros(len(self.piece_names))
+        """Fraction of each piece's full pull acting now (read-only for users)."""
+        self._bind_model()
+
+        rc = config.robot
+        home = rc.home.as_array()
+        self._lower_list, self._upper_list = self.lower.tolist(), self.upper.tolist()
+        self._target_list = home.tolist()
+        self._target_array: np.ndarray | None = None
+        self._setvel = [0.0] * 6
+        self._vmax_list = self._vmax.tolist()
+        self._zero6 = [0.0] * 6
+        self._ramp_idle = False
+        self._amax_list = self._amax.tolist()
+        self.data.act[self._arm_actadr] = home
+        self.data.ctrl[self._arm_act] = 0.0
+        self.data.ctrl[self.finger_act] = -config.gripper.open_force_n
+        mujoco.mj_forward(self.model, self.data)
+        self._update_magnets(force_all=True)
+        self.steps = 0
+        self._update_sleepers()
+        self._hooks: list[list] = []  # [callback, period_s, next_time_s]
+        self._before_step: list = []
+        self._frames: _Frames | None = None
+        self._anchor: list[tuple[float, float] | None] = [None] * len(self.piece_names)
+        self.slip_events: list[SlipEvent] = []
+
+    def _bind_model(self) -> None:
+        """Everything this object keeps about `model` and `data`: indices, views into
+        their buffers, parking. Run at the start and after each `replace_model`."""
+        m, config = self.model, self.config
         self.arm_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
         self.arm_dof = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
         self._arm_act = np.array([m.actuator(f"{n}_servo").id for n in ARM_JOINTS])
@@ -119,35 +154,20 @@ class CellPhysics:
         self._amax = np.array([rc.max_accel_m_s2] * 3 + [rc.max_rot_accel_rad_s2] * 3)
         self._release_m = config.magnet.release_height_m
         self._table_xy = (config.table.size_x_m, config.table.size_y_m)
-        self.magnet_scale = np.zeros(len(self.piece_names))
-        """Fraction of each piece's full pull acting now (read-only for users)."""
         self._body_ids = [int(b) for b in self.piece_body]
         g = float(-m.opt.gravity[2])
         # gravcomp = -1 adds one body weight; the full pull is this many weights.
-        self._pull_weights = [float(f) / (float(m.body_mass[b]) * g) for f, b in zip(pull_n, self._body_ids)]
+        self._pull_weights = [self._pull_of[n] / (float(m.body_mass[b]) * g) for n, b in zip(self.piece_names, self._body_ids)]
         self._awake = self.data.body_awake
         # Views into MjData's and MjModel's own buffers, read or written every control
-        # tick (neither is ever reallocated).
+        # tick (neither is reallocated while this model is the cell's).
         self._xpos, self._gravcomp = self.data.xpos, m.body_gravcomp
         self._init_parking()
-
-        home = rc.home.as_array()
-        self._lower_list, self._upper_list = self.lower.tolist(), self.upper.tolist()
-        self._target_list = home.tolist()
-        self._target_array: np.ndarray | None = None
-        self._setvel = [0.0] * 6
-        self._vmax_list = self._vmax.tolist()
-        self._zero6 = [0.0] * 6
-        self._ramp_idle = False
         self._arm_act_state = as_index(self._arm_actadr)
         self._arm_ctrl = as_index(self._arm_act)
         # The ramp reads the set-point and writes the servo controls every control tick.
         self._act_view = buffer_view(self.data.act, self._arm_act_state)
         self._ctrl_view = buffer_view(self.data.ctrl, self._arm_ctrl)
-        self._amax_list = self._amax.tolist()
-        self.data.act[self._arm_actadr] = home
-        self.data.ctrl[self._arm_act] = 0.0
-        self.data.ctrl[self.finger_act] = -config.gripper.open_force_n
         self._tick_steps = max(1, int(round(config.control_period_s / m.opt.timestep)))
         self._dt = float(m.opt.timestep)
         self._opt = m.opt
@@ -157,18 +177,36 @@ class CellPhysics:
             not (m.opt.disableflags & _DSBL_SENSOR)
             and not m.sensor_history.any() and not m.sensor_interval.any() and not m.sensor_delay.any()
         )
-        mujoco.mj_forward(m, self.data)
+
+    def replace_model(self, model: mujoco.MjModel, data: mujoco.MjData, piece_names: list[str]) -> None:
+        """Carry on with a recompiled `model` and its `data` (`MjSpec.recompile`, which
+        carries the state over) whose pieces are `piece_names` (each known at the start):
+        the set-point ramp, the hooks, the slip record and each piece's magnet and anchor
+        carry over by name; the parking starts afresh, and every callback given to
+        `add_model_change` is called. For `jigsawbot.sim.fusing`."""
+        old = dict(zip(self.piece_names, zip(self.magnet_scale.tolist(), self._anchor)))
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
+        self.model, self.data = model, data
+        self.piece_names = list(piece_names)
+        self._bind_model()
+        self.magnet_scale = np.array([old[n][0] if n in old else 1.0 for n in self.piece_names])
+        self._anchor = [old[n][1] if n in old else None for n in self.piece_names]
+        self._ramp_idle = False  # the controls are written again at the next tick
+        mujoco.mj_forward(model, data)
         self._update_magnets(force_all=True)
-        self.steps = 0
         self._update_sleepers()
-        self._hooks: list[list] = []  # [callback, period_s, next_time_s]
-        self._before_step: list = []
-        self._frames: _Frames | None = None
-        self._anchor: list[tuple[float, float] | None] = [None] * len(self.piece_names)
-        self.slip_events: list[SlipEvent] = []
+        for callback in self._on_model_change:
+            callback()
+
+    def add_model_change(self, callback) -> None:
+        """Call `callback()` after every `replace_model` (holders of views into the old
+        model's buffers renew them)."""
+        self._on_model_change.append(callback)
 
     # --- snapshots --------------------------------------------------------------------
-    _SNAPSHOT_SKIP = frozenset({"model", "data", "config", "_frames", "_hooks", "_before_step", "_opt"})
+    _SNAPSHOT_SKIP = frozenset({"model", "data", "config", "_frames", "_hooks", "_before_step", "_opt", "_on_model_change"})
 
     def snapshot(self) -> tuple:
         """The whole state a later `restore` returns to: MuJoCo's full physics state and
@@ -176,6 +214,8 @@ class CellPhysics:
         the finger motors' force, and the applied forces), the sleep state (which that
         leaves out), the model fields the magnets and the parking write, and this
         object's own per-tick state. Hooks are not part of it."""
+        if self.fused:
+            raise ConfigError("a snapshot of a cell with fused pieces is not supported: its model changes with them")
         m, d = self.model, self.data
         sig = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(m, sig))
@@ -220,10 +260,10 @@ class CellPhysics:
         """Advance `n` physics steps, in chunks that end on the control tick grid: before
         each chunk set the ramp velocity and the magnets, then `mj_step(model, data, chunk)`.
         The force sensors hold the values of the call's last step."""
-        m, d = self.model, self.data
         if self._before_step:
             for callback in self._before_step:
                 callback()
+        m, d = self.model, self.data  # a callback may have replaced them (fusing)
         tick = self._tick_steps
         while n > 0:
             k = min(n, tick - self.steps % tick)
@@ -514,10 +554,25 @@ class CellPhysics:
 
     def piece2world(self, name: str) -> Pose2:
         """Planar pose of a piece on the table now (its yaw from the body's x axis)."""
+        pos, mat = self.piece_frame(name)
+        return Pose2(float(pos[0]), float(pos[1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
+
+    def piece_frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(position, 3x3 rotation) of a piece's body frame in world now, fused or not (copies)."""
+        if name in self.fused:
+            pos, quat = self.fused[name]
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, quat)
+            return pos.copy(), mat.reshape(3, 3)
         d = self.data
         b = self.model.body(name).id
-        mat = d.xmat[b].reshape(3, 3)
-        return Pose2(float(d.xpos[b, 0]), float(d.xpos[b, 1]), float(np.arctan2(mat[1, 0], mat[0, 0])))
+        return d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
+
+    def magnet_engaged(self, name: str) -> bool:
+        """At least half of the piece's pull acts (a fused piece rests on the table)."""
+        if name in self.fused:
+            return True
+        return bool(self.magnet_scale[self.piece_names.index(name)] > 0.5)
 
     # --- slip recorder -----------------------------------------------------------------
     def piece_xy(self, k: int) -> np.ndarray:

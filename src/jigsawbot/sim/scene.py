@@ -112,7 +112,7 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     _add_classes(spec)
     _add_table(spec, config)
     for k, placement in enumerate(placements):
-        _add_piece(spec, piece_name(k), placement, config, handle=placement.handle)
+        add_piece(spec, piece_name(k), placement, config, handle=placement.handle)
     _add_calibration_target(spec, config, thickness_m=placements[0].piece.thickness_m)
     for k, (x, y, hx, hy, h) in enumerate(config.obstacles):
         kw = dict(type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, h / 2], pos=[x, y, h / 2])
@@ -184,7 +184,10 @@ def _add_calibration_target(spec, config: CellConfig, thickness_m: float) -> Non
 
 
 def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
-    """A mesh asset: the convex `polygon` extruded from z = 0 to `height_m`; returns its name."""
+    """A mesh asset: the convex `polygon` extruded from z = 0 to `height_m`; returns its
+    name (the asset already there when a fused piece is made a body again)."""
+    if spec.mesh(name) is not None:
+        return name
     verts, faces = prism(polygon, height_m)
     mesh = spec.add_mesh()
     mesh.name = name
@@ -193,7 +196,9 @@ def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
     return mesh.name
 
 
-def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
+def add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
+    """Piece `name` as a free body of `spec` at `placement`: its convex parts, one visual
+    mesh, the skid and, with `handle`, the handle (mesh assets already in `spec` are used)."""
     piece, pose = placement.piece, placement.piece2world
     pc = config.piece
     body = spec.worldbody.add_body()
@@ -223,12 +228,13 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
         )
     # One visual mesh for the whole piece rather than one per convex part: every geom
     # costs MuJoCo some work each step, asleep or not.
-    verts, faces = solid_prism(piece.outline, piece.thickness_m)
-    vis = spec.add_mesh()
-    vis.name = f"{name}/visual"
-    vis.uservert = verts.ravel().tolist()
-    vis.userface = faces.ravel().tolist()
-    _geom(body, spec, "visual", name=f"{name}/visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=vis.name, rgba=rgba)
+    if spec.mesh(f"{name}/visual") is None:
+        verts, faces = solid_prism(piece.outline, piece.thickness_m)
+        vis = spec.add_mesh()
+        vis.name = f"{name}/visual"
+        vis.uservert = verts.ravel().tolist()
+        vis.userface = faces.ravel().tolist()
+    _geom(body, spec, "visual", name=f"{name}/visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{name}/visual", rgba=rgba)
     # The piece rests on the table through one thin skid, the convex hull of its
     # outline, instead of through every convex part: the same support and friction with
     # a handful of contacts instead of a hundred, which is most of the step's cost

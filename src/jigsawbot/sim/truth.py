@@ -58,16 +58,15 @@ class Truth:
 
     def piece_height_m(self, name: str) -> float:
         """Height of the piece's underside (at its centre of gravity) above the table."""
-        return float(self._physics.data.xpos[self._physics.model.body(name).id, 2])
+        return float(self._physics.piece_frame(name)[0][2])
 
     def piece_tilt_rad(self, name: str) -> float:
         """Angle between the piece's z axis and world z."""
-        b = self._physics.model.body(name).id
-        return float(np.arccos(np.clip(self._physics.data.xmat[b, 8], -1.0, 1.0)))
+        return float(np.arccos(np.clip(self._physics.piece_frame(name)[1][2, 2], -1.0, 1.0)))
 
     def on_table(self, name: str) -> bool:
         """The piece lies on the table with its magnet engaged (at least half the pull)."""
-        return bool(self._physics.magnet_scale[self._names.index(name)] > 0.5)
+        return self._physics.magnet_engaged(name)
 
     def outline_world(self, name: str):
         """The piece's outline placed at its current pose (shapely polygon)."""
