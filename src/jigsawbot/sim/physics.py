@@ -178,13 +178,20 @@ class CellPhysics:
             and not m.sensor_history.any() and not m.sensor_interval.any() and not m.sensor_delay.any()
         )
 
-    def replace_model(self, model: mujoco.MjModel, data: mujoco.MjData, piece_names: list[str]) -> None:
-        """Carry on with a recompiled `model` and its `data` (`MjSpec.recompile`, which
-        carries the state over) whose pieces are `piece_names` (each known at the start):
-        the set-point ramp, the hooks, the slip record and each piece's magnet and anchor
-        carry over by name; the parking starts afresh, and every callback given to
-        `add_model_change` is called. For `jigsawbot.sim.fusing`."""
+    def replace_model(self, model: mujoco.MjModel, data: mujoco.MjData, piece_names: list[str],
+                      carry: dict[str, tuple[float, tuple[float, float] | None]] | None = None) -> None:
+        """Carry on with a recompiled `model` and its `data` (whose MuJoCo state and
+        forward results the caller has carried over: `jigsawbot.sim.fusing`) whose pieces are `piece_names` (each known
+        at the start): the set-point ramp, the hooks, the slip record and each piece's
+        magnet and anchor carry over by name (from `carry`, name -> (magnet scale, anchor),
+        for pieces that were not in the old model); the parking starts afresh, and every
+        callback given to `add_model_change` is called.
+
+        The magnets are written from the carried scales, not recomputed: a sleeping piece
+        keeps the pull of its last awake tick, to the last bit, as in a cell that was never
+        recompiled."""
         old = dict(zip(self.piece_names, zip(self.magnet_scale.tolist(), self._anchor)))
+        old.update(carry or {})
         if self._frames is not None:
             self._frames.close()
             self._frames = None
@@ -194,8 +201,8 @@ class CellPhysics:
         self.magnet_scale = np.array([old[n][0] if n in old else 1.0 for n in self.piece_names])
         self._anchor = [old[n][1] if n in old else None for n in self.piece_names]
         self._ramp_idle = False  # the controls are written again at the next tick
-        mujoco.mj_forward(model, data)
-        self._update_magnets(force_all=True)
+        for k, b in enumerate(self._body_ids):
+            self._gravcomp[b] = -self._pull_weights[k] * float(self.magnet_scale[k])
         self._update_sleepers()
         for callback in self._on_model_change:
             callback()

@@ -200,13 +200,22 @@ def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
 
 def add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
     """Piece `name` as a free body of `spec` at `placement`: its convex parts, one visual
-    mesh, the skid and, with `handle`, the handle (mesh assets already in `spec` are used)."""
-    piece, pose = placement.piece, placement.piece2world
-    pc = config.piece
+    mesh, the skid and, with `handle`, the handle (`fill_piece`)."""
+    pose = placement.piece2world
     body = spec.worldbody.add_body()
     body.name = name
     body.pos = [pose.x, pose.y, 0.0]
     body.quat = _quat_z(pose.theta)
+    fill_piece(spec, body, name, placement, config, handle)
+
+
+def fill_piece(spec, body, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
+    """What piece `name`'s `body` holds, in this order: the free joint, the convex parts,
+    one visual mesh, the skid and, with `handle`, the handle and its site (mesh assets
+    already in `spec` are used). `jigsawbot.sim.fusing` empties a body and fills it again
+    with this, so that the compiled model's order is the built one."""
+    piece = placement.piece
+    pc = config.piece
     fj = body.add_freejoint()
     fj.name = f"{name}/free"
     # The magnet: extra weight through MuJoCo's gravity compensation (negative), set to
