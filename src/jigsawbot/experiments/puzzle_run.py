@@ -215,7 +215,7 @@ def run_puzzle(
     result["wall_time_s"] = time.perf_counter() - wall0
     if cell.fuser is not None:
         f = cell.fuser
-        result["fusing"] = {"swaps": f.swaps, "pieces_fused": f.fused_total, "recompile_wall_s": f.recompile_wall_s,
+        result["fusing"] = {"active": f.active, "swaps": f.swaps, "pieces_fused": f.fused_total, "recompile_wall_s": f.recompile_wall_s,
                             "fused_at_end": len(cell.physics.fused)}
     if writer is not None:
         writer.close()

@@ -31,8 +31,11 @@ fused piece's own state (and its magnet and slip anchor) is kept while it is fus
 written back when it returns. Pieces are fused and restored by whole sleep cycles (a
 touch wakes a whole cycle), so that what wakes together in a cell without fusing wakes
 together here. A parked piece takes no part in the step, and nothing can touch a fused
-one: the cell steps as the unfused cell does, to the last bit
-(`tests/test_sim_fusing.py`).
+one: the cell steps as the unfused cell does, to the last bit (`tests/test_sim_fusing.py`;
+`jigsawbot assemble --grid 3x3 --seed 0` with and without `--fuse` writes the same
+forces.csv and result.json but for the run id and the wall time). That holds on MuJoCo's
+sparse code path only, so a cell small enough for the dense one does not fuse
+(`Fuser.active`).
 
 The cell owns this, like its sleeping: the controller neither asks for it nor sees it,
 except through the images, which are the same.
@@ -254,7 +257,15 @@ class Fuser:
         # order in which the table's contacts are found.
         self._holder = cell.spec.worldbody.add_body(name="fused_pieces")
         self._holder.fuse = 0
-        cell.physics.add_before_step(self._before_step)
+        self.active = bool(mujoco.mj_isSparse(self._built))
+        """Whether this cell fuses at all. Not where MuJoCo runs the cell on its dense
+        code path (`mj_isSparse`: below 60 dofs, i.e. up to 8 pieces): there its sums run
+        over every dof, and a model with fewer dofs rounds differently (2 x 2, seed 1:
+        1e-17 N in a contact force at the first step after a fuse, a run that differs in
+        the last digits; the same run on the sparse path is the unfused run to the last
+        bit). A cell that small costs little anyway."""
+        if self.active:
+            cell.physics.add_before_step(self._before_step)
         cell.physics.add_model_change(self._bind)
         self._bind()
 
