@@ -215,7 +215,8 @@ class FusingConfig:
     """A fused piece this near the wrist becomes a body again (below `fuse_beyond_m`:
     the gap keeps a piece at the boundary from swapping back and forth)."""
     near_awake_m: float = 0.09
-    """A fused piece whose centre is this near an awake piece's becomes a body again."""
+    """A fused piece whose centre is this near an awake piece's becomes a body again (an
+    awake piece below `low_m`: one carried above the handles touches nothing)."""
     low_m: float = 0.05
     """Only a wrist whose lowest colliding part (or held piece) is below this height can
     reach a piece (the handles stand 25 mm high): a wrist passing above at the travel
@@ -226,6 +227,12 @@ class FusingConfig:
     every_ticks: int = 10
     """Control ticks between two checks (50 ms at 200 Hz: the wrist covers at most about
     25 mm in that time at its speed limits, well inside the hysteresis)."""
+    fuse_every_s: float = 10.0
+    """Pieces are fused by a recompile of their own at most this often (simulated time);
+    a recompile that restores pieces also fuses whatever is due then. Choice: about one
+    piece's cycle of pick, carry and nest, so that a recompile (0.1 s at 5 x 5, up to
+    0.9 s at 10 x 10) comes once or twice a piece, not at every park (811 recompiles in a
+    5 x 5 run without this, and twice the wall time)."""
 
     def __post_init__(self):
         if not 0 < self.unfuse_within_m < self.fuse_beyond_m:

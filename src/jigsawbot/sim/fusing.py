@@ -117,7 +117,7 @@ def _keep_statistics(m, built) -> None:
     that the product is the built one to the last bit."""
     target = float(built.stat.meaninertia) * max(1, int(built.nv))
     n = max(1, int(m.nv))
-    x = target / n
+    x = float(built.stat.meaninertia) if n == max(1, int(built.nv)) else target / n
     for _ in range(4):
         if x * n == target:
             break
@@ -243,6 +243,9 @@ class Fuser:
         self._ticks = 0
         self._visual_group = int(cell.spec.find_default("visual").geom.group)
         self._eligible_since: dict[str, float] = {}
+        self._last_fuse_s = -math.inf
+        self._images: dict[str, mujoco.MjsFrame] = {}
+        """Each fused piece's frame in the holder body, holding what the camera sees of it."""
         self._groups: list[tuple[str, ...]] = []
         """The fused sleep cycles, each a tuple of piece names."""
         self._kept: dict[tuple[str, ...], tuple[_State, dict]] = {}
@@ -295,12 +298,15 @@ class Fuser:
     def check(self) -> None:
         """Fuse and restore pieces as the state now says (one recompile at most). Whole
         sleep cycles only: a cycle is fused once every piece of it has been parked and
-        beyond `fuse_beyond_m` for `settle_s`, and restored when any of its pieces is
-        within reach."""
+        beyond `fuse_beyond_m` for `settle_s` (by a recompile of its own at most every
+        `fuse_every_s`), and restored when any of its pieces is within reach."""
+        if not self.active:
+            return
         physics, cfg = self.cell.physics, self.config
         d = physics.data
         gx, gy = d.xpos[physics.gripper_body, :2].tolist()
-        awake = [d.xpos[physics.piece_body[k], :2].tolist() for k in physics._awake_pieces]
+        awake = [d.xpos[physics.piece_body[k], :2].tolist() for k in physics._awake_pieces
+                 if d.xpos[physics.piece_body[k], 2] < cfg.low_m]
         parked = physics.parked
         now = physics.time_s
         eligible, since = set(), {}
@@ -328,7 +334,7 @@ class Fuser:
                         math.hypot(x - ax, y - ay) < cfg.near_awake_m for ax, ay in awake):
                     restore.append(group)
                     break
-        if fuse or restore:
+        if restore or (fuse and now - self._last_fuse_s >= cfg.fuse_every_s):
             self.swap(fuse, restore)
 
     def restore(self, names) -> None:
@@ -354,10 +360,13 @@ class Fuser:
                 b = m.body(name).id
                 pos, quat = d.xpos[b].copy(), d.xquat[b].copy()
                 body = spec.body(name)
+                images = self._holder.add_frame()  # deleted in one go when the piece returns
+                self._images[name] = images
                 for i, g in enumerate(list(body.geoms)):
                     if int(g.group) != self._visual_group:
                         continue  # what the camera draws stays: the visual mesh and the handle
                     w = self._holder.add_geom()
+                    w.set_frame(images)
                     w.name = f"{name}/fused{i}"
                     w.type, w.meshname, w.size, w.rgba = g.type, g.meshname, list(g.size), list(g.rgba)
                     w.group, w.contype, w.conaffinity, w.density = g.group, 0, 0, 0.0
@@ -367,8 +376,12 @@ class Fuser:
                     mujoco.mju_mulQuat(q, quat, np.asarray(g.quat, float))
                     w.pos, w.quat = (pos + offset).tolist(), q.tolist()
                 # The body stays where it was built, empty: the compiler leaves it out.
+                # One deletion, not one an element (each costs MuJoCo a walk of the spec):
+                # a frame takes its elements with it.
+                frame = body.add_frame()
                 for element in [*body.joints, *body.geoms, *body.sites]:
-                    spec.delete(element)
+                    element.set_frame(frame)
+                spec.delete(frame)
                 body.fuse = 1
                 fused[name] = (pos, quat)
         for group in restore:
@@ -377,9 +390,7 @@ class Fuser:
             state.merge(kept)
             carry.update(mags)
             for name in group:
-                for g in list(self._holder.geoms):
-                    if g.name.startswith(f"{name}/fused"):
-                        spec.delete(g)
+                spec.delete(self._images.pop(name))
                 fused.pop(name)
                 placement = cell.placements[cell.piece_names.index(name)]
                 body = spec.body(name)
@@ -390,12 +401,16 @@ class Fuser:
         # fuses), so a copy is compiled and the cell's spec keeps every body in place.
         work = spec.copy()
         work.compiler.fusestatic = True
+        if not fused:
+            work.delete(work.body(self._holder.name))  # nothing fused: the model as built
         m2 = work.compile()
         _keep_statistics(m2, self._built)
         d2 = mujoco.MjData(m2)
         state.write(m2, d2)
         self.recompile_wall_s += time.perf_counter() - t0
         self.swaps += 1
+        if fuse:
+            self._last_fuse_s = physics.time_s
         self.fused_total += sum(len(g) for g in fuse)
         self.events.append((physics.time_s, tuple(n for g in fuse for n in g), tuple(n for g in restore for n in g)))
         physics.fused = fused

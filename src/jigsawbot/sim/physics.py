@@ -193,8 +193,7 @@ class CellPhysics:
         old = dict(zip(self.piece_names, zip(self.magnet_scale.tolist(), self._anchor)))
         old.update(carry or {})
         if self._frames is not None:
-            self._frames.close()
-            self._frames = None
+            self._frames.rebind(model)
         self.model, self.data = model, data
         self.piece_names = list(piece_names)
         self._bind_model()
@@ -685,6 +684,17 @@ class _Frames:
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._size = (width, height)
+
+    def rebind(self, model: mujoco.MjModel) -> None:
+        """Draw `model` from now on, a recompiled model of the same assets (meshes,
+        textures, materials, in the same order: `jigsawbot.sim.fusing` deletes none),
+        keeping the render context, which holds only those, and the scene: making them
+        again cost more than half a recompile in a 5 x 5 cell."""
+        old = self._model
+        for n in ("nmesh", "ntex", "nmat", "nhfield", "nskin", "nflex"):
+            if getattr(old, n) != getattr(model, n):
+                raise ConfigError(f"a render context cannot be kept across a change of {n}")
+        self._model = model  # the scene too holds only what those numbers size
 
     def render(self, data: mujoco.MjData, camera: str, cols: int, rows: int) -> np.ndarray:
         width, height = self._size

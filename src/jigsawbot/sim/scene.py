@@ -223,7 +223,13 @@ def fill_piece(spec, body, name: str, placement: PiecePlacement, config: CellCon
     # compiled model counts the body among those with gravity compensation.
     body.gravcomp = -1.0
     rgba = [*pc.top_rgb, 1.0]
-    for k, part in enumerate(convex_partition(piece.outline)):
+    if spec.mesh(f"{name}/part0") is None:
+        parts = convex_partition(piece.outline)
+    else:  # filled again (`jigsawbot.sim.fusing`): the parts' meshes are there already
+        parts = []
+        while spec.mesh(f"{name}/part{len(parts)}") is not None:
+            parts.append(None)
+    for k, part in enumerate(parts):
         mesh = _prism_mesh(spec, f"{name}/part{k}", part, piece.thickness_m)
         _geom(
             body,
@@ -258,7 +264,8 @@ def fill_piece(spec, body, name: str, placement: PiecePlacement, config: CellCon
         "collision",
         name=f"{name}/skid",
         type=mujoco.mjtGeom.mjGEOM_MESH,
-        meshname=_prism_mesh(spec, f"{name}/skid", skid_polygon(piece.outline), _SKID_HEIGHT_M),
+        meshname=f"{name}/skid" if spec.mesh(f"{name}/skid") is not None else _prism_mesh(
+            spec, f"{name}/skid", skid_polygon(piece.outline), _SKID_HEIGHT_M),
         density=0.0,
         friction=[pc.friction, 0.005, 0.0001],
         contype=_CONTACT_SKID[0],
