@@ -71,7 +71,9 @@ def main() -> int:
             "same_to_the_last_bit": same_forces and not differing,
             "forces_csv_identical": same_forces, "result_fields_differing": differing,
             "wall_ratio_with_over_without": fb["wall_time_s"] / fa["wall_time_s"],
-            "folders": [str(plain), str(fused)],
+            "commands": [f"jigsawbot assemble --grid {a['grid']} --seed {a['seed']} --out {plain}",
+                         f"jigsawbot assemble --grid {b['grid']} --seed {b['seed']} --out {fused} --fuse"],
+            "versions_of_the_runs": [a.get("versions"), b.get("versions")],
         })
         print(f"{a['grid']} seed {a['seed']}: same to the last bit {rows[-1]['same_to_the_last_bit']}, "
               f"{fa['pieces_in_tolerance']}/{fa['pieces_total']} vs {fb['pieces_in_tolerance']}/{fb['pieces_total']}, "
