@@ -114,7 +114,7 @@ def build_spec(placements: list[PiecePlacement], config: CellConfig) -> mujoco.M
     _add_classes(spec)
     _add_table(spec, config)
     for k, placement in enumerate(placements):
-        _add_piece(spec, piece_name(k), placement, config, handle=placement.handle)
+        add_piece(spec, piece_name(k), placement, config, handle=placement.handle)
     _add_calibration_target(spec, config, thickness_m=placements[0].piece.thickness_m)
     for k, (x, y, hx, hy, h) in enumerate(config.obstacles):
         kw = dict(type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, h / 2], pos=[x, y, h / 2])
@@ -186,7 +186,10 @@ def _add_calibration_target(spec, config: CellConfig, thickness_m: float) -> Non
 
 
 def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
-    """A mesh asset: the convex `polygon` extruded from z = 0 to `height_m`; returns its name."""
+    """A mesh asset: the convex `polygon` extruded from z = 0 to `height_m`; returns its
+    name (the asset already there when a fused piece is made a body again)."""
+    if spec.mesh(name) is not None:
+        return name
     verts, faces = prism(polygon, height_m)
     mesh = spec.add_mesh()
     mesh.name = name
@@ -195,13 +198,24 @@ def _prism_mesh(spec, name: str, polygon, height_m: float) -> str:
     return mesh.name
 
 
-def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
-    piece, pose = placement.piece, placement.piece2world
-    pc = config.piece
+def add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
+    """Piece `name` as a free body of `spec` at `placement`: its convex parts, one visual
+    mesh, the skid and, with `handle`, the handle (`fill_piece`)."""
+    pose = placement.piece2world
     body = spec.worldbody.add_body()
     body.name = name
     body.pos = [pose.x, pose.y, 0.0]
     body.quat = _quat_z(pose.theta)
+    fill_piece(spec, body, name, placement, config, handle)
+
+
+def fill_piece(spec, body, name: str, placement: PiecePlacement, config: CellConfig, handle: bool) -> None:
+    """What piece `name`'s `body` holds, in this order: the free joint, the convex parts,
+    one visual mesh, the skid and, with `handle`, the handle and its site (mesh assets
+    already in `spec` are used). `jigsawbot.sim.fusing` empties a body and fills it again
+    with this, so that the compiled model's order is the built one."""
+    piece = placement.piece
+    pc = config.piece
     fj = body.add_freejoint()
     fj.name = f"{name}/free"
     # The magnet: extra weight through MuJoCo's gravity compensation (negative), set to
@@ -209,7 +223,13 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
     # compiled model counts the body among those with gravity compensation.
     body.gravcomp = -1.0
     rgba = [*pc.top_rgb, 1.0]
-    for k, part in enumerate(convex_partition(piece.outline)):
+    if spec.mesh(f"{name}/part0") is None:
+        parts = convex_partition(piece.outline)
+    else:  # filled again (`jigsawbot.sim.fusing`): the parts' meshes are there already
+        parts = []
+        while spec.mesh(f"{name}/part{len(parts)}") is not None:
+            parts.append(None)
+    for k, part in enumerate(parts):
         mesh = _prism_mesh(spec, f"{name}/part{k}", part, piece.thickness_m)
         _geom(
             body,
@@ -225,12 +245,13 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
         )
     # One visual mesh for the whole piece rather than one per convex part: every geom
     # costs MuJoCo some work each step, asleep or not.
-    verts, faces = solid_prism(piece.outline, piece.thickness_m)
-    vis = spec.add_mesh()
-    vis.name = f"{name}/visual"
-    vis.uservert = verts.ravel().tolist()
-    vis.userface = faces.ravel().tolist()
-    _geom(body, spec, "visual", name=f"{name}/visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=vis.name, rgba=rgba)
+    if spec.mesh(f"{name}/visual") is None:
+        verts, faces = solid_prism(piece.outline, piece.thickness_m)
+        vis = spec.add_mesh()
+        vis.name = f"{name}/visual"
+        vis.uservert = verts.ravel().tolist()
+        vis.userface = faces.ravel().tolist()
+    _geom(body, spec, "visual", name=f"{name}/visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{name}/visual", rgba=rgba)
     # The piece rests on the table through one thin skid, the convex hull of its
     # outline, instead of through every convex part: the same support and friction with
     # a handful of contacts instead of a hundred, which is most of the step's cost
@@ -243,7 +264,8 @@ def _add_piece(spec, name: str, placement: PiecePlacement, config: CellConfig, h
         "collision",
         name=f"{name}/skid",
         type=mujoco.mjtGeom.mjGEOM_MESH,
-        meshname=_prism_mesh(spec, f"{name}/skid", skid_polygon(piece.outline), _SKID_HEIGHT_M),
+        meshname=f"{name}/skid" if spec.mesh(f"{name}/skid") is not None else _prism_mesh(
+            spec, f"{name}/skid", skid_polygon(piece.outline), _SKID_HEIGHT_M),
         density=0.0,
         friction=[pc.friction, 0.005, 0.0001],
         contype=_CONTACT_SKID[0],
