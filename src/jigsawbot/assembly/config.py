@@ -136,6 +136,9 @@ class AssemblyConfig:
     """At most this many alignment passes, each followed by a centring pass."""
     align_settled_rad: float = deg(0.25)
     """An alignment pass that turned less than this ends the alignment."""
+    tilted_align_passes: int = 4
+    """In an L-shaped pocket, at most this many passes of the yaw alignment while still
+    tilted (`fine._align_tilted`), each from a fresh touch of the first seam."""
     pocket_bearing_turns: int = 3
     """In an L-shaped pocket, at most this many turns of the piece away from the second
     neighbour when its second side lands on that neighbour's top during the tilt back

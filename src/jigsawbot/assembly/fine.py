@@ -10,7 +10,7 @@ import numpy as np
 from jigsawbot import paper
 from jigsawbot.assembly.centring import centre_in_clearance_steps
 from jigsawbot.assembly.context import Context, Seam
-from jigsawbot.assembly.motion import Steps, pose_offset, tool_point_in_world
+from jigsawbot.assembly.motion import Steps, link_for_tool_point, pose_offset, tool_point_in_world
 from jigsawbot.assembly.vocabulary import FailureReason, Phase
 from jigsawbot.errors import AssemblyFailed
 from jigsawbot.frames import wrap_angle
@@ -224,25 +224,45 @@ def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
     piece (the yaw alignment then feels no twist); tilted by theta, the second side's
     convexity or concavity, half a side away from the first seam, is still above the
     second neighbour's top, so only the first seam bears. Lean lightly on it and let the
-    wrist's yaw give way to the twist, then stand back where the lean began."""
+    wrist's yaw give way to the twist, then stand back, the seam's bottom edge (the tilt
+    back's hinge) where the push-in left it.
+
+    The lean is a set-point offset, so as the piece turns about the seam's middle the end
+    that bore recedes and the lean's force fades before the seams are parallel: one lean
+    took out 1.6-1.7 deg of 3 deg (3 x 3 at 3 deg + 1.5 mm, seeds 2 and 6, slot (1, 1); the
+    rest then landed the second side on the second neighbour). So, as the centring's
+    passes once down do, a pass that still turned more than `align_settled_rad` is
+    followed by another, from a fresh touch, up to `tilted_align_passes`."""
     cfg = ctx.config
     y_obj = seam.plan.y_obj()
     rec = ctx.begin(Phase.ALIGN_TILTED)
-    start = ctx.motion.target
-    touch = yield from ctx.motion.move_steps(ctx.offset_xy(start, -mm(2.0) * y_obj), until=ctx.touch_against(-y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
-    if not touch.stopped_by_condition:
-        yield from ctx.motion.move_steps(start, speed_m_s=cfg.motion.contact_speed_m_s)
-        ctx.end(rec, "no_seam_contact")
-        return
-    lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
-    yield from ctx.motion.move_steps(ctx.offset_xy(ctx.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
-    turned = yield from ctx.motion.yaw_comply_steps(
-        seam.p1_bottom(), gain_rad_per_n_s=deg(4.0), deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
-        max_rate_rad_s=deg(2.0), duration_s=3.0,
-    )
-    back = ctx.motion.target
-    yield from ctx.motion.move_steps(ArmPose(start.x, start.y, back.z, back.yaw, back.pitch, back.roll), speed_m_s=cfg.motion.contact_speed_m_s)
-    ctx.end(rec, turned_deg=math.degrees(turned))
+    hinge = tool_point_in_world(ctx.motion.target, seam.p1_bottom())
+    total, passes = 0.0, 0
+    for _ in range(max(1, cfg.tilted_align_passes)):
+        # Each pass from where the last one stood back, at the yaw it left.
+        start = ctx.motion.target
+        touch = yield from ctx.motion.move_steps(ctx.offset_xy(start, -mm(2.0) * y_obj), until=ctx.touch_against(-y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+        if not touch.stopped_by_condition:
+            yield from ctx.motion.move_steps(start, speed_m_s=cfg.motion.contact_speed_m_s)
+            if passes == 0:
+                ctx.end(rec, "no_seam_contact")
+                return
+            break
+        lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
+        yield from ctx.motion.move_steps(ctx.offset_xy(ctx.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+        turned = yield from ctx.motion.yaw_comply_steps(
+            seam.p1_bottom(), gain_rad_per_n_s=deg(4.0), deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
+            max_rate_rad_s=deg(2.0), duration_s=3.0,
+        )
+        total, passes = total + turned, passes + 1
+        # Stand back: the seam's bottom edge (the tilt back's hinge) where the push-in
+        # left it, at the yaw the pass turned to.
+        back = ctx.motion.target
+        yield from ctx.motion.move_steps(ArmPose(*link_for_tool_point(hinge, seam.p1_bottom(), back), back.yaw, back.pitch, back.roll),
+                                         speed_m_s=cfg.motion.contact_speed_m_s)
+        if abs(turned) < cfg.align_settled_rad:
+            break
+    ctx.end(rec, turned_deg=math.degrees(total), passes=passes)
 
 
 def away_from_second_neighbour(y_obj: np.ndarray, n2: np.ndarray) -> float:
