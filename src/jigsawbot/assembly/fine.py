@@ -77,6 +77,7 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
         cfg.resting_elbow_check and not stopped_short and abs(diff) > ctx.contact_n
         and ctx.up_force(push.force, push.measured) > ctx.contact_n
     )
+    turned_about_j = False
     if stopped_short or resting:
         if resting:
             ctx.log.events.append({"name": "elbow_resting", "time_s": push.time_s})
@@ -90,6 +91,7 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
         for side in sides:
             if (yield from _remove_rotation_error_steps(ctx, seam, side, watch_elbow=len(sides) == 1)):
                 ctx.log.elbow_hit = side
+                turned_about_j = True
                 break
         rec = ctx.begin(Phase.PUSH_IN)
         here = ctx.motion.target
@@ -101,7 +103,7 @@ def fine_assembly_steps(ctx: Context, seam: Seam, centre: ArmPose) -> Steps[None
     ctx.end(rec, "blocked" if push.stopped_by_condition else "ok", t_push_mm=t_push * 1e3)
 
     if seam.second_normal_xy is not None:
-        yield from _align_tilted_steps(ctx, seam)
+        yield from _align_tilted_steps(ctx, seam, passes=1 if turned_about_j else cfg.tilted_align_passes)
     rec = ctx.begin(Phase.TILT_BACK)
     here = ctx.motion.target
     # Eq. (21)-(24) about J = P1 on the bottom face (l = a; its depth below the link is
@@ -218,7 +220,7 @@ class _ElbowWatch:
         return self.freed
 
 
-def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
+def _align_tilted_steps(ctx: Context, seam: Seam, passes: int = 1) -> Steps[None]:
     """Beyond the paper, in an L-shaped pocket: align the yaw on the first seam while the
     piece is still tilted. Once it is down, the second seam's interlock holds a turned
     piece (the yaw alignment then feels no twist); tilted by theta, the second side's
@@ -232,19 +234,25 @@ def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
     took out 1.6-1.7 deg of 3 deg (3 x 3 at 3 deg + 1.5 mm, seeds 2 and 6, slot (1, 1); the
     rest then landed the second side on the second neighbour). So, as the centring's
     passes once down do, a pass that still turned more than `align_settled_rad` is
-    followed by another, from a fresh touch, up to `tilted_align_passes`."""
+    followed by another, from a fresh touch, up to `passes` (`tilted_align_passes`).
+    Not after an elbow hit's rotation about J (`passes` 1): there more passes turned the
+    piece on past parallel (seed 4, slots (1, 1) and (2, 2): +1.0 deg to -0.9 deg and
+    +1.2 deg to -1.0 deg, measured on the experiment's side), likely because that turn
+    moves the piece across P1G1, off the concavity's middle, so that a side wall's push
+    adds a twist that does not vanish at parallel. One pass, as before, leaves what is
+    left to the watched tilt back."""
     cfg = ctx.config
     y_obj = seam.plan.y_obj()
     rec = ctx.begin(Phase.ALIGN_TILTED)
     hinge = tool_point_in_world(ctx.motion.target, seam.p1_bottom())
-    total, passes = 0.0, 0
-    for _ in range(max(1, cfg.tilted_align_passes)):
+    total, done = 0.0, 0
+    for _ in range(max(1, passes)):
         # Each pass from where the last one stood back, at the yaw it left.
         start = ctx.motion.target
         touch = yield from ctx.motion.move_steps(ctx.offset_xy(start, -mm(2.0) * y_obj), until=ctx.touch_against(-y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
         if not touch.stopped_by_condition:
             yield from ctx.motion.move_steps(start, speed_m_s=cfg.motion.contact_speed_m_s)
-            if passes == 0:
+            if done == 0:
                 ctx.end(rec, "no_seam_contact")
                 return
             break
@@ -254,7 +262,7 @@ def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
             seam.p1_bottom(), gain_rad_per_n_s=deg(4.0), deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
             max_rate_rad_s=deg(2.0), duration_s=3.0,
         )
-        total, passes = total + turned, passes + 1
+        total, done = total + turned, done + 1
         # Stand back: the seam's bottom edge (the tilt back's hinge) where the push-in
         # left it, at the yaw the pass turned to.
         back = ctx.motion.target
@@ -262,7 +270,7 @@ def _align_tilted_steps(ctx: Context, seam: Seam) -> Steps[None]:
                                          speed_m_s=cfg.motion.contact_speed_m_s)
         if abs(turned) < cfg.align_settled_rad:
             break
-    ctx.end(rec, turned_deg=math.degrees(total), passes=passes)
+    ctx.end(rec, turned_deg=math.degrees(total), passes=done)
 
 
 def away_from_second_neighbour(y_obj: np.ndarray, n2: np.ndarray) -> float:

@@ -595,10 +595,24 @@ class PuzzleJob:
         self._progress(f"the piece in slot {nb[0]},{nb[1]} was found moved {worst_mm:.2f} mm (more than the clearance): "
                        "setting it back where it was left")
         plan = _free_move_plan(now, Pose2.fit(now.outline_m, believed.outline_m))
-        log = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion).run(plan)
+        put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
+        log = put.run(plan)
         rec.logs.append(log)
         rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})
         if log.failure_reason is not None:
+            if put.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
+                # Still held: the set-down met another piece where it was to go (the
+                # insertions since took some of that room; 3 x 3 at 3 deg + 1.5 mm, seed 2,
+                # slot (1, 0)). Down again where it was found, which it left free, and the
+                # new piece follows it as it is; held, the next pick would have carried it off.
+                try:
+                    put.set_down(now.handle_m, put.seam.grasp.yaw_grasp_rad)
+                finally:
+                    release(put.ctx)
+                self._progress(f"the piece in slot {nb[0]},{nb[1]} could not be set back ({log.failure_reason}): "
+                               "set down again where it was found; the new piece follows it as it is")
+                self._first_seen[nb] = now
+                return
             raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
         self.placed[nb] = self._first_seen[nb] = believed
 
