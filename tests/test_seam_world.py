@@ -120,12 +120,38 @@ def test_into_an_l_shaped_pocket_the_second_seam_is_the_reference_across():
     names = _phases(log)
     assert names.index("push_in") < names.index("align_tilted") < names.index("tilt_back")
     assert log.elbow_hit == "right"
+    assert _phase(log, "align_tilted").detail["passes"] == 1  # after a turn about J: one pass
     left_deg = 3.0 - math.degrees(log.rotation_removed_rad)
     assert _phase(log, "align_tilted").detail["turned_deg"] == pytest.approx(left_deg, abs=0.2)
     centre = _phase(log, "centre")
     assert centre.detail["shift_n21_mm"] == pytest.approx(-0.762) and not any(k.startswith("shift_x") for k in centre.detail)
     uv, yaw = cell.world.mate_error()
     assert np.all(np.abs(uv) < mm(0.15)) and abs(math.degrees(yaw)) < 0.2, (uv * 1e3, math.degrees(yaw))
+
+
+def test_in_a_pocket_without_a_turn_about_j_the_tilted_alignment_repeats_until_settled(monkeypatch):
+    """No elbow hit turned the piece (the rotation about J stubbed out: it never frees),
+    so the whole 2 deg is the tilted alignment's: it leans again from a fresh touch until
+    a pass turns less than `align_settled_rad` (on the real cell one lean fades before
+    the seams are parallel), and the piece goes in within 0.2 deg."""
+    from jigsawbot.assembly import fine
+
+    def never_freed(ctx, seam, side, watch_elbow=True):
+        return False
+        yield
+
+    monkeypatch.setattr(fine, "_remove_rotation_error_steps", never_freed)
+    cell = seam_cell(SeamGeometry(second_neighbour=True))
+    plan = cell.world.plan().with_errors(rotation_error_rad=deg(2.0))
+    config = AssemblyConfig(centre_in_clearance=False, pocket_bearing_turns=0)
+    _, log = _insert(cell, plan, config, second_normal_xy=tuple(plan.x_obj()))
+    assert log.failure_reason is None, log.message
+    assert log.rotation_removed_rad == 0.0
+    detail = _phase(log, "align_tilted").detail
+    assert 2 <= detail["passes"] <= config.tilted_align_passes
+    assert detail["turned_deg"] == pytest.approx(-2.0, abs=0.25)
+    _, yaw = cell.world.mate_error()
+    assert abs(math.degrees(yaw)) < 0.2
 
 
 def test_a_piece_offset_across_the_seam_is_realigned_at_edge_1():
@@ -344,6 +370,30 @@ def test_free_placement_onto_another_piece_is_not_seated():
     assert log.failure_reason == "not_seated"
     assert "4.0 mm above the table" in log.message
     assert cell.world.held is not None  # not let go on top of Piece 1
+
+
+def test_a_neighbour_that_cannot_be_set_back_is_set_down_again_where_it_was_found():
+    """The set-back's goal is taken (here: Piece 1 lies there), so its set-down meets a
+    piece and is `not_seated`. The neighbour is not left in the fingers, where the next
+    pick would carry it off: it goes down again where it was found, is let go, and the job
+    takes it as it is from then on."""
+    from jigsawbot.assembly.puzzle_job import PieceRecord
+    from jigsawbot.assembly.vocabulary import Strategy
+
+    cell = seam_cell()
+    found_xy, found_yaw = cell.world.piece_xy.copy(), cell.world.piece_yaw
+    job, _ = _puzzle_job_on(cell)
+    now = job.staged[0]
+    onto_s = cell.world.g.to_world([0.0, -mm(25.0)]) - now.centroid_m
+    believed = now.moved(Pose2(float(onto_s[0]), float(onto_s[1]), 0.0))
+    job.placed, job._first_seen = {(0, 0): now}, {(0, 0): believed}
+    rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
+    job._set_back((0, 0), now, believed, 25.0, rec)
+    assert rec.set_back[0]["outcome"] == "not_seated"
+    assert cell.world.held is None
+    np.testing.assert_allclose(cell.world.piece_xy, found_xy, atol=mm(0.05))
+    assert cell.world.piece_yaw == pytest.approx(found_yaw, abs=1e-6)
+    assert job._first_seen[(0, 0)] is now and job.placed[(0, 0)] is now
 
 
 def test_the_seam_camera_is_its_own_camera_model():
