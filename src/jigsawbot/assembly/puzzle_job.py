@@ -640,25 +640,24 @@ class PuzzleJob:
         self._progress(f"the piece in slot {nb[0]},{nb[1]} was found moved {worst_mm:.2f} mm (more than the clearance): "
                        "setting it back where it was left")
         plan = _free_move_plan(now, Pose2.fit(now.outline_m, believed.outline_m))
-        ins = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
-        log = ins.run(plan)
+        put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
+        log = put.run(plan)
         rec.logs.append(log)
         rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})
         if log.failure_reason is not None:
-            # A failed placement retreats with the piece still in the fingers; left
-            # there, every later piece would start with it in hand (a 10 x 10 lost six
-            # pieces in a row that way, each stopped at once). Set it down again where it
-            # was lifted from, which it has just left free, and let go whatever happens.
-            self.placed[nb] = now
-            if ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
+            if put.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
+                # Still held: the set-down met another piece where it was to go (the
+                # insertions since took some of that room; 3 x 3 at 3 deg + 1.5 mm, seed 2,
+                # slot (1, 0)). Down again where it was found, which it left free, and the
+                # new piece follows it as it is; held, the next pick would have carried it off.
                 try:
-                    ins.set_down(now.handle_m, ins.seam.grasp.yaw_grasp_rad)
-                except HardwareError:
-                    raise
-                except JigsawbotError as exc:
-                    log.message += f"; setting it down where it was lifted from failed too: {exc}"
+                    put.set_down(now.handle_m, put.seam.grasp.yaw_grasp_rad)
                 finally:
-                    release(ins.ctx)
+                    release(put.ctx)
+                self._progress(f"the piece in slot {nb[0]},{nb[1]} could not be set back ({log.failure_reason}): "
+                               "set down again where it was found; the new piece follows it as it is")
+                self._first_seen[nb] = now
+                return
             raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
         self.placed[nb] = self._first_seen[nb] = believed
 
