@@ -27,33 +27,150 @@ MODEL_SIDE_PX = 320
 PIECE_SIGMAS = 6.0
 """A pixel this many background standard deviations away is piece (f = 0.5 there)."""
 
-SHADOW_WEIGHT = 0.3
-"""Weight of a darker-than-background lightness residual (shadows) in the distance."""
+SHADOW_SCALE = 0.12
+"""A shadow darkening the background by this share of its brightness counts as one sigma."""
 
-_NOISE_FLOOR = np.array([1.5, 1.5, 1.5])  # Lab units: JPEG and sensor noise on a flat cloth
+SHADOW_FLOOR = 0.4
+"""A shadow leaves at least this share of the background's brightness; darker is not one."""
+
+SHADOW_CHROMA = 0.5
+"""A change of chromaticity in a shadow darkening by a share s weighs 1 / (1 + SHADOW_CHROMA s)."""
+
+CLOSE_FRACTION = 0.015
+"""Inlets narrower than twice this share of the piece size are closed (`solid`)."""
+
+EDGE_NEAR_FRACTION = 0.06
+"""Cut edges are looked for in the inlets of the colour model's pieces up to this share of
+the piece size wide (a closing by it)."""
+
+EDGE_CHAIN_FRACTION = 0.3
+"""How far from the colour model's piece a cut-edge chain is followed (share of the size)."""
+
+EDGE_OVER_TEXTURE = 1.5
+"""Canny's high threshold over the background texture's 99.5th-percentile gradient."""
+
+EDGE_MIN_SOBEL = 40.0
+"""...and at least this (Sobel magnitude, 8-bit levels): a step of about 10 levels."""
+
+_NOISE_FLOOR = np.array([0.006, 0.015])  # BGR units (0..1): sensor noise; JPEG rings colour out from strong print
+
+
+def _float_bgr(image: np.ndarray) -> np.ndarray:
+    img = image[:, :, :3]
+    if img.dtype == np.uint8:
+        return img.astype(np.float32) / 255.0
+    if img.dtype == np.uint16:
+        return img.astype(np.float32) / 65535.0
+    return np.clip(img.astype(np.float32), 0, 1)
 
 
 def _lab(image: np.ndarray) -> np.ndarray:
-    img = image[:, :, :3]
-    if img.dtype == np.uint8:
-        img = img.astype(np.float32) / 255.0
-    elif img.dtype == np.uint16:
-        img = img.astype(np.float32) / 65535.0
-    return cv2.cvtColor(np.clip(img.astype(np.float32), 0, 1), cv2.COLOR_BGR2Lab)
+    return cv2.cvtColor(_float_bgr(image), cv2.COLOR_BGR2Lab)
 
 
-def _fit(lab: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
-    return [_fit_surface(lab[:, :, c].astype(np.float64), mask) for c in range(3)]
+def _fit(values: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+    return [_fit_surface(values[:, :, c].astype(np.float64), mask) for c in range(values.shape[2])]
 
 
-def _residual(lab: np.ndarray, coefs) -> np.ndarray:
-    return np.stack([lab[:, :, c] - _eval_surface(coefs[c], lab.shape[:2]) for c in range(3)], axis=-1)
+def _surface(coefs, shape) -> np.ndarray:
+    return np.stack([_eval_surface(c, shape) for c in coefs], axis=-1).astype(np.float32)
 
 
-def _distance(resid: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    r = resid / sigma
-    r[..., 0] = np.where(r[..., 0] < 0, SHADOW_WEIGHT * r[..., 0], r[..., 0])
-    return np.sqrt((r * r).sum(axis=-1))
+def _components(bgr: np.ndarray, bg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(along, across) of each pixel's colour against the background's there: `along`
+    the signed excess along the background's own colour direction (a shadow or a darker
+    fibre scales the background colour, so it moves a pixel along that direction only),
+    `across` the length of the rest (a change of chromaticity)."""
+    norm = np.maximum(np.linalg.norm(bg, axis=-1), 1e-4)
+    unit = bg / norm[..., None]
+    proj = (bgr * unit).sum(axis=-1)
+    across = np.linalg.norm(bgr - proj[..., None] * unit, axis=-1)
+    return proj - norm, across, norm
+
+
+def _distance(along: np.ndarray, across: np.ndarray, norm: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Background distance in robust sigmas. A darkening of the background's own colour
+    (negative `along`) down to `SHADOW_FLOOR` of its brightness may be a shadow's: it
+    counts by its share of the brightness (`SHADOW_SCALE` a sigma), whatever the noise,
+    so that a shadow on white paper weighs no more than one on grey cloth; darker still
+    counts in full."""
+    dark = np.maximum(-along, 0.0)
+    allowed = (1.0 - SHADOW_FLOOR) * norm
+    shade = np.minimum(dark, allowed) / norm
+    # (and never more than its own sigmas: on black cloth, noise alone darkens by half)
+    shadow_sig = np.minimum(shade / SHADOW_SCALE, np.minimum(dark, allowed) / sigma[0])
+    along_sig = np.where(along >= 0, along / sigma[0], shadow_sig + np.maximum(dark - allowed, 0.0) / sigma[0])
+    # In a shadow, JPEG's colour ringing from the print beside it is no weaker, while
+    # the colour it rings on is darker: its change of chromaticity weighs less there.
+    return np.sqrt(along_sig**2 + (across / (sigma[1] * (1.0 + SHADOW_CHROMA * shade))) ** 2)
+
+
+def _sigmas(along: np.ndarray, across: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    a = along[mask]
+    # |across| of a 2-D isotropic Gaussian is Rayleigh: median = 1.1774 sigma.
+    return np.maximum(np.array([1.4826 * np.median(np.abs(a - np.median(a))), np.median(across[mask]) / 1.1774]), _NOISE_FLOOR)
+
+
+def _piece_size_px(mask: np.ndarray) -> float:
+    """The typical piece's size (sqrt of area) among a mask's sizable regions."""
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+    if len(areas) == 0:
+        return 0.0
+    big = areas[areas >= 0.1 * areas.max()]
+    return float(np.sqrt(np.median(big)))
+
+
+def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarray:
+    """Strong luma steps (OpenCV's Canny) close to the pieces: the cut edge, where the
+    cardboard's edge stands out of the background even where the print beside it has
+    the background's colour. The thresholds stand above the background's own texture
+    (wood grain, felt fibres): its gradients away from the pieces set them."""
+    gray = cv2.GaussianBlur(cv2.cvtColor(np.ascontiguousarray(image[:, :, :3]), cv2.COLOR_BGR2GRAY), (0, 0), 1.0)
+    near = max(3, int(round(EDGE_NEAR_FRACTION * size_px)))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * near + 1, 2 * near + 1))
+    # Only inlets of the pieces (what a closing adds): beside a straight stretch of the
+    # outline, background texture or colour rings must not grow the piece.
+    pad = near + 1
+    padded = cv2.copyMakeBorder(piece.astype(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    zone = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad] > 0
+    zone |= cv2.dilate(piece.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0  # the cut just outside
+    far = ~(cv2.dilate(piece.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (4 * near + 1, 4 * near + 1))) > 0)
+    if far.sum() < 64:
+        return np.zeros_like(piece)
+    mag = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
+    high = max(EDGE_MIN_SOBEL, EDGE_OVER_TEXTURE * float(np.percentile(mag[far], 99.5)))
+    edges = cv2.Canny(gray, 0.5 * high, high, L2gradient=True) > 0
+    # The cut edge is one chain of edge pixels around a piece: where the print beside a
+    # long stretch of it has the background's colour (white print on white paper), the
+    # chain is followed out from where it touches the piece, within `EDGE_CHAIN_FRACTION`.
+    n, chains = cv2.connectedComponents(edges.astype(np.uint8), connectivity=8)
+    touching = np.unique(chains[edges & zone])
+    reach = max(3, int(round(EDGE_CHAIN_FRACTION * size_px)))
+    within = cv2.dilate(piece.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))) > 0
+    return np.isin(chains, touching[touching > 0]) & within
+
+
+def solid(piece: np.ndarray, edges: np.ndarray | None = None, size_px: float | None = None) -> np.ndarray:
+    """A piece has no holes and no narrow inlets: the blurred seam between two patches of
+    print can pass through the background's colour and, where it reaches the cut edge,
+    opens a channel into the piece that hole filling alone leaves open. The cut's own edge
+    pixels (`cut_edges`) are added, a closing by `CLOSE_FRACTION` of the piece size (no
+    real inlet of a cut is that narrow: a blank's neck is a fifth of the piece) bridges
+    what gaps remain, holes are filled, and an opening takes off the edge lines that
+    stuck out."""
+    size = _piece_size_px(piece) if size_px is None else size_px
+    r = int(np.clip(round(CLOSE_FRACTION * size), 1, 12))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    pad = r + 1
+    grown = piece if edges is None else piece | edges
+    padded = cv2.copyMakeBorder(grown.astype(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad] > 0
+    filled = ndimage.binary_fill_holes(closed | piece)
+    if edges is not None:
+        filled = cv2.morphologyEx(filled.astype(np.uint8), cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0
+        filled |= ndimage.binary_fill_holes(piece)
+    return filled
 
 
 def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
@@ -61,29 +178,30 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     on the background and 1 on pieces, crossing 0.5 at their edges; polarity says whether
     the pieces are on the whole darker or lighter than the background."""
     rows, cols = image.shape[:2]
-    lab = _lab(image)
+    bgr = _float_bgr(image)
     factor = max(rows, cols) / MODEL_SIDE_PX
-    small = lab if factor <= 1.5 else cv2.resize(lab, (max(8, round(cols / factor)), max(8, round(rows / factor))), interpolation=cv2.INTER_AREA)
-    mask = border_background(small, _border_ring(small.shape[:2]), _NOISE_FLOOR)
+    small = bgr if factor <= 1.5 else cv2.resize(bgr, (max(8, round(cols / factor)), max(8, round(rows / factor))), interpolation=cv2.INTER_AREA)
+    mask = border_background(small, _border_ring(small.shape[:2]), np.full(3, _NOISE_FLOOR[0]))
     coefs = _fit(small, mask)
     for _ in range(4):
-        resid = _residual(small, coefs)
-        sigma = np.maximum(1.4826 * np.median(np.abs(resid[mask]), axis=0), _NOISE_FLOOR)
-        background = _distance(resid.copy(), sigma) < 3.0
+        along, across, norm = _components(small, _surface(coefs, small.shape[:2]))
+        sigma = _sigmas(along, across, mask)
+        background = _distance(along, across, norm, sigma) < 3.0
         background = cv2.erode(background.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         if background.sum() < 64:
             break
         mask = background
         coefs = _fit(small, mask)
-    resid = _residual(small, coefs)
-    sigma = np.maximum(1.4826 * np.median(np.abs(resid[mask]), axis=0), _NOISE_FLOOR)
-    d = _distance(_residual(lab, coefs), sigma.astype(np.float32))
+    along, across, norm = _components(small, _surface(coefs, small.shape[:2]))
+    sigma = _sigmas(along, across, mask).astype(np.float32)
+    along, across, norm = _components(bgr, _surface(coefs, (rows, cols)))
+    d = _distance(along, across, norm, sigma).astype(np.float32)
     f = d / (2.0 * PIECE_SIGMAS)
     piece = f > 0.5
     if piece.sum() < 16:
         raise NoPieceFound("nothing differs from the background in colour: no piece in view")
-    # No holes in a piece: fill what each region encloses (ringed dark print).
-    filled = ndimage.binary_fill_holes(piece)
+    size = _piece_size_px(piece)
+    filled = solid(piece, cut_edges(image, piece, size), size)
     # Near an edge, scale the distance by the piece's own (the largest close by), so f
     # crosses 0.5 where a pixel is half piece, half background, whatever the piece's
     # contrast: a fixed scale would put the edge where a far-off colour is only a tenth
@@ -97,7 +215,7 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     # Only the edge's own blur needs the ratio: deeper inside, a bright patch of print
     # beside a dark one must not make the dark one look like background.
     f[cv2.erode(filled8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0] = 1.0
-    lightness = lab[:, :, 0]
+    lightness = _lab(image)[:, :, 0]
     bg_l = float(np.median(lightness[~filled])) if (~filled).any() else 50.0
     polarity = "light" if float(np.median(lightness[filled])) > bg_l else "dark"
     return f, polarity

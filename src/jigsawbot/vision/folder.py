@@ -142,7 +142,7 @@ def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> t
     name, stem = display_name(path.name), display_name(path.stem)
     try:
         image = read_image(path, max_pixels)
-        seg = extract_shapes(image, normalised=normalise_any(image))
+        seg = extract_shapes(image, normalised=normalise_any(image), snap_to_luma=True)
     except VisionError as exc:
         return [], [Rejected(name, str(exc))]
     except MemoryError:

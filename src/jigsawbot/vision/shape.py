@@ -436,15 +436,61 @@ def _regions(f: np.ndarray, min_area_px: float, min_piece_fraction: float) -> tu
 _PAD_PX = 4
 
 
-def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float, polarity: str) -> PieceShape:
+EDGE_REACH_PX = (2.5, 4.0)
+"""How far inwards and outwards along the normal from the normalised image's crossing the
+cut edge is sought: further out, since where the print inside is dark and a shadow lies
+outside the blurred cardboard edge can be no lighter than the background, and the colour
+model then puts the outline at the print's edge, inside the cut."""
+
+EDGE_MIN_SHARE = 0.35
+"""A luma edge counts as the cut if it is at least this share of the strongest along the
+normal."""
+
+EDGE_MIN_STEP = 0.02
+"""...and its gradient at least this (gray level, 0..1, per pixel): weaker is noise."""
+
+
+def _snap_to_cut_edge(luma: np.ndarray, curve: np.ndarray, reach_px: tuple[float, float] = EDGE_REACH_PX, step_px: float = 0.125) -> np.ndarray:
+    """Move each point of a refined outline to the cut edge: the outermost strong step of
+    (smoothed) luma along the outward normal within `reach_px` (inwards, outwards). Luma has the image's full
+    resolution where JPEG halves the colour planes' and rings strong print colours out
+    over the background, and the cut is a sharp step (the cardboard's lighter edge against
+    the background) where a shadow is a soft one. Points where no step stands out keep
+    their place. Sub-pixel by a parabola through the gradient peak.
+
+    Hand-written for the same reason as `_refine_along_normals`: no OpenCV equivalent."""
+    normals = _outward_normals(curve, 2.0)
+    t = np.arange(-reach_px[0], reach_px[1] + 1e-9, step_px)
+    pts = curve[:, None, :] + t[None, :, None] * normals[:, None, :]
+    prof = ndimage.map_coordinates(luma, [pts[..., 1].ravel(), pts[..., 0].ravel()], order=1, mode="nearest").reshape(len(curve), len(t))
+    g = np.abs(np.gradient(prof, step_px, axis=1))
+    peak = np.zeros_like(g, bool)
+    peak[:, 1:-1] = (g[:, 1:-1] >= g[:, :-2]) & (g[:, 1:-1] > g[:, 2:])
+    strong = peak & (g >= np.maximum(EDGE_MIN_SHARE * g.max(axis=1, keepdims=True), EDGE_MIN_STEP))
+    found = strong.any(axis=1)
+    j = np.where(found, len(t) - 1 - np.argmax(strong[:, ::-1], axis=1), 1)
+    j = np.clip(j, 1, len(t) - 2)
+    rows = np.arange(len(curve))
+    g0, g1, g2 = g[rows, j - 1], g[rows, j], g[rows, j + 1]
+    den = g0 - 2 * g1 + g2
+    frac = np.where(np.abs(den) > 1e-12, 0.5 * (g0 - g2) / np.where(np.abs(den) > 1e-12, den, 1.0), 0.0)
+    offset = np.where(found, t[j] + np.clip(frac, -0.5, 0.5) * step_px, 0.0)
+    return curve + offset[:, None] * normals
+
+
+def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float, polarity: str, luma: np.ndarray | None = None) -> PieceShape:
     """SHAPE's sub-pixel outline of one region. A region touching the border is traced
-    on a copy padded with background, so its outline closes along the border."""
+    on a copy padded with background, so its outline closes along the border. luma: the
+    image's smoothed gray levels, if the outline is to be snapped to the cut's luma step
+    (`_snap_to_cut_edge`)."""
     mask = (labels == region.label).astype(np.uint8)
     shift = 0
     if region.bbox_px[0] == 0 or region.bbox_px[1] == 0 or region.bbox_px[0] + region.bbox_px[2] >= f.shape[1] or region.bbox_px[1] + region.bbox_px[3] >= f.shape[0]:
         shift = _PAD_PX
         mask = cv2.copyMakeBorder(mask, shift, shift, shift, shift, cv2.BORDER_CONSTANT, value=0)
         f = cv2.copyMakeBorder(f, shift, shift, shift, shift, cv2.BORDER_CONSTANT, value=0.0)
+        if luma is not None:
+            luma = cv2.copyMakeBorder(luma, shift, shift, shift, shift, cv2.BORDER_REPLICATE)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     pixel_contour = max(contours, key=cv2.contourArea)[:, 0, :].astype(np.float64)
     if signed_area_px(pixel_contour) < 0:
@@ -452,6 +498,8 @@ def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float,
     # Resample the staircase to ~1 px before refining so normals are evenly spaced.
     start = resample_closed(pixel_contour, 1.0)
     refined = _refine_along_normals(cv2.GaussianBlur(f, (0, 0), 0.7), start)
+    if luma is not None:
+        refined = _snap_to_cut_edge(luma, refined)
     # A light smoothing (sigma = 1 sample, about 1 px) averages noise on the crossings
     # without rounding corners measurably.
     refined = ndimage.gaussian_filter1d(refined, 1.0, axis=0, mode="wrap")
@@ -556,6 +604,7 @@ def extract_shapes(
     min_piece_fraction: float = 0.25,
     min_area_px: float = DEFAULT_MIN_AREA_PX,
     normalised: tuple[np.ndarray, str] | None = None,
+    snap_to_luma: bool = False,
 ) -> Segmentation:
     """SHAPE for every whole piece in `image` (see `Segmentation`); regions below
     `min_piece_fraction` of the largest plausible piece are dust. Raises `NoPieceFound`
@@ -574,7 +623,8 @@ def extract_shapes(
         if r.area_px < min_piece_fraction * largest and r.area_px >= 0.1 * largest
     )
     whole = [r for r in pieces if not r.cut]
-    shapes = tuple(_trace(f, labels, r, spacing_px, polarity) for r in _reading_order(whole))
+    luma = cv2.GaussianBlur(to_gray_float(image), (0, 0), 0.7) if snap_to_luma and whole else None
+    shapes = tuple(_trace(f, labels, r, spacing_px, polarity, luma) for r in _reading_order(whole))
     return Segmentation(shapes=shapes, fragments=len(pieces) - len(whole), rejected=rejected)
 
 
