@@ -121,6 +121,11 @@ def _piece_size_px(mask: np.ndarray) -> float:
     return float(np.sqrt(np.median(big)))
 
 
+def _distance_to(mask: np.ndarray) -> np.ndarray:
+    """Each pixel's Euclidean distance to the nearest pixel of `mask` (0 on it)."""
+    return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
 def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarray:
     """Strong luma steps (OpenCV's Canny) close to the pieces: the cut edge, where the
     cardboard's edge stands out of the background even where the print beside it has
@@ -128,14 +133,14 @@ def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarra
     (wood grain, felt fibres): its gradients away from the pieces set them."""
     gray = cv2.GaussianBlur(cv2.cvtColor(np.ascontiguousarray(image[:, :, :3]), cv2.COLOR_BGR2GRAY), (0, 0), 1.0)
     near = max(3, int(round(EDGE_NEAR_FRACTION * size_px)))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * near + 1, 2 * near + 1))
+    # Distances to the pieces (OpenCV's distance transform) stand in for dilations by
+    # large discs, whose cost grows with the disc's area on a full-resolution photo.
+    to_piece = _distance_to(piece)
     # Only inlets of the pieces (what a closing adds): beside a straight stretch of the
     # outline, background texture or colour rings must not grow the piece.
-    pad = near + 1
-    padded = cv2.copyMakeBorder(piece.astype(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
-    zone = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad] > 0
-    zone |= cv2.dilate(piece.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0  # the cut just outside
-    far = ~(cv2.dilate(piece.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (4 * near + 1, 4 * near + 1))) > 0)
+    zone = _distance_to(to_piece > near) > near
+    zone |= to_piece <= 2.0  # the cut just outside
+    far = to_piece > 2 * near
     if far.sum() < 64:
         return np.zeros_like(piece)
     mag = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
@@ -146,8 +151,7 @@ def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarra
     # chain is followed out from where it touches the piece, within `EDGE_CHAIN_FRACTION`.
     n, chains = cv2.connectedComponents(edges.astype(np.uint8), connectivity=8)
     touching = np.unique(chains[edges & zone])
-    reach = max(3, int(round(EDGE_CHAIN_FRACTION * size_px)))
-    within = cv2.dilate(piece.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))) > 0
+    within = to_piece <= max(3, round(EDGE_CHAIN_FRACTION * size_px))
     return np.isin(chains, touching[touching > 0]) & within
 
 
