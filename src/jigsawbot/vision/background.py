@@ -2,14 +2,16 @@
 not background, as a normalised image (background 0, pieces 1) for SHAPE.
 
 Grey levels cannot tell a piece's dark print from black cloth, nor green print from
-green felt: the background is modelled in CIE Lab instead. Each channel's background
-colour is a smooth quadratic surface over the frame (uneven light, vignetting), fitted
-first to the image border and then to every pixel that fits it (pieces drop out as
-outliers); a pixel's distance from the background is its Mahalanobis distance under the
-background's own residual spread (felt fibres and wood grain make that spread larger).
-Darker-than-background residuals of lightness alone weigh less, since shadows darken the
-background without changing its hue. A piece has no holes: anything a piece region
-encloses (dark print inside it, ringed by the lighter cardboard edge) is filled in.
+green felt: the background is modelled in colour instead. Each BGR channel's background
+is a smooth quadratic surface over the frame (uneven light, vignetting), fitted first to
+the image border and then to every pixel that fits it (pieces drop out as outliers). A
+pixel's distance from the background is split along the background's own colour
+direction (a shadow, felt fibres, wood grain scale that colour) and across it (a change
+of chromaticity), each in the background's own robust spread; a darkening down to
+`SHADOW_FLOOR` counts by its share of the brightness, so shadows stay background on
+white paper as on felt. A piece has no holes and no narrow inlets: the cut's own luma
+edges (`cut_edges`) seal channels where the print beside the cut has the background's
+colour, then a closing and hole filling (`solid`).
 """
 
 from __future__ import annotations
