@@ -3,6 +3,7 @@ outline tracing, the --grid checks, and whole assemblies end to end (a 2 x 2 in 
 set, a 3 x 3 and a 4 x 4 in the slow one), scored from truth afterwards."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -71,6 +72,40 @@ def test_trace_regions_outlines_a_block_that_fills_the_view():
 
 def _jigsawbot(*args, cwd):
     return subprocess.run([*COMMAND, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
+    """The piece fitted onto a neighbour that an insertion turned by 0.4 deg is turned
+    back by that much, whatever the whole block's own turn; a larger turn is limited."""
+    import math
+
+    from jigsawbot.assembly.puzzle_job import PieceRecord, PuzzleJob, PuzzleJobConfig
+    from jigsawbot.assembly.vocabulary import Strategy
+    from jigsawbot.geometry import SideKind
+    from jigsawbot.vision.table import SeenPiece
+
+    out = _outline()
+    sides = tuple(out[k * 100:(k + 1) * 100 + 1] for k in range(3)) + (np.vstack([out[300:], out[:1]]),)
+    piece = SeenPiece(0, out, sides, (SideKind.FLAT,) * 4, out.mean(axis=0))
+    planned = {(0, 0): piece, (0, 1): piece.moved(Pose2(0.04, 0.0, 0.0))}
+    block = Pose2(0.1, 0.2, math.radians(0.3))  # the whole block, moved and turned as one
+    job = object.__new__(PuzzleJob)
+    job.planned = planned
+    job.placed = {(0, 0): planned[(0, 0)].moved(block)}
+    for extra_deg, want_deg in ((0.4, -0.4), (-0.2, 0.2), (1.0, -0.5)):
+        # The new piece as fitted onto its neighbour: where the plan puts it in the
+        # moved block, then turned by the neighbour's own extra turn about the seam.
+        fitted = planned[(0, 1)].moved(block)
+        fitted = fitted.moved(Pose2.about((0.12, 0.22), math.radians(extra_deg)))
+        for hold, expect in ((True, want_deg), (False, 0.0)):
+            job.config = PuzzleJobConfig(1, 2, hold_yaw_to_plan=hold)
+            rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
+            trim = job._yaw_trim((0, 1), fitted, rec)
+            assert math.degrees(trim) == pytest.approx(expect, abs=1e-6)
+    assert rec.block_turn_deg is None  # not asked when drift control is off
+    job.config = PuzzleJobConfig(1, 2)
+    job._yaw_trim((0, 1), fitted, rec)
+    assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
 
 
 def test_grid_option_is_checked_before_any_work(tmp_path):
@@ -170,3 +205,29 @@ def test_an_internal_error_ends_the_run_cleanly_with_its_files(tmp_path):
     assert set(result["files"]) >= {"forces.csv", "overview.png"}
     rows = (out / "forces.csv").read_text().splitlines()
     assert len(rows) > 100 and all(result["run_id"] in line for line in rows[1:3])
+
+
+@pytest.mark.slow
+def test_a_placed_piece_knocked_out_of_place_is_set_back_before_the_next_goes_in():
+    """The first piece of a row, knocked 1.5 mm (twice the clearance) after it was set
+    down: the next piece's re-observation finds it moved, lifts it and sets it down
+    where the job left it, then nests against it; the row ends in tolerance."""
+    from jigsawbot.experiments.puzzle_run import run_puzzle
+
+    knocked = {}
+
+    def knock(cell, truth, rec, names_by_view):  # the world's side: the job never sees it
+        if rec.slot == (0, 0) and rec.success and not knocked:
+            knocked.update(name=names_by_view[rec.piece], left=truth.piece2world(names_by_view[rec.piece]))
+            cell.displace_piece(knocked["name"], 1.2e-3, 0.9e-3)
+        if rec.slot == (0, 1):
+            now = truth.piece2world(knocked["name"])
+            knocked["after_mm"] = math.hypot(now.x - knocked["left"].x, now.y - knocked["left"].y) * 1e3
+
+    result = run_puzzle(1, 3, seed=4, world_hook=knock)
+    rows = {tuple(p["slot"]): p for p in result["per_piece"]}
+    set_back = rows[(0, 1)]["neighbours_set_back"]
+    assert len(set_back) == 1 and set_back[0]["slot"] == [0, 0] and set_back[0]["outcome"] == "ok", set_back
+    assert 1.0 < set_back[0]["moved_mm"] < 2.5
+    assert knocked["after_mm"] < 0.4  # back where it was left once the next piece is in
+    assert result["pieces_in_tolerance"] == 3, [(k, p["failure_reason"]) for k, p in rows.items()]

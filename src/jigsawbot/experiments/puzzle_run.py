@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jigsawbot.assembly.vocabulary import FailureReason
 from jigsawbot.experiments.progress import log_above
 from jigsawbot.experiments.progress import progress_bar as progress_bar_for
 from jigsawbot.experiments.run import (
@@ -108,13 +109,17 @@ def run_puzzle(
     progress_bar: bool = False,
     cut: str = "regular",
     puzzle=None,
+    world_hook=None,
 ) -> dict:
     """Build the cell, run the whole-puzzle job, score it, and (with `out_dir`) write
     result.json, forces.csv, overview.png, force_history.png and, with `video`,
     assembly.mp4. Returns the result dict. The job's progress lines are logged on
     `jigsawbot.assembly` at `progress_level`. `puzzle`: assemble this one (its rows and
     columns) instead of generating one of style `cut`. `progress_bar` shows a bar on stderr of the
-    pieces done (in place by the job's own account, failed), its ETA and the last failure."""
+    pieces done (in place by the job's own account, failed), its ETA and the last failure.
+    `world_hook(cell, truth, record, names_by_view)` is called each time the job is done
+    with a piece: the world's side, for a test or a demonstration that disturbs the cell
+    (knocks a placed piece, say); the job never sees it."""
     from jigsawbot.assembly.job import AssemblyJob
     from jigsawbot.assembly.puzzle_job import PuzzleJobConfig
     from jigsawbot.sim.truth import Truth
@@ -169,6 +174,18 @@ def run_puzzle(
             tally["last failure"] = f"slot {rec.slot[0]},{rec.slot[1]}: {rec.failure_reason}"
         bar.set_postfix(tally, refresh=False)
         bar.update(1)
+        if world_hook is not None:
+            done_with.append(rec)  # the world's hook runs on the cell's side, before the next step
+
+    done_with: list = []
+
+    def run_world_hook() -> None:
+        take_notes()
+        while done_with:
+            world_hook(cell, truth, done_with.pop(0), names_by_view)
+
+    if world_hook is not None:
+        cell.physics.add_before_step(run_world_hook)
 
     try:
         with log_above(progress_bar):
@@ -330,7 +347,7 @@ def score_puzzle(cell, truth, done, names_by_view: dict[int, str], watcher: _Wat
         elif len(done_ok) < out["pieces_total"]:
             out["failure_reason"] = f"only {len(done_ok)} of {out['pieces_total']} pieces placed"
         else:
-            out["failure_reason"] = "neighbour_pushed"
+            out["failure_reason"] = FailureReason.NEIGHBOUR_PUSHED
     return out
 
 
