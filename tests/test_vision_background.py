@@ -87,3 +87,76 @@ def test_photo_with_shadow_within_one_percent(background, seed):
         hits = [s for s in seg.shapes if shapely.Polygon(t.outline_px).contains(shapely.Point(*s.centroid_px))]
         assert len(hits) == 1
         assert _p95(hits[0].contour_px, t.outline_px) <= 0.01 * t.size_px
+
+
+
+def _piece_on_cloth(rng, n=900, weave=0.0, grey_px=200, grey_share=0.5, bright_patch=0.0):
+    """A 900 px frame (shrunk for the model, as the dev photos are) of a 400 px square piece
+    on white cloth with a light gradient and a fine diagonal weave (`weave`: its amplitude,
+    a share of the brightness): the piece's left `grey_px` printed in a grey that is the
+    cloth's own colour darkened to `grey_share` (as a shadow would darken it), the rest
+    yellow, with a light 1 px rim. `bright_patch`: a soft patch of the cloth that much
+    brighter than the rest (uneven light). Returns (image, truth mask)."""
+    vv, uu = np.mgrid[0:n, 0:n].astype(np.float32)
+    cloth = np.float32([0.80, 0.82, 0.83])
+    light = 1.0 + 0.06 * (uu / n - 0.5)
+    light += bright_patch * np.exp(-(((uu - 0.12 * n) ** 2 + (vv - 0.85 * n) ** 2) / (2 * (0.08 * n) ** 2)))
+    img = cloth * light[..., None]
+    truth = np.zeros((n, n), bool)
+    truth[250:650, 250:650] = True
+    inner = np.zeros_like(truth)
+    inner[251:649, 251:649] = True
+    img[truth] = [0.75, 0.8, 0.84]  # the cardboard rim
+    left = inner.copy()
+    left[:, 251 + grey_px :] = False
+    img[left] = cloth * grey_share
+    img[inner & ~left] = [0.15, 0.65, 0.75]
+    img = cv2.GaussianBlur(img, (0, 0), 1.0) + rng.normal(0, 0.01, img.shape).astype(np.float32)
+    # The weave: threads a few pixels wide, on the cloth only.
+    threads = np.sign(np.sin(2 * np.pi * (uu + vv) / 5.0) * np.sin(2 * np.pi * (uu - vv) / 7.0))
+    img *= np.where(truth, 1.0, 1.0 + weave * threads)[..., None].astype(np.float32)
+    ok, buf = cv2.imencode(".jpg", np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 85])
+    return cv2.imdecode(buf, cv2.IMREAD_COLOR), truth
+
+
+def _mask_errors(f, truth):
+    """(pixels taken for piece more than 4 px off it, pixels of its core left out)."""
+    found = f > 0.5
+    ring = cv2.dilate(truth.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    core = cv2.erode(truth.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    return int((found & ~ring).sum()), int((core & ~found).sum())
+
+
+def test_grey_print_too_wide_for_a_shadow():
+    """Half the piece printed in the cloth's own colour darkened by half, as a shadow would
+    darken it: too wide for a shadow, it is print, and the piece comes out whole (before,
+    it was left out as shadow; the dev photos 77 and 98 were doubtful for it)."""
+    img, truth = _piece_on_cloth(np.random.default_rng(7))
+    f, polarity = normalise_any(img)
+    extra, missing = _mask_errors(f, truth)
+    assert extra <= 200 and missing <= 200, (extra, missing)
+    seg = extract_shapes(img, normalised=(f, polarity))
+    assert len(seg.shapes) == 1 and seg.fragments == 0
+
+
+def test_woven_cloth():
+    """White cloth with a weave that shrinking averages away: its colour is judged on a
+    copy blurred over the weave, in that copy's own spread, and a narrow strip of grey
+    print (too narrow to tell from a shadow by its shape) is piece: the piece comes out
+    whole and none of the cloth is taken for piece. Before, the shrunk copy's spread took
+    most of such cloth for piece (the dev photos 20-54 were rejected as cut by the border)."""
+    img, truth = _piece_on_cloth(np.random.default_rng(9), weave=0.1, grey_px=50)
+    f, polarity = normalise_any(img)
+    extra, missing = _mask_errors(f, truth)
+    assert extra <= 200 and missing <= 200, (extra, missing)
+    seg = extract_shapes(img, normalised=(f, polarity))
+    assert len(seg.shapes) == 1 and seg.fragments == 0
+
+
+def test_uneven_light_brighter_patch_is_background():
+    """A soft patch of cloth 6 % brighter than the rest (light the quadratic surface
+    misses) stays background; the dev photos' corners and blanks had such patches."""
+    img, truth = _piece_on_cloth(np.random.default_rng(8), grey_px=0, bright_patch=0.06)
+    f, _ = normalise_any(img)
+    extra, missing = _mask_errors(f, truth)
+    assert extra <= 200 and missing <= 200, (extra, missing)

@@ -9,7 +9,12 @@ pixel's distance from the background is split along the background's own colour
 direction (a shadow, felt fibres, wood grain scale that colour) and across it (a change
 of chromaticity), each in the background's own robust spread; a darkening down to
 `SHADOW_FLOOR` counts by its share of the brightness, so shadows stay background on
-white paper as on felt. A piece has no holes and no narrow inlets: the cut's own luma
+white paper as on felt, unless the darker region is too wide for a shadow beside a piece
+(grey print on white: `SHADOW_MAX_THICKNESS`); a lightening counts in a spread of at least
+`LIGHT_SPREAD` of the brightness (uneven light, a real photo's light halo round the cut).
+The spreads are measured at the full resolution the pixels are judged at; a background
+much rougher there than on the shrunk copy (woven cloth, `TEXTURE_RATIO`) is judged on a
+copy blurred over its texture, with no shadow allowance. A piece has no holes and no narrow inlets: the cut's own luma
 edges (`cut_edges`) seal channels where the print beside the cut has the background's
 colour, then a closing and hole filling (`solid`).
 """
@@ -37,6 +42,29 @@ SHADOW_FLOOR = 0.4
 
 SHADOW_CHROMA = 0.5
 """A change of chromaticity in a shadow darkening by a share s weighs 1 / (1 + SHADOW_CHROMA s)."""
+
+SHADOW_MAX_THICKNESS = 0.09
+"""A shadow is a band beside a piece (its offset plus its softness): a region darkened like
+a shadow whose inscribed disc's radius is over this share of the piece size is print
+(grey print on white cloth). On the model's shrunk copy: the generated photos' shadow-like
+regions up to 0.05 (regular seeds 1-10), the dev photos' grey print 0.12-0.22."""
+
+TEXTURE_RATIO = 2.5
+"""A background whose spread along its colour is over this many times wider at full
+resolution than on the shrunk copy is textured (woven cloth: 3.9-6.6 on the dev photos;
+the generated scans 0.9-1.6, plain photos 1.0-1.2). There colour cannot tell a shadow from
+grey print whatever their shape (thin grey print at a tab's tip was left out), and the
+texture's own spread is already wider than a soft shadow: darkening counts in full."""
+
+TEXTURE_BLUR_FRACTION = 0.4
+"""...and judged on a copy blurred by this share of the shrink factor (Gaussian sigma, px)."""
+
+LIGHT_SPREAD = 0.02
+"""A lightening of the background's own colour is judged in a spread of at least this share
+of its brightness (so 12 % brighter is piece): uneven light that the quadratic surface
+misses (up to 6.5 % brighter in the dev photos' blanks and corners) and a real photo's
+light halo round the cut (8-11 % brighter on the dev photos; taken in part, the closing
+grew the outlines by 5 px there) are background."""
 
 CLOSE_FRACTION = 0.015
 """Inlets narrower than twice this share of the piece size are closed (`solid`)."""
@@ -90,18 +118,22 @@ def _components(bgr: np.ndarray, bg: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return proj - norm, across, norm
 
 
-def _distance(along: np.ndarray, across: np.ndarray, norm: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+def _distance(along: np.ndarray, across: np.ndarray, norm: np.ndarray, sigma: np.ndarray, shadows: bool | np.ndarray = True) -> np.ndarray:
     """Background distance in robust sigmas. A darkening of the background's own colour
     (negative `along`) down to `SHADOW_FLOOR` of its brightness may be a shadow's: it
     counts by its share of the brightness (`SHADOW_SCALE` a sigma), whatever the noise,
     so that a shadow on white paper weighs no more than one on grey cloth; darker still
-    counts in full."""
+    counts in full. shadows: where that allowance holds (True: everywhere); elsewhere a
+    darkening counts in full. A lightening counts in a spread of at least `LIGHT_SPREAD`
+    of the brightness."""
     dark = np.maximum(-along, 0.0)
     allowed = (1.0 - SHADOW_FLOOR) * norm
     shade = np.minimum(dark, allowed) / norm
     # (and never more than its own sigmas: on black cloth, noise alone darkens by half)
     shadow_sig = np.minimum(shade / SHADOW_SCALE, np.minimum(dark, allowed) / sigma[0])
-    along_sig = np.where(along >= 0, along / sigma[0], shadow_sig + np.maximum(dark - allowed, 0.0) / sigma[0])
+    shadow_sig = np.where(shadows, shadow_sig, np.minimum(dark, allowed) / sigma[0])
+    shade = np.where(shadows, shade, 0.0)
+    along_sig = np.where(along >= 0, along / np.maximum(sigma[0], LIGHT_SPREAD * norm), shadow_sig + np.maximum(dark - allowed, 0.0) / sigma[0])
     # In a shadow, JPEG's colour ringing from the print beside it is no weaker, while
     # the colour it rings on is darker: its change of chromaticity weighs less there.
     return np.sqrt(along_sig**2 + (across / (sigma[1] * (1.0 + SHADOW_CHROMA * shade))) ** 2)
@@ -137,7 +169,9 @@ def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarra
     near = max(3, int(round(EDGE_NEAR_FRACTION * size_px)))
     # Distances to the pieces (OpenCV's distance transform) stand in for dilations by
     # large discs, whose cost grows with the disc's area on a full-resolution photo.
-    to_piece = _distance_to(piece)
+    # Specks of colour noise just outside a piece (a real photo's light halo round the cut)
+    # must not reach a texture or halo edge beside it: an opening takes them off first.
+    to_piece = _distance_to(cv2.morphologyEx(piece.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0)
     # Only inlets of the pieces (what a closing adds): beside a straight stretch of the
     # outline, background texture or colour rings must not grow the piece.
     zone = _distance_to(to_piece > near) > near
@@ -179,6 +213,27 @@ def solid(piece: np.ndarray, edges: np.ndarray | None = None, size_px: float | N
     return filled
 
 
+def _thick_shadows(piece: np.ndarray, plain: np.ndarray) -> np.ndarray:
+    """The regions that only the shadow allowance keeps out of the pieces (darker than the
+    background in its own colour, `plain` piece without the allowance), that touch a piece
+    and not the image border, and that are too thick for a shadow beside a piece
+    (`SHADOW_MAX_THICKNESS`): print in a darker shade of the background's colour. Colour
+    cannot tell such print from a shadow; their shape and place can. (A broad shadow
+    reaching in from the image border, as on the dev photo 69, stays background.)"""
+    shadowlike = plain & ~piece
+    if not shadowlike.any():
+        return shadowlike
+    size = _piece_size_px(piece | shadowlike)
+    inscribed = cv2.distanceTransform(shadowlike.astype(np.uint8), cv2.DIST_L2, 3)
+    n, labels = cv2.connectedComponents(shadowlike.astype(np.uint8), connectivity=8)
+    index = np.arange(1, n)
+    thick = ndimage.maximum(inscribed, labels, index) > SHADOW_MAX_THICKNESS * size
+    thick &= ndimage.maximum(cv2.dilate(piece.astype(np.uint8), np.ones((3, 3), np.uint8)), labels, index) > 0
+    on_border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    thick[on_border[on_border > 0] - 1] = False
+    return np.concatenate([[False], thick])[labels]
+
+
 def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     """(f, polarity) as `shape.normalise` returns them, from a colour (BGR) image: f is 0
     on the background and 1 on pieces, crossing 0.5 at their edges; polarity says whether
@@ -198,14 +253,38 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
             break
         mask = background
         coefs = _fit(small, mask)
+    # Print in a darker shade of the background's colour, judged on the shrunk copy, where
+    # a woven background's texture does not break it up.
     along, across, norm = _components(small, _surface(coefs, small.shape[:2]))
-    sigma = _sigmas(along, across, mask).astype(np.float32)
+    sigma = _sigmas(along, across, mask)
+    print_like = _thick_shadows(_distance(along, across, norm, sigma) > PIECE_SIGMAS, _distance(along, across, norm, sigma, shadows=False) > PIECE_SIGMAS)
+    if not print_like.any():
+        print_like = np.zeros((rows, cols), bool)
+    elif small is not bgr:
+        print_like = cv2.resize(cv2.dilate(print_like.astype(np.uint8), np.ones((3, 3), np.uint8)), (cols, rows), interpolation=cv2.INTER_NEAREST) > 0
     along, across, norm = _components(bgr, _surface(coefs, (rows, cols)))
-    d = _distance(along, across, norm, sigma).astype(np.float32)
-    f = d / (2.0 * PIECE_SIGMAS)
-    piece = f > 0.5
+    # The spread is measured at the resolution of the pixels it judges: shrinking averages
+    # a woven or grained background's texture away (a white fabric's weave spread 4-7 x
+    # wider at full resolution on the dev photos), and the shrunk copy's spread then took
+    # most of the fabric for piece.
+    sigma_small = sigma
+    if small is not bgr:
+        mask = cv2.resize(mask.astype(np.uint8), (cols, rows), interpolation=cv2.INTER_NEAREST) > 0
+    sigma = _sigmas(along, across, mask).astype(np.float32)
+    if sigma[0] > TEXTURE_RATIO * sigma_small[0]:
+        # A woven background (`TEXTURE_RATIO`): the colour is judged on a copy blurred
+        # over the weave (its period is a few pixels, the cut a sharp step that the
+        # outline's refinement and luma snap find again), in that copy's own spread, and
+        # without the shadow allowance.
+        blur = TEXTURE_BLUR_FRACTION * factor
+        along, across, norm = _components(cv2.GaussianBlur(bgr, (0, 0), blur), _surface(coefs, (rows, cols)))
+        sigma = _sigmas(along, across, mask).astype(np.float32)
+        print_like = np.ones((rows, cols), bool)
+    d = _distance(along, across, norm, sigma, shadows=~print_like).astype(np.float32)
+    piece = d > PIECE_SIGMAS
     if piece.sum() < 16:
         raise NoPieceFound("nothing differs from the background in colour: no piece in view")
+    f = d / (2.0 * PIECE_SIGMAS)
     size = _piece_size_px(piece)
     filled = solid(piece, cut_edges(image, piece, size), size)
     # Near an edge, scale the distance by the piece's own (the largest close by), so f
