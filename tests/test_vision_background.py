@@ -127,16 +127,21 @@ def _mask_errors(f, truth):
     return int((found & ~ring).sum()), int((core & ~found).sum())
 
 
-def test_grey_print_too_wide_for_a_shadow():
-    """Half the piece printed in the cloth's own colour darkened by half, as a shadow would
-    darken it: too wide for a shadow, it is print, and the piece comes out whole (before,
-    it was left out as shadow; the dev photos 77 and 98 were doubtful for it)."""
-    img, truth = _piece_on_cloth(np.random.default_rng(7))
+def _assert_one_whole_piece(img, truth):
+    """The model's piece is the true one within 4 px all round, and SHAPE finds it whole."""
     f, polarity = normalise_any(img)
     extra, missing = _mask_errors(f, truth)
     assert extra <= 200 and missing <= 200, (extra, missing)
     seg = extract_shapes(img, normalised=(f, polarity))
     assert len(seg.shapes) == 1 and seg.fragments == 0
+
+
+def test_grey_print_too_wide_for_a_shadow():
+    """Half the piece printed in the cloth's own colour darkened by half, as a shadow would
+    darken it: too wide for a shadow, it is print, and the piece comes out whole (before,
+    it was left out as shadow; the dev photos 77 and 98 were doubtful for it)."""
+    img, truth = _piece_on_cloth(np.random.default_rng(7))
+    _assert_one_whole_piece(img, truth)
 
 
 def test_woven_cloth():
@@ -146,11 +151,7 @@ def test_woven_cloth():
     whole and none of the cloth is taken for piece. Before, the shrunk copy's spread took
     most of such cloth for piece (the dev photos 20-54 were rejected as cut by the border)."""
     img, truth = _piece_on_cloth(np.random.default_rng(9), weave=0.1, grey_px=50)
-    f, polarity = normalise_any(img)
-    extra, missing = _mask_errors(f, truth)
-    assert extra <= 200 and missing <= 200, (extra, missing)
-    seg = extract_shapes(img, normalised=(f, polarity))
-    assert len(seg.shapes) == 1 and seg.fragments == 0
+    _assert_one_whole_piece(img, truth)
 
 
 def test_uneven_light_brighter_patch_is_background():
