@@ -29,7 +29,9 @@ def test_printed_pieces_on_plain_backgrounds(background, typical):
     rendered = render_puzzle(puzzle, SceneConditions(background=background, piece_px=150, per_image=6, jpeg_quality=70), seed=31)
     im = rendered.images[0]
     assert sum(t.dark_edge > 0.05 for t in im.pieces) >= 2  # dark print at the edge of some
-    seg = extract_shapes(im.image, normalised=normalise_any(im.image))
+    seen = {}
+    seg = extract_shapes(im.image, normalised=normalise_any(im.image, seen))
+    assert not seen["textured"]  # felt fibres and wood grain are no weave
     assert len(seg.shapes) == 6
     errors = []
     for t in im.pieces:
@@ -127,9 +129,13 @@ def _mask_errors(f, truth):
     return int((found & ~ring).sum()), int((core & ~found).sum())
 
 
-def _assert_one_whole_piece(img, truth):
-    """The model's piece is the true one within 4 px all round, and SHAPE finds it whole."""
-    f, polarity = normalise_any(img)
+def _assert_one_whole_piece(img, truth, textured):
+    """The model's piece is the true one within 4 px all round, SHAPE finds it whole, and
+    the background is seen as woven or not (the folder reader snaps outlines to the luma
+    step only on plain ones)."""
+    seen = {}
+    f, polarity = normalise_any(img, seen)
+    assert seen["textured"] is textured
     extra, missing = _mask_errors(f, truth)
     assert extra <= 200 and missing <= 200, (extra, missing)
     seg = extract_shapes(img, normalised=(f, polarity))
@@ -141,7 +147,7 @@ def test_grey_print_too_wide_for_a_shadow():
     darken it: too wide for a shadow, it is print, and the piece comes out whole (before,
     it was left out as shadow; the dev photos 77 and 98 were doubtful for it)."""
     img, truth = _piece_on_cloth(np.random.default_rng(7))
-    _assert_one_whole_piece(img, truth)
+    _assert_one_whole_piece(img, truth, textured=False)
 
 
 def test_woven_cloth():
@@ -151,7 +157,7 @@ def test_woven_cloth():
     whole and none of the cloth is taken for piece. Before, the shrunk copy's spread took
     most of such cloth for piece (the dev photos 20-54 were rejected as cut by the border)."""
     img, truth = _piece_on_cloth(np.random.default_rng(9), weave=0.1, grey_px=50)
-    _assert_one_whole_piece(img, truth)
+    _assert_one_whole_piece(img, truth, textured=True)
 
 
 def test_uneven_light_brighter_patch_is_background():

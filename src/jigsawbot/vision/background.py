@@ -67,7 +67,12 @@ light halo round the cut (8-11 % brighter on the dev photos; taken in part, the 
 grew the outlines by 5 px there) are background."""
 
 CLOSE_FRACTION = 0.015
-"""Inlets narrower than twice this share of the piece size are closed (`solid`)."""
+"""Inlets narrower than twice this share of the piece size are closed (`solid`)..."""
+
+CLOSE_MAX_PX = 5
+"""...and than twice this many pixels: a channel is the blur of a seam in print, a few
+pixels wide whatever the piece's size, while a larger disc rounds the outline's own
+concave turns (on the dev photos' 900 px pieces a 12 px disc cost rank first)."""
 
 EDGE_NEAR_FRACTION = 0.06
 """Cut edges are looked for in the inlets of the colour model's pieces up to this share of
@@ -200,7 +205,7 @@ def solid(piece: np.ndarray, edges: np.ndarray | None = None, size_px: float | N
     what gaps remain, holes are filled, and an opening takes off the edge lines that
     stuck out."""
     size = _piece_size_px(piece) if size_px is None else size_px
-    r = int(np.clip(round(CLOSE_FRACTION * size), 1, 12))
+    r = int(np.clip(round(CLOSE_FRACTION * size), 1, CLOSE_MAX_PX))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     pad = r + 1
     grown = piece if edges is None else piece | edges
@@ -234,10 +239,11 @@ def _thick_shadows(piece: np.ndarray, plain: np.ndarray) -> np.ndarray:
     return np.concatenate([[False], thick])[labels]
 
 
-def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
+def colour_normalise(image: np.ndarray, seen: dict | None = None) -> tuple[np.ndarray, str]:
     """(f, polarity) as `shape.normalise` returns them, from a colour (BGR) image: f is 0
     on the background and 1 on pieces, crossing 0.5 at their edges; polarity says whether
-    the pieces are on the whole darker or lighter than the background."""
+    the pieces are on the whole darker or lighter than the background. `seen`, if given,
+    gets "textured": whether the background is woven (`TEXTURE_RATIO`)."""
     rows, cols = image.shape[:2]
     bgr = _float_bgr(image)
     factor = max(rows, cols) / MODEL_SIDE_PX
@@ -271,15 +277,18 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     if small is not bgr:
         mask = cv2.resize(mask.astype(np.uint8), (cols, rows), interpolation=cv2.INTER_NEAREST) > 0
     sigma = _sigmas(along, across, mask).astype(np.float32)
-    if sigma[0] > TEXTURE_RATIO * sigma_small[0]:
+    textured = bool(sigma[0] > TEXTURE_RATIO * sigma_small[0])
+    if textured:
         # A woven background (`TEXTURE_RATIO`): the colour is judged on a copy blurred
         # over the weave (its period is a few pixels, the cut a sharp step that the
-        # outline's refinement and luma snap find again), in that copy's own spread, and
-        # without the shadow allowance.
+        # outline's refinement finds again), in that copy's own spread, and without the
+        # shadow allowance.
         blur = TEXTURE_BLUR_FRACTION * factor
         along, across, norm = _components(cv2.GaussianBlur(bgr, (0, 0), blur), _surface(coefs, (rows, cols)))
         sigma = _sigmas(along, across, mask).astype(np.float32)
         print_like = np.ones((rows, cols), bool)
+    if seen is not None:
+        seen["textured"] = textured
     d = _distance(along, across, norm, sigma, shadows=~print_like).astype(np.float32)
     piece = d > PIECE_SIGMAS
     if piece.sum() < 16:
@@ -306,10 +315,10 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     return f, polarity
 
 
-def normalise_any(image) -> tuple[np.ndarray, str]:
+def normalise_any(image, seen: dict | None = None) -> tuple[np.ndarray, str]:
     """(f, polarity) for `shape.extract_shapes`: the colour model for a colour image, the
     gray one (`shape.normalise`) for a gray or flat-looking one."""
     gray = to_gray_float(image)  # validates the input whatever its kind
     if image.ndim == 3 and image.shape[2] >= 3 and float(gray.max() - gray.min()) >= 0.02:
-        return colour_normalise(image)
+        return colour_normalise(image, seen)
     return normalise(image)

@@ -142,7 +142,11 @@ def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> t
     name, stem = display_name(path.name), display_name(path.stem)
     try:
         image = read_image(path, max_pixels)
-        seg = extract_shapes(image, normalised=normalise_any(image), snap_to_luma=True)
+        seen: dict = {}
+        normalised = normalise_any(image, seen)
+        # No luma snap on a woven background: the weave's own steps beside the cut compete
+        # with it (on the dev photos the snap doubled the outlines' scatter there).
+        seg = extract_shapes(image, normalised=normalised, snap_to_luma=not seen.get("textured", False))
     except VisionError as exc:
         return [], [Rejected(name, str(exc))]
     except MemoryError:
