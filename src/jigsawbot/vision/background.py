@@ -81,6 +81,11 @@ the piece size wide (a closing by it)."""
 EDGE_CHAIN_FRACTION = 0.3
 """How far from the colour model's piece a cut-edge chain is followed (share of the size)."""
 
+SPECK_FRACTION = 0.0015
+"""Specks of colour noise up to this share of the piece size across are no piece where the
+cut edges are sought (`cut_edges`): a 3 x 3 opening on the dev photos' 900 px pieces,
+none below 330 px."""
+
 EDGE_OVER_TEXTURE = 1.5
 """Canny's high threshold over the background texture's 99.5th-percentile gradient."""
 
@@ -174,9 +179,14 @@ def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarra
     near = max(3, int(round(EDGE_NEAR_FRACTION * size_px)))
     # Distances to the pieces (OpenCV's distance transform) stand in for dilations by
     # large discs, whose cost grows with the disc's area on a full-resolution photo.
-    # Specks of colour noise just outside a piece (a real photo's light halo round the cut)
-    # must not reach a texture or halo edge beside it: an opening takes them off first.
-    to_piece = _distance_to(cv2.morphologyEx(piece.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0)
+    # Specks of colour noise just outside a large piece (a real photo's light halo round
+    # the cut) must not reach a halo or texture edge beside it: an opening takes them off
+    # first where they are small beside the piece (on small pieces the same opening took
+    # off parts of the thin cardboard rim: photo on grey, outline within 1 % 0.84 -> 0.72).
+    speck = int(round(SPECK_FRACTION * size_px))
+    if speck >= 1:
+        piece = cv2.morphologyEx(piece.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2 * speck + 1, 2 * speck + 1), np.uint8)) > 0
+    to_piece = _distance_to(piece)
     # Only inlets of the pieces (what a closing adds): beside a straight stretch of the
     # outline, background texture or colour rings must not grow the piece.
     zone = _distance_to(to_piece > near) > near
