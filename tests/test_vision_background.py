@@ -2,6 +2,8 @@
 whose dark print runs out to the cut edge, on black, grey, wood and green felt, come out
 whole, with their cut outline (the cardboard edge), not the print's."""
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -11,6 +13,8 @@ from jigsawbot.geometry import PuzzleConfig, generate_puzzle
 from jigsawbot.vision import extract_shapes
 from jigsawbot.vision.background import normalise_any
 from jigsawbot.vision.synthetic import SceneConditions, render_puzzle
+
+DEV = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real-pieces-100"
 
 
 def _p95(a, b):
@@ -167,3 +171,49 @@ def test_uneven_light_brighter_patch_is_background():
     f, _ = normalise_any(img)
     extra, missing = _mask_errors(f, truth)
     assert extra <= 200 and missing <= 200, (extra, missing)
+
+
+def _ring(mask, centre, radius):
+    cv2.circle(mask, centre, radius, 1, 1)
+
+
+def test_a_chain_that_closes_a_loop_off_the_piece_is_dropped():
+    """`_loops_off`: an edge chain beyond the cut's band that encloses background on its
+    own (a fibre's ring on the cloth, touching the cut's chain) is not the cut; a chain
+    that leaves the piece and comes back to it, and a chain running round the whole piece
+    (its rim lost by the colour model), are kept. Before, every chain touching the cut
+    was kept and the ring filled into the piece (the dev photo 92)."""
+    from jigsawbot.vision.background import _distance_to, _loops_off
+
+    piece = np.zeros((200, 200), bool)
+    piece[60:140, 60:140] = True
+    to_piece = _distance_to(piece)
+    edges = np.zeros((200, 200), np.uint8)
+    cv2.rectangle(edges, (59, 59), (140, 140), 1, 1)  # the cut itself, on the piece's edge
+    _ring(edges, (160, 160), 14)  # a fibre's ring off the corner (140, 140)
+    cv2.line(edges, (141, 150), (150, 150), 1)  # ... joined to the cut's chain
+    edges[140:151, 141] = 1
+    bridge = np.zeros_like(edges)
+    cv2.polylines(bridge, [np.array([[80, 59], [80, 45], [120, 45], [120, 59]], np.int32)], False, 1)  # out and back
+    around = np.zeros_like(edges)
+    cv2.rectangle(around, (52, 52), (147, 147), 1, 1)  # round the whole piece, 8 px out
+    ring = np.zeros_like(edges)
+    _ring(ring, (160, 160), 14)
+    dropped = _loops_off(edges > 0, to_piece)
+    assert dropped[ring > 0].mean() > 0.9
+    assert not dropped[60:141, 59].any()  # the cut's own chain stays
+    for kept in (bridge, around):
+        assert not _loops_off((edges > 0) & ~(ring > 0) | (kept > 0), to_piece).any()
+
+
+@pytest.mark.slow  # 2-4 s: the colour model on a full-resolution photo
+@pytest.mark.skipif(not (DEV / "photos").is_dir(), reason="dev set ../shared/data/real-pieces-100 not present")
+def test_dev_photo_92_fibre_at_the_corner_is_background():
+    """A faint fibre's ring lying on the cloth against a corner of the dev photo 92 (50 px
+    across on a 950 px piece): its Canny chain joins the cut's, and was followed and filled
+    into the piece (a bump that made the piece doubtful: rank first 356 / 360). Its
+    inside stays background."""
+    image = cv2.imread(str(DEV / "photos" / "92.jpeg"))
+    f, _ = normalise_any(image)
+    assert f[1355:1366, 948:959].max() < 0.5  # inside the ring
+    assert f[1000, 600] == 1.0  # the piece

@@ -203,7 +203,39 @@ def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarra
     n, chains = cv2.connectedComponents(edges.astype(np.uint8), connectivity=8)
     touching = np.unique(chains[edges & zone])
     within = to_piece <= max(3, round(EDGE_CHAIN_FRACTION * size_px))
-    return np.isin(chains, touching[touching > 0]) & within
+    kept = np.isin(chains, touching[touching > 0]) & within
+    return kept & ~_loops_off(kept, to_piece)
+
+
+LOOP_MIN_AREA_PX = 9
+"""The least area a chain's own loop must enclose to be taken for a thing lying on the
+background (`_loops_off`): smaller rings are Canny's own wiggles at a junction."""
+
+
+def _loops_off(edges: np.ndarray, to_piece: np.ndarray) -> np.ndarray:
+    """The edge chains beyond the cut's own band (over 2.5 px from the colour model's piece)
+    that close a loop on their own, round no piece: a fibre, a hair or a crumb lying on the
+    background, which touches the cut's chain somewhere (the dev photo 92: a fibre's ring at
+    a corner, 50 px across on a 950 px piece, was filled into the piece). The cut edge
+    leaves the piece and comes back to it; only the piece closes it. Loops that hold piece
+    pixels (the cut chain running round a piece whose rim the colour model lost) stay."""
+    out = edges & (to_piece > 2.5)
+    if not out.any():
+        return out
+    holes = ndimage.binary_fill_holes(out) & ~out
+    n_holes, hole_labels = cv2.connectedComponents(holes.astype(np.uint8), connectivity=4)
+    if n_holes <= 1:
+        return np.zeros_like(out)
+    index = np.arange(1, n_holes)
+    area = ndimage.sum(np.ones_like(hole_labels), hole_labels, index)
+    holds_piece = ndimage.minimum(to_piece, hole_labels, index) <= 0
+    foreign = np.concatenate([[False], (area >= LOOP_MIN_AREA_PX) & ~holds_piece])[hole_labels]
+    if not foreign.any():
+        return np.zeros_like(out)
+    n, chains = cv2.connectedComponents(out.astype(np.uint8), connectivity=8)
+    ring = cv2.dilate(foreign.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    looped = np.unique(chains[ring & out])
+    return np.isin(chains, looped[looped > 0])
 
 
 def solid(piece: np.ndarray, edges: np.ndarray | None = None, size_px: float | None = None) -> np.ndarray:
