@@ -278,7 +278,16 @@ def _thick_shadows(piece: np.ndarray, plain: np.ndarray) -> np.ndarray:
     thick &= ndimage.maximum(cv2.dilate(piece.astype(np.uint8), np.ones((3, 3), np.uint8)), labels, index) > 0
     on_border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     thick[on_border[on_border > 0] - 1] = False
-    return np.concatenate([[False], thick])[labels]
+    print_like = np.concatenate([[False], thick])[labels]
+    if not print_like.any():
+        return print_like
+    # Only the thick part of such a region is print: within the discs too wide for a
+    # shadow that fit in it (an opening). Its thin offshoots may still be shadow-like
+    # marks on the background: the dev photo 19's grey smudge on the paper, touching grey
+    # print at a corner, was taken into the piece with the print (45 px off `main`'s).
+    limit = SHADOW_MAX_THICKNESS * size
+    core = cv2.distanceTransform(print_like.astype(np.uint8), cv2.DIST_L2, 3) > limit
+    return print_like & (_distance_to(core) <= limit + 1.0)
 
 
 def colour_normalise(image: np.ndarray, seen: dict | None = None) -> tuple[np.ndarray, str]:
