@@ -217,3 +217,16 @@ def test_dev_photo_92_fibre_at_the_corner_is_background():
     f, _ = normalise_any(image)
     assert f[1355:1366, 948:959].max() < 0.5  # inside the ring
     assert f[1000, 600] == 1.0  # the piece
+
+
+@pytest.mark.slow  # 2-4 s: the colour model on a full-resolution photo
+@pytest.mark.skipif(not (DEV / "photos").is_dir(), reason="dev set ../shared/data/real-pieces-100 not present")
+def test_dev_photo_19_smudge_beside_grey_print_is_background():
+    """A grey smudge on the paper of the dev photo 19, touching the piece's grey print at a
+    corner: the print is too thick for a shadow, the smudge is not, and only the thick
+    part loses the shadow allowance. Before, the whole region did, and the smudge was
+    taken into the piece (45 px off `main`'s outline; the pair 19-42 not ranked first)."""
+    image = cv2.imread(str(DEV / "photos" / "19.jpeg"))
+    f, _ = normalise_any(image)
+    assert (f[1250:1310, 335:375] > 0.5).mean() < 0.1  # the smudge (about half of it before)
+    assert f[1000, 700] == 1.0 and f[900, 800] == 1.0  # the piece
