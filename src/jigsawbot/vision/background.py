@@ -2,14 +2,21 @@
 not background, as a normalised image (background 0, pieces 1) for SHAPE.
 
 Grey levels cannot tell a piece's dark print from black cloth, nor green print from
-green felt: the background is modelled in CIE Lab instead. Each channel's background
-colour is a smooth quadratic surface over the frame (uneven light, vignetting), fitted
-first to the image border and then to every pixel that fits it (pieces drop out as
-outliers); a pixel's distance from the background is its Mahalanobis distance under the
-background's own residual spread (felt fibres and wood grain make that spread larger).
-Darker-than-background residuals of lightness alone weigh less, since shadows darken the
-background without changing its hue. A piece has no holes: anything a piece region
-encloses (dark print inside it, ringed by the lighter cardboard edge) is filled in.
+green felt: the background is modelled in colour instead. Each BGR channel's background
+is a smooth quadratic surface over the frame (uneven light, vignetting), fitted first to
+the image border and then to every pixel that fits it (pieces drop out as outliers). A
+pixel's distance from the background is split along the background's own colour
+direction (a shadow, felt fibres, wood grain scale that colour) and across it (a change
+of chromaticity), each in the background's own robust spread; a darkening down to
+`SHADOW_FLOOR` counts by its share of the brightness, so shadows stay background on
+white paper as on felt, unless the darker region is too wide for a shadow beside a piece
+(grey print on white: `SHADOW_MAX_THICKNESS`); a lightening counts in a spread of at least
+`LIGHT_SPREAD` of the brightness (uneven light, a real photo's light halo round the cut).
+The spreads are measured at the full resolution the pixels are judged at; a background
+much rougher there than on the shrunk copy (woven cloth, `TEXTURE_RATIO`) is judged on a
+copy blurred over its texture, with no shadow allowance. A piece has no holes and no narrow inlets: the cut's own luma
+edges (`cut_edges`) seal channels where the print beside the cut has the background's
+colour, then a closing and hole filling (`solid`).
 """
 
 from __future__ import annotations
@@ -27,63 +34,319 @@ MODEL_SIDE_PX = 320
 PIECE_SIGMAS = 6.0
 """A pixel this many background standard deviations away is piece (f = 0.5 there)."""
 
-SHADOW_WEIGHT = 0.3
-"""Weight of a darker-than-background lightness residual (shadows) in the distance."""
+SHADOW_SCALE = 0.12
+"""A shadow darkening the background by this share of its brightness counts as one sigma."""
 
-_NOISE_FLOOR = np.array([1.5, 1.5, 1.5])  # Lab units: JPEG and sensor noise on a flat cloth
+SHADOW_FLOOR = 0.4
+"""A shadow leaves at least this share of the background's brightness; darker is not one."""
+
+SHADOW_CHROMA = 0.5
+"""A change of chromaticity in a shadow darkening by a share s weighs 1 / (1 + SHADOW_CHROMA s)."""
+
+SHADOW_MAX_THICKNESS = 0.09
+"""A shadow is a band beside a piece (its offset plus its softness): a region darkened like
+a shadow whose inscribed disc's radius is over this share of the piece size is print
+(grey print on white cloth). On the model's shrunk copy: the generated photos' shadow-like
+regions up to 0.05 (regular seeds 1-10), the dev photos' grey print 0.12-0.22."""
+
+TEXTURE_RATIO = 2.5
+"""A background whose spread along its colour is over this many times wider at full
+resolution than on the shrunk copy is textured (woven cloth: 3.9-6.6 on the dev photos;
+the generated scans 0.9-1.6, plain photos 1.0-1.2). There colour cannot tell a shadow from
+grey print whatever their shape (thin grey print at a tab's tip was left out), and the
+texture's own spread is already wider than a soft shadow: darkening counts in full."""
+
+TEXTURE_BLUR_FRACTION = 0.4
+"""...and judged on a copy blurred by this share of the shrink factor (Gaussian sigma, px)."""
+
+LIGHT_SPREAD = 0.02
+"""A lightening of the background's own colour is judged in a spread of at least this share
+of its brightness (so 12 % brighter is piece): uneven light that the quadratic surface
+misses (up to 6.5 % brighter in the dev photos' blanks and corners) and a real photo's
+light halo round the cut (8-11 % brighter on the dev photos; taken in part, the closing
+grew the outlines by 5 px there) are background."""
+
+CLOSE_FRACTION = 0.015
+"""Inlets narrower than twice this share of the piece size are closed (`solid`)..."""
+
+CLOSE_MAX_PX = 5
+"""...and than twice this many pixels: a channel is the blur of a seam in print, a few
+pixels wide whatever the piece's size, while a larger disc rounds the outline's own
+concave turns (on the dev photos' 900 px pieces a 12 px disc cost rank first)."""
+
+EDGE_NEAR_FRACTION = 0.06
+"""Cut edges are looked for in the inlets of the colour model's pieces up to this share of
+the piece size wide (a closing by it)."""
+
+EDGE_CHAIN_FRACTION = 0.3
+"""How far from the colour model's piece a cut-edge chain is followed (share of the size)."""
+
+SPECK_FRACTION = 0.0015
+"""Specks of colour noise up to this share of the piece size across are no piece where the
+cut edges are sought (`cut_edges`): a 3 x 3 opening on the dev photos' 900 px pieces,
+none below 330 px."""
+
+EDGE_OVER_TEXTURE = 1.5
+"""Canny's high threshold over the background texture's 99.5th-percentile gradient."""
+
+EDGE_MIN_SOBEL = 40.0
+"""...and at least this (Sobel magnitude, 8-bit levels): a step of about 10 levels."""
+
+_NOISE_FLOOR = np.array([0.006, 0.015])  # BGR units (0..1): sensor noise; JPEG rings colour out from strong print
+
+
+def _float_bgr(image: np.ndarray) -> np.ndarray:
+    img = image[:, :, :3]
+    if img.dtype == np.uint8:
+        return img.astype(np.float32) / 255.0
+    if img.dtype == np.uint16:
+        return img.astype(np.float32) / 65535.0
+    return np.clip(img.astype(np.float32), 0, 1)
 
 
 def _lab(image: np.ndarray) -> np.ndarray:
-    img = image[:, :, :3]
-    if img.dtype == np.uint8:
-        img = img.astype(np.float32) / 255.0
-    elif img.dtype == np.uint16:
-        img = img.astype(np.float32) / 65535.0
-    return cv2.cvtColor(np.clip(img.astype(np.float32), 0, 1), cv2.COLOR_BGR2Lab)
+    return cv2.cvtColor(_float_bgr(image), cv2.COLOR_BGR2Lab)
 
 
-def _fit(lab: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
-    return [_fit_surface(lab[:, :, c].astype(np.float64), mask) for c in range(3)]
+def _fit(values: np.ndarray, mask: np.ndarray) -> list[np.ndarray]:
+    return [_fit_surface(values[:, :, c].astype(np.float64), mask) for c in range(values.shape[2])]
 
 
-def _residual(lab: np.ndarray, coefs) -> np.ndarray:
-    return np.stack([lab[:, :, c] - _eval_surface(coefs[c], lab.shape[:2]) for c in range(3)], axis=-1)
+def _surface(coefs, shape) -> np.ndarray:
+    return np.stack([_eval_surface(c, shape) for c in coefs], axis=-1).astype(np.float32)
 
 
-def _distance(resid: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    r = resid / sigma
-    r[..., 0] = np.where(r[..., 0] < 0, SHADOW_WEIGHT * r[..., 0], r[..., 0])
-    return np.sqrt((r * r).sum(axis=-1))
+def _components(bgr: np.ndarray, bg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(along, across) of each pixel's colour against the background's there: `along`
+    the signed excess along the background's own colour direction (a shadow or a darker
+    fibre scales the background colour, so it moves a pixel along that direction only),
+    `across` the length of the rest (a change of chromaticity)."""
+    norm = np.maximum(np.linalg.norm(bg, axis=-1), 1e-4)
+    unit = bg / norm[..., None]
+    proj = (bgr * unit).sum(axis=-1)
+    across = np.linalg.norm(bgr - proj[..., None] * unit, axis=-1)
+    return proj - norm, across, norm
 
 
-def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
+def _distance(along: np.ndarray, across: np.ndarray, norm: np.ndarray, sigma: np.ndarray, shadows: bool | np.ndarray = True) -> np.ndarray:
+    """Background distance in robust sigmas. A darkening of the background's own colour
+    (negative `along`) down to `SHADOW_FLOOR` of its brightness may be a shadow's: it
+    counts by its share of the brightness (`SHADOW_SCALE` a sigma), whatever the noise,
+    so that a shadow on white paper weighs no more than one on grey cloth; darker still
+    counts in full. shadows: where that allowance holds (True: everywhere); elsewhere a
+    darkening counts in full. A lightening counts in a spread of at least `LIGHT_SPREAD`
+    of the brightness."""
+    dark = np.maximum(-along, 0.0)
+    allowed = (1.0 - SHADOW_FLOOR) * norm
+    shade = np.minimum(dark, allowed) / norm
+    # (and never more than its own sigmas: on black cloth, noise alone darkens by half)
+    shadow_sig = np.minimum(shade / SHADOW_SCALE, np.minimum(dark, allowed) / sigma[0])
+    shadow_sig = np.where(shadows, shadow_sig, np.minimum(dark, allowed) / sigma[0])
+    shade = np.where(shadows, shade, 0.0)
+    along_sig = np.where(along >= 0, along / np.maximum(sigma[0], LIGHT_SPREAD * norm), shadow_sig + np.maximum(dark - allowed, 0.0) / sigma[0])
+    # In a shadow, JPEG's colour ringing from the print beside it is no weaker, while
+    # the colour it rings on is darker: its change of chromaticity weighs less there.
+    return np.sqrt(along_sig**2 + (across / (sigma[1] * (1.0 + SHADOW_CHROMA * shade))) ** 2)
+
+
+def _sigmas(along: np.ndarray, across: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    a = along[mask]
+    # |across| of a 2-D isotropic Gaussian is Rayleigh: median = 1.1774 sigma.
+    return np.maximum(np.array([1.4826 * np.median(np.abs(a - np.median(a))), np.median(across[mask]) / 1.1774]), _NOISE_FLOOR)
+
+
+def _piece_size_px(mask: np.ndarray) -> float:
+    """The typical piece's size (sqrt of area) among a mask's sizable regions."""
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+    if len(areas) == 0:
+        return 0.0
+    big = areas[areas >= 0.1 * areas.max()]
+    return float(np.sqrt(np.median(big)))
+
+
+def _distance_to(mask: np.ndarray) -> np.ndarray:
+    """Each pixel's Euclidean distance to the nearest pixel of `mask` (0 on it)."""
+    return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarray:
+    """Strong luma steps (OpenCV's Canny) close to the pieces: the cut edge, where the
+    cardboard's edge stands out of the background even where the print beside it has
+    the background's colour. The thresholds stand above the background's own texture
+    (wood grain, felt fibres): its gradients away from the pieces set them."""
+    gray = cv2.GaussianBlur(cv2.cvtColor(np.ascontiguousarray(image[:, :, :3]), cv2.COLOR_BGR2GRAY), (0, 0), 1.0)
+    near = max(3, int(round(EDGE_NEAR_FRACTION * size_px)))
+    # Distances to the pieces (OpenCV's distance transform) stand in for dilations by
+    # large discs, whose cost grows with the disc's area on a full-resolution photo.
+    # Specks of colour noise just outside a large piece (a real photo's light halo round
+    # the cut) must not reach a halo or texture edge beside it: an opening takes them off
+    # first where they are small beside the piece (on small pieces the same opening took
+    # off parts of the thin cardboard rim: photo on grey, outline within 1 % 0.84 -> 0.72).
+    speck = int(round(SPECK_FRACTION * size_px))
+    if speck >= 1:
+        piece = cv2.morphologyEx(piece.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2 * speck + 1, 2 * speck + 1), np.uint8)) > 0
+    to_piece = _distance_to(piece)
+    # Only inlets of the pieces (what a closing adds): beside a straight stretch of the
+    # outline, background texture or colour rings must not grow the piece.
+    zone = _distance_to(to_piece > near) > near
+    zone |= to_piece <= 2.0  # the cut just outside
+    far = to_piece > 2 * near
+    if far.sum() < 64:
+        return np.zeros_like(piece)
+    mag = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
+    high = max(EDGE_MIN_SOBEL, EDGE_OVER_TEXTURE * float(np.percentile(mag[far], 99.5)))
+    edges = cv2.Canny(gray, 0.5 * high, high, L2gradient=True) > 0
+    # The cut edge is one chain of edge pixels around a piece: where the print beside a
+    # long stretch of it has the background's colour (white print on white paper), the
+    # chain is followed out from where it touches the piece, within `EDGE_CHAIN_FRACTION`.
+    n, chains = cv2.connectedComponents(edges.astype(np.uint8), connectivity=8)
+    touching = np.unique(chains[edges & zone])
+    within = to_piece <= max(3, round(EDGE_CHAIN_FRACTION * size_px))
+    kept = np.isin(chains, touching[touching > 0]) & within
+    return kept & ~_loops_off(kept, to_piece)
+
+
+LOOP_MIN_AREA_PX = 9
+"""The least area a chain's own loop must enclose to be taken for a thing lying on the
+background (`_loops_off`): smaller rings are Canny's own wiggles at a junction."""
+
+
+def _loops_off(edges: np.ndarray, to_piece: np.ndarray) -> np.ndarray:
+    """The edge chains beyond the cut's own band (over 2.5 px from the colour model's piece)
+    that close a loop on their own, round no piece: a fibre, a hair or a crumb lying on the
+    background, which touches the cut's chain somewhere (the dev photo 92: a fibre's ring at
+    a corner, 50 px across on a 950 px piece, was filled into the piece). The cut edge
+    leaves the piece and comes back to it; only the piece closes it. Loops that hold piece
+    pixels (the cut chain running round a piece whose rim the colour model lost) stay."""
+    out = edges & (to_piece > 2.5)
+    if not out.any():
+        return out
+    holes = ndimage.binary_fill_holes(out) & ~out
+    n_holes, hole_labels = cv2.connectedComponents(holes.astype(np.uint8), connectivity=4)
+    if n_holes <= 1:
+        return np.zeros_like(out)
+    index = np.arange(1, n_holes)
+    area = ndimage.sum(np.ones_like(hole_labels), hole_labels, index)
+    holds_piece = ndimage.minimum(to_piece, hole_labels, index) <= 0
+    foreign = np.concatenate([[False], (area >= LOOP_MIN_AREA_PX) & ~holds_piece])[hole_labels]
+    if not foreign.any():
+        return np.zeros_like(out)
+    n, chains = cv2.connectedComponents(out.astype(np.uint8), connectivity=8)
+    ring = cv2.dilate(foreign.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    looped = np.unique(chains[ring & out])
+    return np.isin(chains, looped[looped > 0])
+
+
+def solid(piece: np.ndarray, edges: np.ndarray | None = None, size_px: float | None = None) -> np.ndarray:
+    """A piece has no holes and no narrow inlets: the blurred seam between two patches of
+    print can pass through the background's colour and, where it reaches the cut edge,
+    opens a channel into the piece that hole filling alone leaves open. The cut's own edge
+    pixels (`cut_edges`) are added, a closing by `CLOSE_FRACTION` of the piece size (no
+    real inlet of a cut is that narrow: a blank's neck is a fifth of the piece) bridges
+    what gaps remain, holes are filled, and an opening takes off the edge lines that
+    stuck out."""
+    size = _piece_size_px(piece) if size_px is None else size_px
+    r = int(np.clip(round(CLOSE_FRACTION * size), 1, CLOSE_MAX_PX))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    pad = r + 1
+    grown = piece if edges is None else piece | edges
+    padded = cv2.copyMakeBorder(grown.astype(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad] > 0
+    filled = ndimage.binary_fill_holes(closed | piece)
+    if edges is not None:
+        filled = cv2.morphologyEx(filled.astype(np.uint8), cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0
+        filled |= ndimage.binary_fill_holes(piece)
+    return filled
+
+
+def _thick_shadows(piece: np.ndarray, plain: np.ndarray) -> np.ndarray:
+    """The regions that only the shadow allowance keeps out of the pieces (darker than the
+    background in its own colour, `plain` piece without the allowance), that touch a piece
+    and not the image border, and that are too thick for a shadow beside a piece
+    (`SHADOW_MAX_THICKNESS`): print in a darker shade of the background's colour. Colour
+    cannot tell such print from a shadow; their shape and place can. (A broad shadow
+    reaching in from the image border, as on the dev photo 69, stays background.)"""
+    shadowlike = plain & ~piece
+    if not shadowlike.any():
+        return shadowlike
+    size = _piece_size_px(piece | shadowlike)
+    inscribed = cv2.distanceTransform(shadowlike.astype(np.uint8), cv2.DIST_L2, 3)
+    n, labels = cv2.connectedComponents(shadowlike.astype(np.uint8), connectivity=8)
+    index = np.arange(1, n)
+    thick = ndimage.maximum(inscribed, labels, index) > SHADOW_MAX_THICKNESS * size
+    thick &= ndimage.maximum(cv2.dilate(piece.astype(np.uint8), np.ones((3, 3), np.uint8)), labels, index) > 0
+    on_border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    thick[on_border[on_border > 0] - 1] = False
+    print_like = np.concatenate([[False], thick])[labels]
+    if not print_like.any():
+        return print_like
+    # Only the thick part of such a region is print: within the discs too wide for a
+    # shadow that fit in it (an opening). Its thin offshoots may still be shadow-like
+    # marks on the background: the dev photo 19's grey smudge on the paper, touching grey
+    # print at a corner, was taken into the piece with the print (45 px off `main`'s).
+    limit = SHADOW_MAX_THICKNESS * size
+    core = cv2.distanceTransform(print_like.astype(np.uint8), cv2.DIST_L2, 3) > limit
+    return print_like & (_distance_to(core) <= limit + 1.0)
+
+
+def colour_normalise(image: np.ndarray, seen: dict | None = None) -> tuple[np.ndarray, str]:
     """(f, polarity) as `shape.normalise` returns them, from a colour (BGR) image: f is 0
     on the background and 1 on pieces, crossing 0.5 at their edges; polarity says whether
-    the pieces are on the whole darker or lighter than the background."""
+    the pieces are on the whole darker or lighter than the background. `seen`, if given,
+    gets "textured": whether the background is woven (`TEXTURE_RATIO`)."""
     rows, cols = image.shape[:2]
-    lab = _lab(image)
+    bgr = _float_bgr(image)
     factor = max(rows, cols) / MODEL_SIDE_PX
-    small = lab if factor <= 1.5 else cv2.resize(lab, (max(8, round(cols / factor)), max(8, round(rows / factor))), interpolation=cv2.INTER_AREA)
-    mask = border_background(small, _border_ring(small.shape[:2]), _NOISE_FLOOR)
+    small = bgr if factor <= 1.5 else cv2.resize(bgr, (max(8, round(cols / factor)), max(8, round(rows / factor))), interpolation=cv2.INTER_AREA)
+    mask = border_background(small, _border_ring(small.shape[:2]), np.full(3, _NOISE_FLOOR[0]))
     coefs = _fit(small, mask)
     for _ in range(4):
-        resid = _residual(small, coefs)
-        sigma = np.maximum(1.4826 * np.median(np.abs(resid[mask]), axis=0), _NOISE_FLOOR)
-        background = _distance(resid.copy(), sigma) < 3.0
+        along, across, norm = _components(small, _surface(coefs, small.shape[:2]))
+        sigma = _sigmas(along, across, mask)
+        background = _distance(along, across, norm, sigma) < 3.0
         background = cv2.erode(background.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         if background.sum() < 64:
             break
         mask = background
         coefs = _fit(small, mask)
-    resid = _residual(small, coefs)
-    sigma = np.maximum(1.4826 * np.median(np.abs(resid[mask]), axis=0), _NOISE_FLOOR)
-    d = _distance(_residual(lab, coefs), sigma.astype(np.float32))
-    f = d / (2.0 * PIECE_SIGMAS)
-    piece = f > 0.5
+    # Print in a darker shade of the background's colour, judged on the shrunk copy, where
+    # a woven background's texture does not break it up.
+    along, across, norm = _components(small, _surface(coefs, small.shape[:2]))
+    sigma = _sigmas(along, across, mask)
+    print_like = _thick_shadows(_distance(along, across, norm, sigma) > PIECE_SIGMAS, _distance(along, across, norm, sigma, shadows=False) > PIECE_SIGMAS)
+    if not print_like.any():
+        print_like = np.zeros((rows, cols), bool)
+    elif small is not bgr:
+        print_like = cv2.resize(cv2.dilate(print_like.astype(np.uint8), np.ones((3, 3), np.uint8)), (cols, rows), interpolation=cv2.INTER_NEAREST) > 0
+    along, across, norm = _components(bgr, _surface(coefs, (rows, cols)))
+    # The spread is measured at the resolution of the pixels it judges: shrinking averages
+    # a woven or grained background's texture away (a white fabric's weave spread 4-7 x
+    # wider at full resolution on the dev photos), and the shrunk copy's spread then took
+    # most of the fabric for piece.
+    sigma_small = sigma
+    if small is not bgr:
+        mask = cv2.resize(mask.astype(np.uint8), (cols, rows), interpolation=cv2.INTER_NEAREST) > 0
+    sigma = _sigmas(along, across, mask).astype(np.float32)
+    textured = bool(sigma[0] > TEXTURE_RATIO * sigma_small[0])
+    if textured:
+        # A woven background (`TEXTURE_RATIO`): the colour is judged on a copy blurred
+        # over the weave (its period is a few pixels, the cut a sharp step that the
+        # outline's refinement finds again), in that copy's own spread, and without the
+        # shadow allowance.
+        blur = TEXTURE_BLUR_FRACTION * factor
+        along, across, norm = _components(cv2.GaussianBlur(bgr, (0, 0), blur), _surface(coefs, (rows, cols)))
+        sigma = _sigmas(along, across, mask).astype(np.float32)
+        print_like = np.ones((rows, cols), bool)
+    if seen is not None:
+        seen["textured"] = textured
+    d = _distance(along, across, norm, sigma, shadows=~print_like).astype(np.float32)
+    piece = d > PIECE_SIGMAS
     if piece.sum() < 16:
         raise NoPieceFound("nothing differs from the background in colour: no piece in view")
-    # No holes in a piece: fill what each region encloses (ringed dark print).
-    filled = ndimage.binary_fill_holes(piece)
+    f = d / (2.0 * PIECE_SIGMAS)
+    size = _piece_size_px(piece)
+    filled = solid(piece, cut_edges(image, piece, size), size)
     # Near an edge, scale the distance by the piece's own (the largest close by), so f
     # crosses 0.5 where a pixel is half piece, half background, whatever the piece's
     # contrast: a fixed scale would put the edge where a far-off colour is only a tenth
@@ -97,16 +360,16 @@ def colour_normalise(image: np.ndarray) -> tuple[np.ndarray, str]:
     # Only the edge's own blur needs the ratio: deeper inside, a bright patch of print
     # beside a dark one must not make the dark one look like background.
     f[cv2.erode(filled8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0] = 1.0
-    lightness = lab[:, :, 0]
+    lightness = _lab(image)[:, :, 0]
     bg_l = float(np.median(lightness[~filled])) if (~filled).any() else 50.0
     polarity = "light" if float(np.median(lightness[filled])) > bg_l else "dark"
     return f, polarity
 
 
-def normalise_any(image) -> tuple[np.ndarray, str]:
+def normalise_any(image, seen: dict | None = None) -> tuple[np.ndarray, str]:
     """(f, polarity) for `shape.extract_shapes`: the colour model for a colour image, the
     gray one (`shape.normalise`) for a gray or flat-looking one."""
     gray = to_gray_float(image)  # validates the input whatever its kind
     if image.ndim == 3 and image.shape[2] >= 3 and float(gray.max() - gray.min()) >= 0.02:
-        return colour_normalise(image)
+        return colour_normalise(image, seen)
     return normalise(image)
