@@ -112,12 +112,18 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
     job.config = PuzzleJobConfig(1, 2, block_fit_turns=True)
     job._yaw_trim((0, 1), fitted, rec)
     assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
-    # By default the block is only shifted, never turned: the plan's own yaw is the aim,
-    # so the block's turn is taken out too (0.3 + 1.0 deg asked, the record still shows
-    # the turn a free fit would have followed).
+    # By default the block's turn is the median of its pieces' own turns: a block turned
+    # as one (here one piece, set down turned) is followed as by the rigid fit...
     job.config = PuzzleJobConfig(1, 2)
     assert math.degrees(job._yaw_trim((0, 1), fitted, rec)) == pytest.approx(-0.5, abs=1e-6)
-    assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.3, abs=1e-3)
+    assert rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
+    # ... but a row whose pieces each sit aside of the last, every one square to the
+    # plan, is not taken for a turned block, as the rigid fit of all the outlines takes it.
+    planned3 = {(0, c): piece.moved(Pose2(0.04 * c, 0.0, 0.0)) for c in range(3)}
+    job.planned = planned3
+    job.placed = {(0, c): planned3[(0, c)].moved(Pose2(0.0, 0.0004 * c, 0.0)) for c in range(2)}
+    assert math.degrees(job._block_fit().theta) == pytest.approx(0.0, abs=1e-9)
+    assert abs(math.degrees(job._block_fit(turn=True).theta)) > 0.2  # 0.4 mm over a 40 mm pitch: 0.24 deg
 
 
 def test_grid_option_is_checked_before_any_work(tmp_path):

@@ -202,8 +202,9 @@ class PuzzleJobConfig:
     """Choice: the largest such turn. At 20 mm from the piece's centre it moves the seam
     by 0.17 mm, a fifth of the paper's clearance."""
     block_fit_turns: bool = False
-    """Drift control: whether the block as it now lies (`PuzzleJob._block_fit`) may be
-    turned from the plan, or only shifted (the choice: see there)."""
+    """Drift control: whether the block as it now lies (`PuzzleJob._block_fit`) takes the
+    turn of a rigid fit of all the placed outlines, or the median of the pieces' own
+    turns (the choice: see there)."""
     hold_xy_to_plan: bool = True
     """Drift control: shift each nested piece's stand-offs (and, on one seam, its centre
     between the concavity's walls) towards where the plan puts it in the block as the
@@ -526,17 +527,21 @@ class PuzzleJob:
     def _block_fit(self, turn: bool | None = None) -> Pose2:
         """The placed block's motion from the plan to where the job now believes its
         pieces are (each re-observed one where it was last seen): a least-squares fit over
-        every placed piece's outline, so no one piece's push or turn sets it. A shift
-        only unless `PuzzleJobConfig.block_fit_turns` (or `turn`): a row whose pieces
-        each sit a little aside of the last looks like a turned block, and a fit free to
-        turn would follow it; the pieces on the magnetic table do not turn as one."""
+        every placed piece's outline, so no one piece's push or turn sets it. Unless
+        `PuzzleJobConfig.block_fit_turns` (or `turn`), the block's turn is the median of
+        the placed pieces' own turns against the plan (each outline fitted onto its
+        planned one), not the fit's: a row whose pieces each sit a little aside of the
+        last looks, to a rigid fit of all the outlines, like a turned block, and the
+        drift control would follow it; the pieces' own yaws do not show it, and a first
+        piece set down turned still turns the block with it."""
         slots = sorted(self.placed)
         src = np.concatenate([self.planned[s].outline_m[::4] for s in slots])
         dst = np.concatenate([self.placed[s].outline_m[::4] for s in slots])
         if self.config.block_fit_turns if turn is None else turn:
             return Pose2.fit(src, dst)
-        d = (dst - src).mean(axis=0)
-        return Pose2(float(d[0]), float(d[1]), 0.0)
+        theta = float(np.median([Pose2.fit(self.planned[s].outline_m[::4], self.placed[s].outline_m[::4]).theta for s in slots]))
+        d = dst.mean(axis=0) - rot2(theta) @ src.mean(axis=0)
+        return Pose2(float(d[0]), float(d[1]), theta)
 
     def _yaw_trim(self, slot, fitted: SeenPiece, rec: PieceRecord) -> float:
         """Drift control: how far to turn the piece, once it is aligned on its seam, so
