@@ -114,7 +114,7 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
     assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
     # By default the block's turn is the median of its pieces' own turns: a block turned
     # as one (here one piece, set down turned) is followed as by the rigid fit...
-    job.config = PuzzleJobConfig(1, 2)
+    job.config = PuzzleJobConfig(1, 2, block_fit_turns=False)
     assert math.degrees(job._yaw_trim((0, 1), fitted, rec)) == pytest.approx(-0.5, abs=1e-6)
     assert rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
     # ... but a row whose pieces each sit aside of the last, every one square to the
@@ -275,10 +275,19 @@ def test_xy_trim_moves_a_piece_towards_the_plan_within_its_limit():
     job.placed = {(0, 0): planned[(0, 0)].moved(block)}
     for off_mm, limit_mm, expect_mm in (((0.1, 0.0), 0.2, (-0.1, 0.0)), ((0.0, -0.05), 0.2, (0.0, 0.05)), ((0.3, 0.4), 0.2, (-0.12, -0.16))):
         fitted = planned[(0, 1)].moved(block).moved(Pose2(off_mm[0] * 1e-3, off_mm[1] * 1e-3, 0.0))
-        job.config = PuzzleJobConfig(1, 2, xy_trim_max_m=limit_mm * 1e-3, block_fit_turns=True)
+        job.config = PuzzleJobConfig(1, 2, xy_trim_max_m=limit_mm * 1e-3, block_fit_turns=True, hold_xy_to_plan=True)
         rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
         shift = job._xy_trim((0, 1), fitted, rec)
         assert np.allclose(np.array(shift) * 1e3, expect_mm, atol=1e-6)
         assert np.allclose(rec.xy_to_plan_mm, [-v for v in off_mm], atol=1e-6)
     job.config = PuzzleJobConfig(1, 2, hold_xy_to_plan=False)
     assert job._xy_trim((0, 1), fitted, PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)) == (0.0, 0.0)
+
+
+def test_drift_control_in_position_is_on_for_long_rows_only():
+    from jigsawbot.assembly.puzzle_job import LONG_ROW, PuzzleJobConfig
+
+    small, large = PuzzleJobConfig(3, 3), PuzzleJobConfig(LONG_ROW, 2)
+    assert (small.hold_xy_to_plan, small.block_fit_turns) == (False, True)
+    assert (large.hold_xy_to_plan, large.block_fit_turns) == (True, False)
+    assert PuzzleJobConfig(3, 3, hold_xy_to_plan=True).hold_xy_to_plan is True

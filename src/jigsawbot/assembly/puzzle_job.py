@@ -173,6 +173,12 @@ def plan_assembly(
     return out
 
 
+LONG_ROW = 5
+"""Rows or columns of this many pieces or more get the drift control in position
+(`PuzzleJobConfig.hold_xy_to_plan`); choice: between the 3 x 3 where it costs and the
+6 x 6 where it pays (4 x 4 and 5 x 5 not measured either way)."""
+
+
 @dataclass(frozen=True)
 class PuzzleJobConfig:
     rows: int
@@ -201,15 +207,21 @@ class PuzzleJobConfig:
     yaw_trim_max_rad: float = math.radians(0.5)
     """Choice: the largest such turn. At 20 mm from the piece's centre it moves the seam
     by 0.17 mm, a fifth of the paper's clearance."""
-    block_fit_turns: bool = False
+    block_fit_turns: bool | None = None
     """Drift control: whether the block as it now lies (`PuzzleJob._block_fit`) takes the
-    turn of a rigid fit of all the placed outlines, or the median of the pieces' own
-    turns (the choice: see there)."""
-    hold_xy_to_plan: bool = True
+    turn of a rigid fit of all the placed outlines (True), or the median of the pieces'
+    own turns (False; see there). None: True below `LONG_ROW` pieces a row and column,
+    False from there, with `hold_xy_to_plan`."""
+    hold_xy_to_plan: bool | None = None
     """Drift control: shift each nested piece's stand-offs (and, on one seam, its centre
     between the concavity's walls) towards where the plan puts it in the block as the
     block now lies (`PuzzleJob._xy_trim`), instead of one clearance off its neighbours
-    as they are, which passes each seam's few hundredths of a millimetre on down a row."""
+    as they are, which passes each seam's few hundredths of a millimetre on down a row.
+    None: on from `LONG_ROW` rows or columns. Choice, measured: it pays where rows are
+    long enough for the offsets to add up (6 x 6 without error 150 -> 174 of 180 pieces
+    in tolerance over five seeds; 10 x 10 67 -> 70 and 83 of 100), and costs on a 3 x 3
+    with error injected at every placement (3 deg + 1.5 mm: 9 / 10 whole without it,
+    4-6 / 10 with it; `docs/puzzle.md`, "Holding the block to the plan")."""
     xy_trim_max_m: float = 0.2e-3
     """Choice: the largest such shift, a quarter of the paper's clearance: the seam's gap
     stays at least 0.56 mm."""
@@ -219,6 +231,11 @@ class PuzzleJobConfig:
             raise ConfigError(f"a puzzle needs at least 2 pieces, got a {self.rows} x {self.cols} grid")
         if self.attempts < 1:
             raise ConfigError(f"PuzzleJobConfig.attempts must be at least 1, got {self.attempts}")
+        long_rows = max(self.rows, self.cols) >= LONG_ROW
+        if self.hold_xy_to_plan is None:
+            object.__setattr__(self, "hold_xy_to_plan", long_rows)
+        if self.block_fit_turns is None:
+            object.__setattr__(self, "block_fit_turns", not long_rows)
 
 
 @dataclass
