@@ -106,16 +106,16 @@ def test_drift_control_turns_a_piece_to_the_plans_yaw_as_the_block_lies():
         for hold, expect in ((True, want_deg), (False, 0.0)):
             job.config = PuzzleJobConfig(1, 2, hold_yaw_to_plan=hold, block_fit_turns=True)
             rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
-            trim = job._yaw_trim((0, 1), fitted, rec)
+            trim = job._yaw_trim((0, 1), fitted, job._block_fit(), rec)
             assert math.degrees(trim) == pytest.approx(expect, abs=1e-6)
     assert rec.block_turn_deg is None  # not asked when drift control is off
     job.config = PuzzleJobConfig(1, 2, block_fit_turns=True)
-    job._yaw_trim((0, 1), fitted, rec)
+    job._yaw_trim((0, 1), fitted, job._block_fit(), rec)
     assert rec.block_turn_deg == pytest.approx(0.3, abs=1e-6) and rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
     # By default the block's turn is the median of its pieces' own turns: a block turned
     # as one (here one piece, set down turned) is followed as by the rigid fit...
     job.config = PuzzleJobConfig(1, 2, block_fit_turns=False)
-    assert math.degrees(job._yaw_trim((0, 1), fitted, rec)) == pytest.approx(-0.5, abs=1e-6)
+    assert math.degrees(job._yaw_trim((0, 1), fitted, job._block_fit(), rec)) == pytest.approx(-0.5, abs=1e-6)
     assert rec.yaw_to_plan_deg == pytest.approx(-1.0, abs=1e-6)
     # ... but a row whose pieces each sit aside of the last, every one square to the
     # plan, is not taken for a turned block, as the rigid fit of all the outlines takes it.
@@ -277,11 +277,11 @@ def test_xy_trim_moves_a_piece_towards_the_plan_within_its_limit():
         fitted = planned[(0, 1)].moved(block).moved(Pose2(off_mm[0] * 1e-3, off_mm[1] * 1e-3, 0.0))
         job.config = PuzzleJobConfig(1, 2, xy_trim_max_m=limit_mm * 1e-3, block_fit_turns=True, hold_xy_to_plan=True)
         rec = PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)
-        shift = job._xy_trim((0, 1), fitted, rec)
+        shift = job._xy_trim((0, 1), fitted, job._block_fit(), rec)
         assert np.allclose(np.array(shift) * 1e3, expect_mm, atol=1e-6)
         assert np.allclose(rec.xy_to_plan_mm, [-v for v in off_mm], atol=1e-6)
     job.config = PuzzleJobConfig(1, 2, hold_xy_to_plan=False)
-    assert job._xy_trim((0, 1), fitted, PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)) == (0.0, 0.0)
+    assert job._xy_trim((0, 1), fitted, job._block_fit(), PieceRecord(1, (0, 1), ((0, 0),), Strategy.ONE_NEIGHBOUR)) == (0.0, 0.0)
 
 
 def test_drift_control_in_position_is_on_for_long_rows_only():

@@ -537,8 +537,9 @@ class PuzzleJob:
         second = [d for d in dirs[1:] if d != (primary + 2) % 4][:1]
         n2 = rot2(pose.theta) @ moving.side_normal(facing(sp.rot, second[0])) if second else None
         fitted = moving.moved(pose)
-        trim = self._yaw_trim(sp.slot, fitted, rec)
-        shift = self._xy_trim(sp.slot, fitted.moved(Pose2.about(fitted.handle_m, trim)), rec)
+        block = self._block_fit()  # once a slot: both trims aim at the plan in this block
+        trim = self._yaw_trim(sp.slot, fitted, block, rec)
+        shift = self._xy_trim(sp.slot, fitted.moved(Pose2.about(fitted.handle_m, trim)), block, rec)
         return plan, pose, n2, trim, shift
 
     def _block_fit(self, turn: bool | None = None) -> Pose2:
@@ -560,33 +561,33 @@ class PuzzleJob:
         d = dst.mean(axis=0) - rot2(theta) @ src.mean(axis=0)
         return Pose2(float(d[0]), float(d[1]), theta)
 
-    def _yaw_trim(self, slot, fitted: SeenPiece, rec: PieceRecord) -> float:
+    def _yaw_trim(self, slot, fitted: SeenPiece, block: Pose2, rec: PieceRecord) -> float:
         """Drift control: how far to turn the piece, once it is aligned on its seam, so
         that it takes the yaw the plan gives its slot in the block as the block now lies
-        (`_block_fit`), rather than its neighbour's yaw, turns and all. Both poses are of
+        (`block`, from `_block_fit`), rather than its neighbour's yaw, turns and all. Both poses are of
         the one piece, so the turn is the fit of one outline onto the other. Limited to
         `PuzzleJobConfig.yaw_trim_max_rad`, which the clearance takes up."""
-        if not self.config.hold_yaw_to_plan or not self.placed:
+        if not self.config.hold_yaw_to_plan:
             return 0.0
-        block = self._block_fit()
         want = block.apply(self.planned[slot].outline_m)
         turn = Pose2.fit(fitted.outline_m, want).theta
         # Recorded: the turn a fit free to turn would give (the drift it is kept from following).
-        rec.block_turn_deg, rec.yaw_to_plan_deg = math.degrees(self._block_fit(turn=True).theta), math.degrees(turn)
+        rigid = block if self.config.block_fit_turns else self._block_fit(turn=True)
+        rec.block_turn_deg, rec.yaw_to_plan_deg = math.degrees(rigid.theta), math.degrees(turn)
         lim = self.config.yaw_trim_max_rad
         return float(np.clip(turn, -lim, lim))
 
-    def _xy_trim(self, slot, fitted: SeenPiece, rec: PieceRecord) -> tuple[float, float]:
+    def _xy_trim(self, slot, fitted: SeenPiece, block: Pose2, rec: PieceRecord) -> tuple[float, float]:
         """Drift control: how far (table x, y, m) to shift the piece's stand-offs from its
         neighbours so that it lies where the plan puts its slot in the block as the block
-        now lies (`_block_fit`): the plan's centre less the centre of `fitted` (the piece
+        now lies (`block`, from `_block_fit`): the plan's centre less the centre of `fitted` (the piece
         fitted onto its neighbours as they are, turned by the yaw trim). The centring
         applies its components along each seam's normal (and across a single seam); the
         shift is limited to `PuzzleJobConfig.xy_trim_max_m` in length, inside the
         clearance, so the force-found seams still set the piece's place."""
-        if not self.config.hold_xy_to_plan or not self.placed:
+        if not self.config.hold_xy_to_plan:
             return (0.0, 0.0)
-        want = self._block_fit().apply(self.planned[slot].outline_m).mean(axis=0)
+        want = block.apply(self.planned[slot].outline_m).mean(axis=0)
         d = want - fitted.outline_m.mean(axis=0)
         rec.xy_to_plan_mm = [float(v) * 1e3 for v in d]
         n = float(np.linalg.norm(d))
@@ -667,7 +668,7 @@ class PuzzleJob:
         rec.logs.append(log)
         rec.set_back.append({"slot": list(nb), "moved_mm": worst_mm, "outcome": log.failure_reason or "ok", "message": log.message})
         if log.failure_reason is not None:
-            if put.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
+            if self._still_held(put):
                 # Still held: the set-down met another piece where it was to go (the
                 # insertions since took some of that room; 3 x 3 at 3 deg + 1.5 mm, seed 2,
                 # slot (1, 0)). Down again where it was found, which it left free, and the
@@ -683,12 +684,19 @@ class PuzzleJob:
             raise ReobserveFailed(f"setting back the piece in slot {nb} failed: {log.message}")
         self.placed[nb] = self._first_seen[nb] = believed
 
+    def _still_held(self, ins) -> bool:
+        """Whether a failed insertion or placement `ins` (or None) left its piece in the
+        fingers: it was picked, and they are still closed on a handle."""
+        job = self.cell
+        return (ins is not None and ins.seam is not None
+                and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m)
+
     def _put_back(self, sp: SlotPlan, ins) -> None:
         """After a failed insertion: set the held piece down on its staging place again
         (it is still held as it was picked), then re-observe it there."""
         job = self.cell
         moving = self.staged[sp.piece]
-        if ins is not None and ins.seam is not None and job.gripper.opening_m() < 2 * job.drawing.tool.handle_radius_m + self.assembly.grasp_opening_above_m:
+        if self._still_held(ins):
             put = FreePlacement(job.robot, job.gripper, job.drawing, self.assembly, job.motion)
             try:
                 put.set_down(moving.handle_m, ins.seam.grasp.yaw_grasp_rad)
