@@ -167,6 +167,8 @@ def test_a_puzzle_is_assembled_end_to_end_by_the_command(tmp_path, rows, cols, s
     assert r.returncode == 0, r.stderr[-2000:]
     result = json.loads((out / "result.json").read_text())
     _check_puzzle(result, rows, cols)
+    # which drift control ran is on record (a small grid: the rigid fit, no shift)
+    assert result["drift_control"] == {"block_fit_turns": True, "hold_xy_to_plan": False, "xy_trim_max_mm": 0.2}
     n = rows * cols
     assert f"{n}/{n}" in r.stderr and f"placed={n}, failed=0" in r.stderr  # the progress bar, on stderr
     assert (out / "forces.csv").is_file() and (out / "overview.png").is_file()

@@ -194,9 +194,10 @@ def run_puzzle(
     if world_hook is not None:
         cell.physics.add_before_step(run_world_hook)
 
+    pcfg = PuzzleJobConfig(rows, cols)
     try:
         with log_above(progress_bar):
-            done = job.run_puzzle(PuzzleJobConfig(rows, cols), on_placed, on_record)
+            done = job.run_puzzle(pcfg, on_placed, on_record)
     finally:
         for bar in bars:
             bar.close()
@@ -210,6 +211,9 @@ def run_puzzle(
     if cell.puzzle.source:  # a traced puzzle: which photographed piece each one is
         result["traced_from"] = {str(v): k for k, v in cell.puzzle.source.items()}
     result.update(score_puzzle(cell, truth, done, names_by_view, watcher))
+    # Which drift control ran (its defaults depend on the grid: `PuzzleJobConfig`).
+    result["drift_control"] = {"block_fit_turns": pcfg.block_fit_turns, "hold_xy_to_plan": pcfg.hold_xy_to_plan,
+                               "xy_trim_max_mm": pcfg.xy_trim_max_m * 1e3}
     result["peak_horizontal_force_n"] = job.motion.peak_horizontal_force_n
     result["sim_time_s"] = cell.time_s
     result["wall_time_s"] = time.perf_counter() - wall0
