@@ -2,7 +2,12 @@
 per-tick work) with N pieces lying scattered on the table, at rest and with one piece
 carried by the gripper over the others, with MuJoCo's sleeping on and off. Prints JSON.
 
-    python benchmarks/bench_resting.py [--grids 1x2 3x3 4x4 5x5] [--steps 1000] [--rounds 9] [--out FILE]
+    python benchmarks/bench_resting.py [--grids 1x2 3x3 4x4 5x5] [--steps 1000] [--rounds 9] [--fuse] [--out FILE]
+
+With `--fuse`, each grid is also measured with the cell's fusing on (`jigsawbot.sim.fusing`,
+`FusingConfig` but for `settle_s`, 0.5 s here so that the bench need not wait 20 s of
+simulated time): at rest every piece far from the wrist is fused; with one piece carried
+30 mm above the others, what the carry comes near is brought back as it passes.
 
 Each cell is `jigsawbot.sim.config.config_for_grid(rows, cols)` with every piece handled
 and placed at random (seed 0). The target: with 25 resting pieces, at least 2/3 of
@@ -25,7 +30,7 @@ from _report import emit
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def build(rows: int, cols: int, sleep: bool):
+def build(rows: int, cols: int, sleep: bool, fuse: bool = False):
     import dataclasses
 
     from jigsawbot.geometry import PuzzleConfig, generate_puzzle
@@ -34,6 +39,10 @@ def build(rows: int, cols: int, sleep: bool):
 
     puzzle = generate_puzzle(PuzzleConfig(rows=rows, cols=cols, seed=0))
     config = dataclasses.replace(config_for_grid(rows, cols), sleep=sleep)
+    if fuse:
+        from jigsawbot.sim.config import FusingConfig
+
+        config = dataclasses.replace(config, fusing=FusingConfig(settle_s=0.5))
     n = rows * cols
     return build_cell(puzzle=puzzle, config=config, seed=0, pieces=list(range(n)), handles=[True] * n)
 
@@ -97,30 +106,37 @@ def main() -> int:
     ap.add_argument("--grids", nargs="+", default=["1x2", "3x3", "4x4", "5x5"])
     ap.add_argument("--steps", type=int, default=1000, help="steps per block")
     ap.add_argument("--rounds", type=int, default=9, help="blocks per cell, round-robin over the cells")
+    ap.add_argument("--fuse", action="store_true", help="also each grid with the cell's fusing on")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
-    keys = [(g, sleep) for g in args.grids for sleep in (True, False)]
+    keys = [(g, sleep, False) for g in args.grids for sleep in (True, False)]
+    if args.fuse:
+        keys += [(g, True, True) for g in args.grids]
     cells = []
-    for g, sleep in keys:
+    for g, sleep, fuse in keys:
         r, c = (int(v) for v in g.lower().split("x"))
-        cell = build(r, c, sleep)
-        cell.step(1500)  # settle: resting pieces fall asleep
+        cell = build(r, c, sleep, fuse)
+        cell.step(1500)  # settle: resting pieces fall asleep (and, with fusing, are fused)
         cells.append(cell)
     rest = interleaved(cells, args.steps, args.rounds)
     asleep = [int((cell.data.body_awake[cell.physics.piece_body] == 0).sum()) for cell in cells]
     moving = interleaved(cells, args.steps, args.rounds, [carry_one(cell) for cell in cells])
     rows = []
-    for i, ((g, sleep), cell) in enumerate(zip(keys, cells)):
+    for i, ((g, sleep, fuse), cell) in enumerate(zip(keys, cells)):
         r, c = (int(v) for v in g.lower().split("x"))
-        row = {"grid": g, "pieces": r * c, "sleep": sleep,
+        row = {"grid": g, "pieces": r * c, "sleep": sleep, "fuse": fuse,
                "rest_steps_per_s": statistics.median(rest[i]), "rest_blocks": rest[i], "pieces_asleep_at_rest": asleep[i],
                "one_moving_steps_per_s": statistics.median(moving[i]), "one_moving_blocks": moving[i],
                "pieces_awake_while_moving": int(cell.data.body_awake[cell.physics.piece_body].sum())}
+        if fuse:
+            f = cell.fuser
+            row.update({"fusing_active": f.active, "fused_at_end": len(cell.physics.fused), "recompiles": f.swaps,
+                        "recompile_wall_s": f.recompile_wall_s})
         rows.append(row)
-        print(f"{g} sleep={sleep}: rest {row['rest_steps_per_s']:,.0f} steps/s ({asleep[i]} asleep), "
+        print(f"{g} sleep={sleep} fuse={fuse}: rest {row['rest_steps_per_s']:,.0f} steps/s ({asleep[i]} asleep), "
               f"one moving {row['one_moving_steps_per_s']:,.0f}", file=sys.stderr)
         cell.close()
-    two = {row["sleep"]: row for row in rows if row["pieces"] == 2}
+    two = {row["sleep"]: row for row in rows if row["pieces"] == 2 and not row["fuse"]}
     for row in rows:
         base = two.get(row["sleep"])
         if base:

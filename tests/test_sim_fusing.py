@@ -4,6 +4,7 @@ to is a body again before it could be touched, the compiled model keeps the buil
 and the cell steps as the unfused one does, to the last bit."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -156,7 +157,14 @@ def test_a_wrist_coming_down_brings_the_piece_back_and_snapshots_refuse_fused_ce
     pos = cell.physics.fused[name][0]
     cell.robot.move_to(ArmPose(pos[0] + 0.05, pos[1], 0.12, 0, 0, 0), timeout_s=30, tol_m=1e-3)
     assert name in cell.physics.fused
+    swaps = cell.fuser.swaps
     cell.robot.move_to(ArmPose(pos[0] + 0.05, pos[1], 0.07, 0, 0, 0), timeout_s=30, tol_m=1e-3)
     assert name not in cell.physics.fused
+    # It came back with every fused piece near the wrist, in one recompile.
+    assert cell.fuser.swaps == swaps + 1
+    gx, gy = cell.physics.data.xpos[cell.physics.gripper_body, :2]
+    reach = cell.fuser.config.restore_with_m
+    assert all(math.hypot(p[0] - gx, p[1] - gy) >= reach - 0.01 for p, _ in cell.physics.fused.values())
+    assert len(cell.fuser.events[-1][2]) > 1
     assert name in cell.physics.piece_names
     assert cell.model.body(name).jntnum == 1  # a free body again

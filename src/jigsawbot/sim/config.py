@@ -217,16 +217,26 @@ class FusingConfig:
     near_awake_m: float = 0.09
     """A fused piece whose centre is this near an awake piece's becomes a body again (an
     awake piece below `low_m`: one carried above the handles touches nothing)."""
+    restore_with_m: float = 0.3
+    """When a piece is due to come back, every fused piece this near the wrist (or an
+    awake piece) comes back in the same recompile. Choice: well past `fuse_beyond_m`, so
+    that the wrist can move on, low, before the next recompile (0.22 m: 47 recompiles in
+    the 4 x 4 of `settle_s`, 0.3 m: 23)."""
     low_m: float = 0.05
     """Only a wrist whose lowest colliding part (or held piece) is below this height can
     reach a piece (the handles stand 25 mm high): a wrist passing above at the travel
     height brings nothing back."""
-    settle_s: float = 2.0
+    settle_s: float = 20.0
     """A piece is fused once it has been eligible this long (simulated time): pieces the
-    gripper passes by are not fused and restored at every check."""
+    gripper passes by are not fused and restored at every check. Choice, measured (a
+    4 x 4, seed 1): with 2 s and pieces brought back one at a time, 138 recompiles;
+    with 20 s, `restore_with_m` and `fuse_min_pieces`, 23, and the same run."""
     every_ticks: int = 10
     """Control ticks between two checks (50 ms at 200 Hz: the wrist covers at most about
     25 mm in that time at its speed limits, well inside the hysteresis)."""
+    fuse_min_pieces: int = 4
+    """A recompile of its own fuses at least this many pieces (a recompile that restores
+    pieces fuses whatever is due then, however few)."""
     fuse_every_s: float = 10.0
     """Pieces are fused by a recompile of their own at most this often (simulated time);
     a recompile that restores pieces also fuses whatever is due then. Choice: about one
@@ -237,6 +247,8 @@ class FusingConfig:
     def __post_init__(self):
         if not 0 < self.unfuse_within_m < self.fuse_beyond_m:
             raise ConfigError(f"FusingConfig: need 0 < unfuse_within_m ({self.unfuse_within_m}) < fuse_beyond_m ({self.fuse_beyond_m})")
+        if self.restore_with_m < max(self.unfuse_within_m, self.near_awake_m):
+            raise ConfigError(f"FusingConfig: restore_with_m ({self.restore_with_m}) must reach at least as far as unfuse_within_m and near_awake_m")
 
 
 @dataclass(frozen=True)

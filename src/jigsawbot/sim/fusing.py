@@ -326,15 +326,33 @@ class Fuser:
                     fuse.append(tuple(physics.piece_names[k] for k in cycle))
         restore = []
         low = self._lowest_mover_z() < cfg.low_m
+        due = False
         for group in self._groups:
             for name in group:
                 pos = physics.fused[name][0]
                 x, y = float(pos[0]), float(pos[1])
                 if (low and math.hypot(x - gx, y - gy) < cfg.unfuse_within_m) or any(
                         math.hypot(x - ax, y - ay) < cfg.near_awake_m for ax, ay in awake):
-                    restore.append(group)
+                    due = True
                     break
-        if restore or (fuse and now - self._last_fuse_s >= cfg.fuse_every_s):
+            if due:
+                break
+        if due:
+            # One recompile brings back the whole neighbourhood, not the one piece that
+            # came within reach: a wrist moving low over fused pieces would otherwise pull
+            # them back one recompile at a time (a 4 x 4 run: 8 in 2 s of simulated time).
+            near = [(gx, gy)] + awake
+            for group in self._groups:
+                if any(math.hypot(float(physics.fused[n][0][0]) - ax, float(physics.fused[n][0][1]) - ay) < cfg.restore_with_m
+                       for n in group for ax, ay in near):
+                    restore.append(group)
+            # Nor does the same recompile fuse what lies in that neighbourhood.
+            fuse = [g for g in fuse if all(math.hypot(*(d.xpos[physics.piece_body[physics.piece_names.index(n)], :2] - (ax, ay)))
+                                           >= cfg.restore_with_m for n in g for ax, ay in near)]
+        # A recompile of its own fuses a batch, not the first piece to come due: a few
+        # resting pieces more cost less than a recompile (0.1-0.9 s).
+        batch = sum(len(g) for g in fuse) >= cfg.fuse_min_pieces
+        if restore or (batch and now - self._last_fuse_s >= cfg.fuse_every_s):
             self.swap(fuse, restore)
 
     def restore(self, names) -> None:
