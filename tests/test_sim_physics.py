@@ -1,6 +1,8 @@
 """Physical checks of the simulated cell against the numbers the model was given, plus
 determinism, camera orientation and grasping."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -208,6 +210,31 @@ def test_parking_sleeping_pieces_changes_no_state():
     reference, never_parked, _ = _sweep(parking=False)
     assert most_parked == 2 and never_parked == 0 and woke == 2
     np.testing.assert_array_equal(qpos, reference)
+
+
+def test_the_parking_clearances_worked_out_as_arrays_are_the_scalar_ones_to_the_last_bit(monkeypatch):
+    """Many sleeping pieces (`_ARRAY_PAIRS` sleeper-mover pairs and more) have their
+    clearances worked out with arrays, a few in a scalar loop: the same numbers, so the
+    same parking and the same run."""
+    import jigsawbot.sim.physics as physics
+
+    reference, parked_ref, _ = _sweep(parking=True)
+    monkeypatch.setattr(physics, "_ARRAY_PAIRS", 0)  # arrays for every check
+    qpos, parked, woke = _sweep(parking=True)
+    assert parked == parked_ref == 2 and woke == 2
+    np.testing.assert_array_equal(qpos, reference)
+    from jigsawbot.geometry import PuzzleConfig, generate_puzzle
+    from jigsawbot.sim.config import config_for_grid
+
+    puzzle = generate_puzzle(PuzzleConfig(rows=3, cols=3, seed=0))
+    cell = build_cell(puzzle=puzzle, config=config_for_grid(3, 3), seed=0, pieces=list(range(9)), handles=[True] * 9)
+    cell.step(1500)
+    awake = [bool(cell.physics._awake[b]) for b in cell.physics._body_ids]
+    as_arrays = cell.physics._clearances(awake)
+    monkeypatch.setattr(physics, "_ARRAY_PAIRS", 10**9)
+    scalar = cell.physics._clearances(awake)
+    assert as_arrays == scalar and all(math.isfinite(g) for g, a in zip(scalar, awake) if not a)
+    cell.close()
 
 
 def test_a_parked_piece_woken_without_a_touch_is_an_error():

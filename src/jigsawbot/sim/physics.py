@@ -41,6 +41,12 @@ PARK_RECHECK_MAX_TICKS = 20
 """Longest wait, in control ticks, between two parking checks."""
 
 
+_ARRAY_PAIRS = 200
+"""From this many sleeper-mover pairs on, the parking's clearances are worked out with
+arrays (`CellPhysics._clearances`). Choice: about where numpy's per-call overhead
+(some ten calls) and the scalar loop's cost meet."""
+
+
 def buffer_view(buffer: np.ndarray, index) -> np.ndarray | None:
     """`buffer[index]` as a view into MuJoCo's own buffer when `index` is a slice (see
     `as_index`), made once and read or written every control tick: MjData and MjModel
@@ -405,6 +411,11 @@ class CellPhysics:
         self._robot_collider_list = [
             b for b in range(1, m.nbody) if m.body_rootid[b] == robot_root and (m.body_contype[b] or m.body_conaffinity[b])]
         self._radius_list = radius.tolist()
+        self._radius = radius
+        self._body_array = np.asarray(self._body_ids, dtype=int)
+        self._robot_colliders = np.asarray(self._robot_collider_list, dtype=int)
+        self._cycles_key = None  # (tree_asleep, awake) the cached sleep cycles are for
+        self._cycles: list[list[int]] = []
         self._piece_tree = [int(m.body_treeid[b]) for b in pb]
         self._piece_of_tree = {t: k for k, t in enumerate(self._piece_tree)}
         self._tree_asleep = self.data.tree_asleep  # a view: read on each parking check
@@ -477,26 +488,10 @@ class CellPhysics:
             self.unpark()
             raise RuntimeError(f"parked piece(s) {names} woke without a touch: call CellPhysics.unpark() "
                                "before writing a piece's qpos or qvel")
-        xpos = self._xpos.tolist()
-        radius = self._radius_list
-        movers = [(xpos[b], radius[b]) for b in self._robot_collider_list]
-        movers += [(xpos[body_ids[k]], radius[body_ids[k]]) for k in self._awake_pieces]
         # How far anything moves in a control tick, at most.
         reach = (PARK_PIECE_SPEED_BOUND_M_S if self._awake_pieces else self._robot_speed_bound) * tick * self._dt
         threshold = PARK_MARGIN_M + PARK_RECHECK_MIN_TICKS * reach
-        gaps = [-math.inf] * len(body_ids)  # each sleeping piece's clearance to the movers
-        for k, b in enumerate(body_ids):
-            if awake[k]:
-                continue
-            px, py, pz = xpos[b]
-            own = radius[b]
-            gap = math.inf
-            for (qx, qy, qz), r in movers:
-                dx, dy, dz = px - qx, py - qy, pz - qz
-                c = math.sqrt(dx * dx + dy * dy + dz * dz) - own - r
-                if c < gap:
-                    gap = c
-            gaps[k] = gap
+        gaps = self._clearances(awake)  # each sleeping piece's clearance to the movers
         # MuJoCo puts trees that fell asleep together (one island: pieces in contact) in
         # one sleep cycle (`tree_asleep`) and wakes the whole cycle when one is touched. So
         # a piece is parked only if every piece of its cycle is clear: a touch on a piece
@@ -516,10 +511,53 @@ class CellPhysics:
             ticks = max(PARK_RECHECK_MIN_TICKS, min(ticks, int((nearest - PARK_MARGIN_M) / reach)))
         self._park_next = self.steps + ticks * tick
 
+    def _clearances(self, awake: list[bool]) -> list[float]:
+        """Each sleeping piece's clearance to the movers (the robot's colliding bodies and
+        the awake pieces): centre distance less both bounding radii, the smallest over
+        the movers; -inf for an awake piece. Scalar code for a handful of pieces, where
+        numpy's per-call overhead was most of the cost; arrays from `_ARRAY_PAIRS`
+        sleeper-mover pairs on (a 10 x 10 cell spent 2.2 ms a check in the scalar loop,
+        11 % of its run). Both forms do the same arithmetic in the same order
+        (`((dx*dx + dy*dy) + dz*dz)`, its square root, then the radii), so the parking
+        is the same to the last bit whichever runs."""
+        body_ids = self._body_ids
+        movers = self._robot_collider_list + [body_ids[k] for k in self._awake_pieces]
+        sleepers = [k for k, a in enumerate(awake) if not a]
+        gaps = [-math.inf] * len(body_ids)
+        if len(sleepers) * len(movers) >= _ARRAY_PAIRS:
+            xpos, radius = self._xpos, self._radius
+            p = xpos[self._body_array[sleepers]]
+            q = xpos[movers]
+            dx = p[:, None, 0] - q[None, :, 0]
+            dy = p[:, None, 1] - q[None, :, 1]
+            dz = p[:, None, 2] - q[None, :, 2]
+            c = np.sqrt(dx * dx + dy * dy + dz * dz) - radius[self._body_array[sleepers]][:, None] - radius[movers][None, :]
+            for k, gap in zip(sleepers, c.min(axis=1).tolist()):
+                gaps[k] = gap
+            return gaps
+        xpos = self._xpos.tolist()
+        radius = self._radius_list
+        moving = [(xpos[b], radius[b]) for b in movers]
+        for k in sleepers:
+            b = body_ids[k]
+            px, py, pz = xpos[b]
+            own = radius[b]
+            gap = math.inf
+            for (qx, qy, qz), r in moving:
+                dx, dy, dz = px - qx, py - qy, pz - qz
+                c = math.sqrt(dx * dx + dy * dy + dz * dz) - own - r
+                if c < gap:
+                    gap = c
+            gaps[k] = gap
+        return gaps
+
     def _sleep_cycles(self, awake: list[bool]) -> list[list[int]]:
         """The sleeping pieces grouped by MuJoCo's sleep cycles (`tree_asleep[t]` is the
         next tree of `t`'s cycle). A cycle holding a tree that is not a piece comes as
         `[-1]` (never parked). Scalar code: a handful of trees, every few ticks."""
+        key = (self._tree_asleep.tobytes(), tuple(awake))
+        if key == self._cycles_key:
+            return [list(c) for c in self._cycles]  # the sleep state has not changed since
         nxt = self._tree_asleep.tolist()
         piece_of = self._piece_of_tree
         seen: set[int] = set()
@@ -536,6 +574,7 @@ class CellPhysics:
                 if t == t0 or t < 0:
                     break
             cycles.append([-1] if -1 in members or t != t0 else members)
+        self._cycles_key, self._cycles = key, [list(c) for c in cycles]
         return cycles
 
     def _update_magnets(self, force_all: bool = False) -> None:
