@@ -13,7 +13,7 @@ import pytest
 
 from jigsawbot.errors import ConfigError
 from jigsawbot.frames import Pose2
-from jigsawbot.vision.track import fit_outline
+from jigsawbot.vision.track import fit_outline, refine_outline_fit
 
 SCRIPT = Path(sys.executable).with_name("jigsawbot")
 COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-c", "from jigsawbot.cli import main; main()"]
@@ -48,6 +48,26 @@ def test_outline_fit_recovers_a_displacement_with_most_of_the_outline_hidden():
     moved = fit.pose.apply(model)
     assert np.max(np.linalg.norm(moved - seen_all, axis=1)) < 2e-5
     assert fit.rms_m < 1e-4  # nearest points of a 0.4 mm sampling
+
+
+def test_refined_outline_fit_recovers_the_yaw_from_a_resampled_partial_boundary():
+    # The boundary traced in the image is sampled elsewhere along the outline than the
+    # model (0.12 mm apart, with 15 um of noise), and only two sides and a tab show.
+    model = _outline(400)
+    truth = Pose2(0.0004, -0.0003, np.radians(0.8))
+    dense = np.concatenate([np.linspace(a, b, 40, endpoint=False) for a, b in zip(model, np.roll(model, -1, axis=0))])[7::3]
+    seen_all = truth.apply(dense) + np.random.default_rng(3).normal(0.0, 15e-6, dense.shape)
+    keep = (dense[:, 0] > 0.012) | (dense[:, 1] < -0.018)
+    seen = seen_all[keep]
+    start = Pose2(0.0003, 0.0002, np.radians(0.3))
+    model0 = start.apply(model)
+    fit = fit_outline(model0, seen)
+    refined = refine_outline_fit(model0, seen, fit)
+    yaw = lambda f: math.degrees(f.pose.compose(start).theta)
+    assert abs(yaw(refined) - 0.8) < 0.02
+    assert abs(yaw(refined) - 0.8) <= abs(yaw(fit) - 0.8)
+    assert np.max(np.linalg.norm(refined.pose.apply(model0) - truth.apply(model), axis=1)) < 3e-5
+    assert refined.matched > 0.4
 
 
 def test_outline_fit_reports_a_piece_that_is_not_there():

@@ -50,7 +50,7 @@ from jigsawbot.vision.calibration import CalibrationResult
 from jigsawbot.vision.match import PlaneFrame, cut_line, fit_reversed_sides
 from jigsawbot.vision.shape import trace_regions
 from jigsawbot.vision.table import SeenPiece, plan_for_move, seen_on_table
-from jigsawbot.vision.track import fit_outline
+from jigsawbot.vision.track import fit_outline, refine_outline_fit
 
 if TYPE_CHECKING:
     from jigsawbot.solve import Solution
@@ -597,24 +597,29 @@ class PuzzleJob:
         return (float(d[0]), float(d[1]))
 
     def _reobserve(self, neighbours, rec: PieceRecord, slot, set_back: bool = True) -> None:
-        """One image centred on the neighbours; each neighbour's known outline fitted
-        into it (`fit_outline`) from where the job believes it is. Most of a placed
+        """One image centred on each neighbour; its known outline fitted into it
+        (`fit_outline`, then `refine_outline_fit`) from where the job believes it is. Most of a placed
         piece's outline may be seams inside the block, so the fit is judged on the side
         that faces `slot`, which must be boundary. A neighbour found away from where it
         was believed is noted, and the new piece follows it as it is; one moved beyond
         the clearance is first set back (`_set_back`) and looked at again."""
         cfg = self.config
-        aim = np.mean([self.placed[nb].centroid_m for nb in neighbours], axis=0)
-        image, arm = self.cell.look(aim)
-        outlines = trace_regions(image, self.placed[neighbours[0]].polarity)
-        if not outlines:
-            raise ReobserveFailed("re-observation: nothing in view where the placed pieces should be")
-        seen = PlaneFrame(self.cam, arm).to_plane(np.concatenate(outlines))
-        tree = cKDTree(seen)
         far = []
         for nb in neighbours:
             believed = self.placed[nb]
+            # One image a neighbour, its centre on the optical axis, as the staging view
+            # that its outline comes from had it: seen off the axis, a piece's walls
+            # (as tall as it is thick) show on the sides that face the axis, and the
+            # outline fitted to that silhouette turns (`docs/puzzle.md`, "Re-observing
+            # the neighbours").
+            image, arm = self.cell.look(believed.centroid_m)
+            outlines = trace_regions(image, believed.polarity)
+            if not outlines:
+                raise ReobserveFailed(f"re-observation: nothing in view where the piece in slot {nb} should be")
+            seen = PlaneFrame(self.cam, arm).to_plane(np.concatenate(outlines))
+            tree = cKDTree(seen)
             fit = fit_outline(believed.outline_m, seen)
+            fit = refine_outline_fit(believed.outline_m, seen, fit)
             now = believed.moved(fit.pose)
             d = nb[0] - slot[0], nb[1] - slot[1]
             towards_slot = next(k for k, step in STEP.items() if step == (-d[0], -d[1]))
