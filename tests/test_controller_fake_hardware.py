@@ -237,3 +237,50 @@ def test_a_quantised_but_live_stream_is_not_taken_for_frozen():
     start = motion.target
     result = motion.move(ArmPose(start.x + 0.01, start.y, start.z), speed_m_s=0.005)
     assert not result.stopped_by_condition and motion.monitor.fault is None
+
+
+class TwistSensors(ScriptedSensors):
+    """The fingers' twist (side-force difference) of a piece leaning on a seam whose
+    neighbour turns with it once they are parallel, as a tab in its neighbour's blank did
+    on the 6 x 6 (seed 1): the seam's twist `stiffness` (N/rad) times the yaw still to go
+    to `mated_rad` while the wrist is short of it; from there on a steady `bias_n` that
+    no turn takes away (the pair turns together and the wrist only creeps)."""
+
+    def __init__(self, robot, mated_rad: float, stiffness_n_rad: float, bias_n: float, seed: int = 7):
+        super().__init__(robot, seed=seed, noise_n=0.01)
+        self.mated, self.k, self.bias = mated_rad, stiffness_n_rad, bias_n
+        self.leaning = False  # tared off the seam first
+
+    def read(self) -> FingerForces:
+        base = super().read()
+        if not self.leaning:
+            return base
+        twist = max(self.k * (self.mated - self.robot.commanded().yaw), self.bias)
+        values = np.array(base.values)
+        values[1, 1] += twist / 2 * GAINS[1]
+        values[0, 1] -= twist / 2 * GAINS[1]
+        return FingerForces(base.time_s, values)
+
+
+@pytest.mark.parametrize("mated_deg", [0.2, 1.5])
+def test_a_yaw_compliance_that_only_creeps_ends_once_the_seam_s_twist_is_out(mated_deg):
+    """`yaw_comply_steps` with `creep_rad_s`: the seam's own twist turns the wrist at the
+    rate limit to the mated yaw, whatever its size; after that a twist that no turn takes
+    away keeps the wrist creeping (and the neighbour turning with the piece) for the whole
+    duration, unless the creep ends the pass, which it does within about a window."""
+    kw = dict(gain_rad_per_n_s=math.radians(4.0), deadband_n=0.15, max_rate_rad_s=math.radians(2.0), duration_s=3.0)
+    turned, took = {}, {}
+    for creep in (None, math.radians(0.5)):
+        robot = LedgeRobot(floor_z=0.0)
+        sensors = TwistSensors(robot, math.radians(mated_deg), stiffness_n_rad=math.degrees(15.0), bias_n=0.22)
+        motion = _motion(robot, sensors)
+        sensors.leaning = True
+        t0 = robot.t
+        turned[creep] = math.degrees(motion.yaw_comply(np.zeros(3), creep_rad_s=creep, creep_window_s=0.5, **kw))
+        took[creep] = robot.t - t0
+    # Without it, the whole 3 s, creeping 0.28 deg/s (4 deg/N/s x 0.07 N) past the mated yaw.
+    assert took[None] == pytest.approx(3.0, abs=0.01)
+    assert turned[None] > mated_deg + 0.6
+    # With it: the mated yaw reached, then about one window of creep.
+    assert turned[math.radians(0.5)] == pytest.approx(mated_deg, abs=0.2)
+    assert took[math.radians(0.5)] < mated_deg / 2.0 + 0.8

@@ -145,12 +145,17 @@ def _align_rotation_steps(ctx: Context, seam: Seam, rec: PhaseRecord) -> Steps[f
     # to stand out of the noise, little enough that Piece 1 does not creep.
     lean = cfg.align_lean_n / cfg.motion.arm_stiffness_n_per_m
     yield from ctx.motion.move_steps(ctx.offset_xy(ctx.motion.target, -lean * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)
+    # With one neighbour the pass also ends once the wrist only creeps (`align_creep_rad_s`):
+    # by then the seam's own twist is out, and the creep turns the neighbour with the piece.
+    one = seam.second_normal_xy is None
     turned = yield from ctx.motion.yaw_comply_steps(
         seam.p1_bottom(),
         gain_rad_per_n_s=deg(4.0),
         deadband_n=2 * ctx.monitor.noise_n * math.sqrt(2),
         max_rate_rad_s=deg(2.0),
-        duration_s=cfg.align_s if seam.second_normal_xy is None else cfg.pocket_align_s,
+        duration_s=cfg.align_s if one else cfg.pocket_align_s,
+        creep_rad_s=cfg.align_creep_rad_s if one else None,
+        creep_window_s=cfg.align_creep_window_s,
     )
     back = ctx.motion.target
     yield from ctx.motion.move_steps(ctx.offset_xy(back, (lean + ctx.clearance_m) * y_obj), speed_m_s=cfg.motion.contact_speed_m_s)

@@ -158,6 +158,18 @@ class AssemblyConfig:
     the first second, and what the fingers feel after that is the second neighbour's
     reaction, which keeps the wrist creeping and levers that neighbour round with it (a
     3 x 3 at 2 deg + 1 mm, seed 4: 0.2 deg a pass over the last two seconds)."""
+    align_creep_rad_s: float | None = deg(0.5)
+    align_creep_window_s: float = 0.5
+    """With one neighbour, an alignment pass also ends once the wrist has turned less than
+    `align_creep_rad_s` (on average) over the last `align_creep_window_s`
+    (`Motion.yaw_comply_steps`); None: only the deadband and `align_s` end it. The seam's
+    own twist turns the piece at the rate limit (2 deg/s) and is gone within a few tenths
+    of a second (some 15 N of twist a degree); what is left keeps the wrist creeping at
+    0.03-0.1 deg/s, or rocking to and fro, for the rest of `align_s`, and the piece's tab,
+    in its neighbour's blank, turns that neighbour with it: on a 6 x 6 (seed 1, no error)
+    five full passes on the first row's last piece turned it and its neighbour by 1.2 deg,
+    the piece staying parallel to the neighbour all along (measured on the experiment's
+    side)."""
 
     def __post_init__(self):
         if not 0 < self.tilt_rad < deg(45):

@@ -13,6 +13,7 @@ purpose to back off.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Generator, TypeVar
 
@@ -376,15 +377,23 @@ class Motion:
         max_rate_rad_s: float,
         duration_s: float,
         settle_s: float = 0.3,
+        creep_rad_s: float | None = None,
+        creep_window_s: float = 0.5,
     ) -> Steps[float]:
         """Hold the set-point's position but let the wrist yaw give way to the twist the
         fingers feel (their side-force difference, `GripperForce.side_difference_n`),
         turning about a point fixed to the tool. Ends when the twist has stayed inside
-        the deadband for `settle_s`, or after `duration_s`. Returns the yaw turned."""
+        the deadband for `settle_s`, or after `duration_s`; with `creep_rad_s`, also once
+        the wrist has turned (net) less than `creep_rad_s * creep_window_s` over the last
+        `creep_window_s`: it only creeps, or rocks to and fro about a yaw it has found.
+        Returns the yaw turned."""
         cfg = self.config
         start = self.target
         pivot = tool_point_in_world(start, pivot_in_gripper)
         yaw, quiet = start.yaw, 0.0
+        window = max(1, round(creep_window_s / cfg.control_period_s))
+        past: deque[float] = deque(maxlen=window + 1)  # the yaw at the last `window` ticks' ends
+        past.append(yaw)
         for _ in range(max(1, round(duration_s / cfg.control_period_s))):
             yield
             force = self._read()
@@ -396,12 +405,15 @@ class Motion:
                 quiet += cfg.control_period_s
                 if quiet >= settle_s:
                     break
-                continue
-            quiet = 0.0
-            rate = float(np.clip(gain_rad_per_n_s * (abs(twist) - deadband_n), 0.0, max_rate_rad_s))
-            yaw += math.copysign(rate * cfg.control_period_s, twist)
-            angles = ArmPose(yaw=yaw, pitch=start.pitch, roll=start.roll)
-            self.command(ArmPose(*link_for_tool_point(pivot, pivot_in_gripper, angles), yaw, start.pitch, start.roll))
+            else:
+                quiet = 0.0
+                rate = float(np.clip(gain_rad_per_n_s * (abs(twist) - deadband_n), 0.0, max_rate_rad_s))
+                yaw += math.copysign(rate * cfg.control_period_s, twist)
+                angles = ArmPose(yaw=yaw, pitch=start.pitch, roll=start.roll)
+                self.command(ArmPose(*link_for_tool_point(pivot, pivot_in_gripper, angles), yaw, start.pitch, start.roll))
+            past.append(yaw)
+            if creep_rad_s is not None and len(past) > window and abs(yaw - past[0]) < creep_rad_s * window * cfg.control_period_s:
+                break
         return yaw - start.yaw
 
     def _stream_steps(self, path, n: int, until: Condition | None, comply: Compliance | None, settle: bool) -> Steps[MoveResult]:
