@@ -413,6 +413,19 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
                  "true_kinds": [truth[single[pid]].side_kinds[(first_of[pid] + j) % 4] for j in range(4)]}
                 for n, pid in enumerate(single)], order=[list(single).index(pid) for pid in sorted(single)])
         out.update(_score(pairs, sol.costs, sol.layout, sol.confidence))
+        if sol.confidence is not None:
+            # Is each outline's confidence honest? Per found piece (in piece-id order): its
+            # confidence and whether its outline and corners are right (the targets' measures).
+            errs = {pid: (outline_err[n], corner_err[n]) for n, pid in enumerate(single)}
+            right = np.array([errs[pid][0] <= 0.01 and errs[pid][1] <= 0.02 for pid in sorted(single)])
+            conf = np.asarray(sol.confidence.piece, float)
+            sure = conf >= 0.9
+            out["outline_confidence"] = {
+                "sure": int(sure.sum()), "sure_right": int((sure & right).sum()),
+                "doubtful": int((conf < 0.2).sum()), "doubtful_wrong": int(((conf < 0.2) & ~right).sum()),
+                "wrong": int((~right).sum()), "wrong_not_doubtful": int(((conf >= 0.2) & ~right).sum()),
+                "pieces": [[round(float(c), 4), bool(r), round(float(f.shape.rim_only_share), 4)] for c, r, f in zip(conf, right, feats)],
+            }
         out["fit_clearance_px"] = sol.clearance
         # Rank-first and adjacency over every true pair, missing pieces counting as misses.
         all_pairs = len(puzzle.neighbours())

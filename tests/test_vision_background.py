@@ -230,3 +230,46 @@ def test_dev_photo_19_smudge_beside_grey_print_is_background():
     f, _ = normalise_any(image)
     assert (f[1250:1310, 335:375] > 0.5).mean() < 0.1  # the smudge (about half of it before)
     assert f[1000, 700] == 1.0 and f[900, 800] == 1.0  # the piece
+
+
+def _half_white_square(rim_bgr, rng, n=400, side=120):
+    """A square printed piece on white paper (0.92): its left 60 % dark blue, the rest
+    white print (0.93, the paper's brightness) running out to the cut, ringed by a 1.5 px
+    cardboard rim of `rim_bgr`; blur, noise, JPEG 75. Returns (image, truth mask)."""
+    img = np.full((n, n, 3), 0.92, np.float32) + np.float32([0.004, -0.006, 0.002])
+    lo, hi = (n - side) // 2, (n + side) // 2
+    truth = np.zeros((n, n), np.uint8)
+    truth[lo:hi, lo:hi] = 1
+    inner = np.zeros((n * 4, n * 4), np.uint8)
+    inner[lo * 4 + 6 : hi * 4 - 6, lo * 4 + 6 : hi * 4 - 6] = 255  # 1.5 px in
+    inner = cv2.resize(inner.astype(np.float32) / 255.0, (n, n), interpolation=cv2.INTER_AREA)
+    rim = truth.astype(np.float32) - inner
+    colour = np.empty((n, n, 3), np.float32)
+    colour[:, : n // 2 + side // 10] = (0.45, 0.2, 0.1)
+    colour[:, n // 2 + side // 10 :] = 0.93
+    img = img * (1 - truth[..., None]) + colour * inner[..., None] + np.float32(rim_bgr) * rim[..., None]
+    img = cv2.GaussianBlur(img, (0, 0), 0.6) + rng.normal(0, 0.008, img.shape).astype(np.float32)
+    ok, buf = cv2.imencode(".jpg", np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 75])
+    return cv2.imdecode(buf, cv2.IMREAD_COLOR), truth > 0
+
+
+def test_white_print_ringed_by_the_rim_is_piece():
+    """White print on white paper has the background's colour: only the cardboard's darker
+    rim round it tells it from the paper (`enclosed_print`). With the rim the whole square
+    is found; with no rim (the rim of the paper's colour) the white part is not invented."""
+    img, truth = _half_white_square((0.70, 0.80, 0.86), np.random.default_rng(3))
+    seen = {}
+    f, _ = normalise_any(img, seen)
+    found = f > 0.5
+    assert seen["light"]
+    assert (truth & ~found).sum() <= 0.06 * truth.sum()  # the rim's outer pixels: the snap finds them
+    assert (found & ~truth).sum() <= 0.02 * truth.sum()
+    seg = extract_shapes(img, normalised=(f, "dark"), snap_to_luma=True, light_background=True, colour_piece=seen["colour_piece"])
+    assert len(seg.shapes) == 1
+    lo, hi = 140 - 0.5, 260 - 0.5
+    assert _p95(seg.shapes[0].contour_px, np.array([[lo, lo], [hi, lo], [hi, hi], [lo, hi]])) <= 1.5  # 1.25 % of 120 px (the corners)
+    # The outline rests on the rim alone along the white part: 45 % of it.
+    assert 0.35 <= seg.shapes[0].rim_only_share <= 0.65
+    img, truth = _half_white_square((0.92, 0.92, 0.92), np.random.default_rng(3))
+    found = normalise_any(img)[0] > 0.5
+    assert (truth & ~found).sum() >= 0.3 * truth.sum()

@@ -92,6 +92,53 @@ EDGE_OVER_TEXTURE = 1.5
 EDGE_MIN_SOBEL = 40.0
 """...and at least this (Sobel magnitude, 8-bit levels): a step of about 10 levels."""
 
+EDGE_GAP_CLOSINGS = 2.0
+"""A long cut-edge chain that stops short of the colour model's piece is kept if it comes
+within this many closing radii of it (`solid`'s closing then bridges the gap): Canny breaks
+the cut's chain where the rim's valley beside white print turns into the step beside dark
+print, 2-4 px from the piece (white scans: the whole white corner of a piece was lost)."""
+
+EDGE_LONG_FRACTION = 0.1
+"""...if it is at least this share of the piece size long (Canny pixels)..."""
+
+EDGE_DEPTH_GAPS = 3.0
+"""...and reaches at least this many times that gap away from the piece: a cut's chain round
+a bite of background-coloured print leaves the piece, where a shadow's or a texture's edge
+runs beside it (a photo's shadow edge kept this way made outlines ragged)."""
+
+LIGHT_BACKGROUND = 0.7
+"""A background whose luma (0..1) is at least this is light: the cardboard's cut edge (about
+0.8 on the generated pieces) is darker than it, a thin dark valley round print of the
+background's colour (`enclosed_print`), and the luma step at the cut is the rim's outer
+foot rather than the print's edge (`shape._snap_to_cut_edge`'s `foot`)."""
+
+RIM_BLACKHAT_PX = 3
+"""The rim is sought as a dark line narrower than a disc of this radius (a black-hat)..."""
+
+RIM_OVER_TEXTURE = 2.0
+"""...at least this many times the background's own 99.5th-percentile black-hat (and at least
+`RIM_MIN_LEVELS` gray levels), followed down to `RIM_HYSTERESIS` of it along the line."""
+
+RIM_MIN_LEVELS = 4.0
+RIM_HYSTERESIS = 0.6
+
+RIM_REACH_FRACTION = 0.6
+"""Rim lines are sought this far (share of the piece size) from the colour model's piece:
+white print can take half a piece, and the size is then measured on what is left of it."""
+
+ENCLOSE_CLOSE_FRACTION = 0.025
+"""Gaps of up to twice this share of the piece size (3-8 px) in the ring of rim lines, cut
+edges and piece are closed before what it encloses is filled (`enclosed_print`)..."""
+
+ENCLOSE_THICK = 1.5
+"""...and only regions with an inscribed disc over this many closing radii are taken: thinner
+ones are what the closing itself adds in concave turns."""
+
+ENCLOSE_MAX_SHADE = 0.05
+"""An enclosed pixel darker than the background in its own colour by more than this share of
+its brightness is shadow, not print (white print is the paper's brightness, within a few
+per cent): a photo's soft shadow beside the cut is ringed by noise edges."""
+
 _NOISE_FLOOR = np.array([0.006, 0.015])  # BGR units (0..1): sensor noise; JPEG rings colour out from strong print
 
 
@@ -204,6 +251,18 @@ def cut_edges(image: np.ndarray, piece: np.ndarray, size_px: float) -> np.ndarra
     touching = np.unique(chains[edges & zone])
     within = to_piece <= max(3, round(EDGE_CHAIN_FRACTION * size_px))
     kept = np.isin(chains, touching[touching > 0]) & within
+    # Long chains that stop a few pixels short of the piece and run away from it: the cut's
+    # chain round white print, broken by Canny where the print beside the cut turns dark.
+    r_close = int(np.clip(round(CLOSE_FRACTION * size_px), 1, CLOSE_MAX_PX))
+    gap = EDGE_GAP_CLOSINGS * r_close
+    candidates = np.unique(chains[edges & within & (to_piece <= gap)])
+    candidates = candidates[(candidates > 0) & ~np.isin(candidates, touching)]
+    if len(candidates):
+        own = np.where(edges & within, chains, 0)
+        length = ndimage.sum(np.ones_like(own), own, candidates)
+        depth = ndimage.maximum(to_piece, own, candidates)
+        long_ = candidates[(length >= EDGE_LONG_FRACTION * size_px) & (depth >= EDGE_DEPTH_GAPS * gap)]
+        kept |= np.isin(chains, long_) & within
     return kept & ~_loops_off(kept, to_piece)
 
 
@@ -260,6 +319,62 @@ def solid(piece: np.ndarray, edges: np.ndarray | None = None, size_px: float | N
     return filled
 
 
+def enclosed_print(image: np.ndarray, piece: np.ndarray, filled: np.ndarray, size_px: float, shade: np.ndarray) -> np.ndarray:
+    """On a light background: the print of the background's colour (white print on white
+    paper) that the cut's rim rings in, which the colour model leaves out of `filled`.
+
+    The cardboard's cut edge is darker than a light background: beside white print it is a
+    thin dark line (a valley; OpenCV's black-hat finds it, with hysteresis along the line),
+    and beside darker print a step (Canny). Rim lines, cut edges and the piece together ring
+    the white print in; gaps of a few pixels (`ENCLOSE_CLOSE_FRACTION`) are closed, and the
+    enclosed regions that are thick (`ENCLOSE_THICK`), not shadow-dark (`ENCLOSE_MAX_SHADE`
+    by `shade`, the signed share of the background's brightness along its colour) and not
+    on the image border are returned, with the rim pixels right round them. Hole filling in
+    `solid` already takes white print that the piece itself rings; this takes what only the
+    rim closes. (GrabCut, initialised from the colour model, was tried first: its colour
+    models cannot tell white print from white paper either, and it took no more of it.)"""
+    gray = cv2.GaussianBlur(cv2.cvtColor(np.ascontiguousarray(image[:, :, :3]), cv2.COLOR_BGR2GRAY).astype(np.float32), (0, 0), 0.7)
+    if image.dtype == np.uint16:
+        gray = gray / 257.0
+    elif image.dtype != np.uint8:
+        gray = gray * 255.0
+    to_piece = _distance_to(piece)
+    reach = to_piece <= RIM_REACH_FRACTION * size_px
+    far = to_piece > 0.2 * size_px
+    none = np.zeros_like(filled)
+    if far.sum() < 64:
+        return none
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * RIM_BLACKHAT_PX + 1, 2 * RIM_BLACKHAT_PX + 1))
+    valley = cv2.morphologyEx(gray, cv2.MORPH_BLACKHAT, disc)
+    high = max(RIM_OVER_TEXTURE * float(np.percentile(valley[far], 99.5)), RIM_MIN_LEVELS)
+    line = (valley > RIM_HYSTERESIS * high) & reach
+    n, labels = cv2.connectedComponents(line.astype(np.uint8), connectivity=8)
+    strong = np.unique(labels[line & (valley > high)])
+    ring = filled | (np.isin(labels, strong[strong > 0]) & line)
+    mag = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
+    canny_high = max(EDGE_MIN_SOBEL, EDGE_OVER_TEXTURE * float(np.percentile(mag[far], 99.5)))
+    ring |= (cv2.Canny(np.clip(gray + 0.5, 0, 255).astype(np.uint8), 0.5 * canny_high, canny_high, L2gradient=True) > 0) & reach
+    r = int(np.clip(round(ENCLOSE_CLOSE_FRACTION * size_px), 3, 8))
+    pad = r + 2
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    closed = cv2.morphologyEx(cv2.copyMakeBorder(ring.astype(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0), cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad] > 0
+    inside = ndimage.binary_fill_holes(closed) & ~filled
+    print_like = inside & (shade >= -ENCLOSE_MAX_SHADE)
+    n, labels = cv2.connectedComponents(print_like.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return none
+    index = np.arange(1, n)
+    thick = np.asarray(ndimage.maximum(cv2.distanceTransform(print_like.astype(np.uint8), cv2.DIST_L2, 3), labels, index)) > ENCLOSE_THICK * r
+    keep = np.concatenate([[False], thick])
+    on_border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    keep[on_border] = False
+    core = keep[labels]
+    if not core.any():
+        return none
+    # The rim itself (darker: not print-like) right round the region belongs to the piece.
+    return core | (inside & (cv2.dilate(core.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0))
+
+
 def _thick_shadows(piece: np.ndarray, plain: np.ndarray) -> np.ndarray:
     """The regions that only the shadow allowance keeps out of the pieces (darker than the
     background in its own colour, `plain` piece without the allowance), that touch a piece
@@ -294,7 +409,9 @@ def colour_normalise(image: np.ndarray, seen: dict | None = None) -> tuple[np.nd
     """(f, polarity) as `shape.normalise` returns them, from a colour (BGR) image: f is 0
     on the background and 1 on pieces, crossing 0.5 at their edges; polarity says whether
     the pieces are on the whole darker or lighter than the background. `seen`, if given,
-    gets "textured": whether the background is woven (`TEXTURE_RATIO`)."""
+    gets "textured": whether the background is woven (`TEXTURE_RATIO`), "light": whether it
+    is light (`LIGHT_BACKGROUND`), and "colour_piece": the pixels the colour model alone takes
+    for piece (before holes, channels and rim-ringed print are filled)."""
     rows, cols = image.shape[:2]
     bgr = _float_bgr(image)
     factor = max(rows, cols) / MODEL_SIDE_PX
@@ -347,6 +464,9 @@ def colour_normalise(image: np.ndarray, seen: dict | None = None) -> tuple[np.nd
     f = d / (2.0 * PIECE_SIGMAS)
     size = _piece_size_px(piece)
     filled = solid(piece, cut_edges(image, piece, size), size)
+    light = float(np.median(cv2.cvtColor(_surface(coefs, small.shape[:2]), cv2.COLOR_BGR2GRAY))) >= LIGHT_BACKGROUND
+    added = enclosed_print(image, piece, filled, size, along / norm) if light else np.zeros_like(filled)
+    filled |= added
     # Near an edge, scale the distance by the piece's own (the largest close by), so f
     # crosses 0.5 where a pixel is half piece, half background, whatever the piece's
     # contrast: a fixed scale would put the edge where a far-off colour is only a tenth
@@ -360,6 +480,14 @@ def colour_normalise(image: np.ndarray, seen: dict | None = None) -> tuple[np.nd
     # Only the edge's own blur needs the ratio: deeper inside, a bright patch of print
     # beside a dark one must not make the dark one look like background.
     f[cv2.erode(filled8, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))) > 0] = 1.0
+    if added.any():
+        # Enclosed print has the background's colour: its edge is the region's own, blurred
+        # as the image is, so that f crosses 0.5 on the rim (the luma snap then finds it).
+        near = cv2.dilate(added.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+        f = np.where(near & band, np.maximum(f, cv2.GaussianBlur(filled.astype(np.float32), (0, 0), 0.7)), f)
+    if seen is not None:
+        seen["light"] = light
+        seen["colour_piece"] = piece
     lightness = _lab(image)[:, :, 0]
     bg_l = float(np.median(lightness[~filled])) if (~filled).any() else 50.0
     polarity = "light" if float(np.median(lightness[filled])) > bg_l else "dark"

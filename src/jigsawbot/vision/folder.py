@@ -146,7 +146,9 @@ def pieces_in_file(path: Path, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> t
         normalised = normalise_any(image, seen)
         # No luma snap on a woven background: the weave's own steps beside the cut compete
         # with it (on the dev photos the snap doubled the outlines' scatter there).
-        seg = extract_shapes(image, normalised=normalised, snap_to_luma=not seen.get("textured", False))
+        # On a light background the cut's step is the dark rim's outer foot.
+        seg = extract_shapes(image, normalised=normalised, snap_to_luma=not seen.get("textured", False), light_background=seen.get("light", False),
+                             colour_piece=seen.get("colour_piece"))
     except VisionError as exc:
         return [], [Rejected(name, str(exc))]
     except MemoryError:

@@ -57,6 +57,10 @@ class PieceShape:
         in the image), pixels.
     polarity: "dark" (dark piece on a light table) or "light" (light piece on dark cloth).
     image_shape: (rows, cols) of the image it came from.
+    rim_only_share: the share of the outline where the colour model of the background saw
+        no piece just inside it (`RIM_ONLY_DEPTH_PX`): print of the background's own colour
+        (white print on white paper), where the outline rests on the cut's thin rim alone
+        (0 when not measured).
     """
 
     contour_px: np.ndarray
@@ -65,6 +69,7 @@ class PieceShape:
     spacing_px: float
     polarity: str
     image_shape: tuple[int, int]
+    rim_only_share: float = 0.0
 
     @property
     def perimeter_px(self) -> float:
@@ -449,8 +454,21 @@ normal."""
 EDGE_MIN_STEP = 0.02
 """...and its gradient at least this (gray level, 0..1, per pixel): weaker is noise."""
 
+FOOT_SHARE = 0.25
+"""On a light background (`foot`) the snapped point then moves outwards to where luma comes
+within this share of its step of the background's level just outside (4 px out)..."""
 
-def _snap_to_cut_edge(luma: np.ndarray, curve: np.ndarray, reach_px: tuple[float, float] = EDGE_REACH_PX, step_px: float = 0.125) -> np.ndarray:
+FOOT_MIN_STEP = 0.03
+"""...or within this (gray level, 0..1), whichever is more..."""
+
+FOOT_MAX_PX = 1.0
+"""...by at most this. The cardboard's edge is darker than a light background: blurred,
+its step and the print's merge into one gradient peak, which lies on the inner step (the
+outlines on white sat 1.1-1.6 px inside the cut, median of every piece, scans and photos);
+its outer foot is the cut. Further moves run into a shadow's edge."""
+
+
+def _snap_to_cut_edge(luma: np.ndarray, curve: np.ndarray, reach_px: tuple[float, float] = EDGE_REACH_PX, step_px: float = 0.125, foot: bool = False) -> np.ndarray:
     """Move each point of a refined outline to the cut edge: the outermost strong step of
     (smoothed) luma along the outward normal within `reach_px` (inwards, outwards). Luma has the image's full
     resolution where JPEG halves the colour planes' and rings strong print colours out
@@ -475,14 +493,34 @@ def _snap_to_cut_edge(luma: np.ndarray, curve: np.ndarray, reach_px: tuple[float
     den = g0 - 2 * g1 + g2
     frac = np.where(np.abs(den) > 1e-12, 0.5 * (g0 - g2) / np.where(np.abs(den) > 1e-12, den, 1.0), 0.0)
     offset = np.where(found, t[j] + np.clip(frac, -0.5, 0.5) * step_px, 0.0)
+    if foot:
+        # A light background (`FOOT_MAX_PX`): on to the outer foot of the step.
+        outside = np.median(prof[:, t >= t[-1] - 1.0], axis=1)
+        near = np.maximum(FOOT_MIN_STEP, FOOT_SHARE * np.abs(prof[rows, j] - outside))
+        there = (np.abs(prof - outside[:, None]) < near[:, None]) & (t[None, :] >= t[j][:, None])
+        reached = found & there.any(axis=1)
+        move = np.clip(t[np.argmax(there, axis=1)] - offset, 0.0, FOOT_MAX_PX)
+        offset = np.where(reached, offset + move, offset)
     return curve + offset[:, None] * normals
 
 
-def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float, polarity: str, luma: np.ndarray | None = None) -> PieceShape:
+RIM_ONLY_DEPTH_PX = 3.0
+"""How far inside the outline `PieceShape.rim_only_share` looks for the colour model's piece:
+past the cardboard's rim (1-2 px here) and the blur of the cut."""
+
+
+def _rim_only_share(curve: np.ndarray, colour_piece: np.ndarray) -> float:
+    inner = curve - RIM_ONLY_DEPTH_PX * _outward_normals(curve, 2.0)
+    seen = ndimage.map_coordinates(colour_piece.astype(np.float32), [inner[:, 1], inner[:, 0]], order=0, mode="constant", cval=0.0)
+    return float(np.mean(seen < 0.5))
+
+
+def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float, polarity: str, luma: np.ndarray | None = None, foot: bool = False, colour_piece: np.ndarray | None = None) -> PieceShape:
     """SHAPE's sub-pixel outline of one region. A region touching the border is traced
     on a copy padded with background, so its outline closes along the border. luma: the
     image's smoothed gray levels, if the outline is to be snapped to the cut's luma step
-    (`_snap_to_cut_edge`)."""
+    (`_snap_to_cut_edge`); foot: the background is light (the snap's `foot`); colour_piece:
+    the colour model's own piece mask, for `PieceShape.rim_only_share`."""
     mask = (labels == region.label).astype(np.uint8)
     shift = 0
     if region.bbox_px[0] == 0 or region.bbox_px[1] == 0 or region.bbox_px[0] + region.bbox_px[2] >= f.shape[1] or region.bbox_px[1] + region.bbox_px[3] >= f.shape[0]:
@@ -499,7 +537,7 @@ def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float,
     start = resample_closed(pixel_contour, 1.0)
     refined = _refine_along_normals(cv2.GaussianBlur(f, (0, 0), 0.7), start)
     if luma is not None:
-        refined = _snap_to_cut_edge(luma, refined)
+        refined = _snap_to_cut_edge(luma, refined, foot=foot)
     # A light smoothing (sigma = 1 sample, about 1 px) averages noise on the crossings
     # without rounding corners measurably.
     refined = ndimage.gaussian_filter1d(refined, 1.0, axis=0, mode="wrap")
@@ -516,6 +554,7 @@ def _trace(f: np.ndarray, labels: np.ndarray, region: Region, spacing_px: float,
         spacing_px=spacing,
         polarity=polarity,
         image_shape=(int(rows), int(cols)),
+        rim_only_share=0.0 if colour_piece is None else _rim_only_share(curve, colour_piece),
     )
 
 
@@ -614,12 +653,16 @@ def extract_shapes(
     min_area_px: float = DEFAULT_MIN_AREA_PX,
     normalised: tuple[np.ndarray, str] | None = None,
     snap_to_luma: bool = False,
+    light_background: bool = False,
+    colour_piece: np.ndarray | None = None,
 ) -> Segmentation:
     """SHAPE for every whole piece in `image` (see `Segmentation`); regions below
     `min_piece_fraction` of the largest plausible piece are dust. Raises `NoPieceFound`
     only for an image without contrast. normalised: the image's (f, polarity) if already
     made by another model of the background (`vision.background.normalise_any`), else
-    `normalise`'s."""
+    `normalise`'s. light_background: the snap to luma goes on to the outer foot of the
+    cut's step (`FOOT_MAX_PX`). colour_piece: the colour model's piece mask (before its
+    holes and rim-ringed print are filled), for each shape's `rim_only_share`."""
     f, polarity = normalise(image) if normalised is None else normalised
     labels, regions = _regions(f, min_area_px, 0.0)
     plausible = [r for r in regions if r.reason is None]
@@ -633,7 +676,7 @@ def extract_shapes(
     )
     whole = [r for r in pieces if not r.cut]
     luma = cv2.GaussianBlur(to_gray_float(image), (0, 0), 0.7) if snap_to_luma and whole else None
-    shapes = tuple(_trace(f, labels, r, spacing_px, polarity, luma) for r in _reading_order(whole))
+    shapes = tuple(_trace(f, labels, r, spacing_px, polarity, luma, light_background, colour_piece) for r in _reading_order(whole))
     return Segmentation(shapes=shapes, fragments=len(pieces) - len(whole), rejected=rejected)
 
 
