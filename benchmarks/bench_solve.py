@@ -424,7 +424,7 @@ def styled(style: str, rows: int, cols: int, seed: int, workers: int, style_row:
                 "sure": int(sure.sum()), "sure_right": int((sure & right).sum()),
                 "doubtful": int((conf < 0.2).sum()), "doubtful_wrong": int(((conf < 0.2) & ~right).sum()),
                 "wrong": int((~right).sum()), "wrong_not_doubtful": int(((conf >= 0.2) & ~right).sum()),
-                "pieces": [[round(float(c), 4), bool(r), round(float(f.shape.rim_only_share), 4)] for c, r, f in zip(conf, right, feats)],
+                "pieces": [[round(float(c), 4), bool(r), round(float(getattr(f.shape, "rim_only_share", 0.0)), 4)] for c, r, f in zip(conf, right, feats)],
             }
         out["fit_clearance_px"] = sol.clearance
         # Rank-first and adjacency over every true pair, missing pieces counting as misses.

@@ -139,6 +139,13 @@ ENCLOSE_MAX_SHADE = 0.05
 its brightness is shadow, not print (white print is the paper's brightness, within a few
 per cent): a photo's soft shadow beside the cut is ringed by noise edges."""
 
+ENCLOSE_MAX_ROUGHNESS = 1.7
+"""...nor rougher than this many times the background (median |luma - its 2 px blur|)..."""
+
+ROUGHNESS_FLOOR = 0.25
+"""...or than this (gray levels, 0..255): JPEG flattens a plain synthetic paper to nothing
+(0.015), where the generated scans' paper is 0.7 and the dev photos' cloth 0.28-0.42."""
+
 _NOISE_FLOOR = np.array([0.006, 0.015])  # BGR units (0..1): sensor noise; JPEG rings colour out from strong print
 
 
@@ -328,8 +335,9 @@ def enclosed_print(image: np.ndarray, piece: np.ndarray, filled: np.ndarray, siz
     and beside darker print a step (Canny). Rim lines, cut edges and the piece together ring
     the white print in; gaps of a few pixels (`ENCLOSE_CLOSE_FRACTION`) are closed, and the
     enclosed regions that are thick (`ENCLOSE_THICK`), not shadow-dark (`ENCLOSE_MAX_SHADE`
-    by `shade`, the signed share of the background's brightness along its colour) and not
-    on the image border are returned, with the rim pixels right round them. Hole filling in
+    by `shade`, the signed share of the background's brightness along its colour), no
+    rougher than the background (`ENCLOSE_MAX_ROUGHNESS`) and not on the image border are
+    returned, with the rim pixels right round them. Hole filling in
     `solid` already takes white print that the piece itself rings; this takes what only the
     rim closes. (GrabCut, initialised from the colour model, was tried first: its colour
     models cannot tell white print from white paper either, and it took no more of it.)"""
@@ -365,6 +373,14 @@ def enclosed_print(image: np.ndarray, piece: np.ndarray, filled: np.ndarray, siz
         return none
     index = np.arange(1, n)
     thick = np.asarray(ndimage.maximum(cv2.distanceTransform(print_like.astype(np.uint8), cv2.DIST_L2, 3), labels, index)) > ENCLOSE_THICK * r
+    # Print is no rougher than the paper: cloth between a crease or a fibre and the piece
+    # is (1.8-5.5 times the background's roughness on the dev photos; the generated white
+    # print 0.02-0.3 on scans, 1.0-1.6 on the noisier photos).
+    rough = np.abs(gray - cv2.GaussianBlur(gray, (0, 0), 2.0))
+    deep = cv2.erode(print_like.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    deep_labels = np.where(deep, labels, 0)
+    region_rough = np.asarray(ndimage.median(rough, np.where(np.isin(labels, np.unique(deep_labels)), deep_labels, labels), index))
+    thick &= region_rough <= ENCLOSE_MAX_ROUGHNESS * max(float(np.median(rough[far])), ROUGHNESS_FLOOR)
     keep = np.concatenate([[False], thick])
     on_border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     keep[on_border] = False
