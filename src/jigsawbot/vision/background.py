@@ -16,7 +16,9 @@ The spreads are measured at the full resolution the pixels are judged at; a back
 much rougher there than on the shrunk copy (woven cloth, `TEXTURE_RATIO`) is judged on a
 copy blurred over its texture, with no shadow allowance. A piece has no holes and no narrow inlets: the cut's own luma
 edges (`cut_edges`) seal channels where the print beside the cut has the background's
-colour, then a closing and hole filling (`solid`).
+colour, then a closing and hole filling (`solid`). On a light background, print of the
+paper's own colour (white on white) is found by the cardboard's darker rim that rings it
+(`enclosed_print`).
 """
 
 from __future__ import annotations
