@@ -227,6 +227,12 @@ class _State:
         self.trees.update(other.trees)
 
 
+def _within(xy, points, radius_m: float) -> bool:
+    """Whether the table point `xy` lies within `radius_m` (horizontally) of any of `points`."""
+    x, y = xy
+    return any(math.hypot(x - px, y - py) < radius_m for px, py in points)
+
+
 class Fuser:
     """Fuses and restores `cell`'s pieces as `FusingConfig` says, checked before the
     physics steps (`CellPhysics.add_before_step`). `swaps` counts the recompiles and
@@ -309,46 +315,33 @@ class Fuser:
                  if d.xpos[physics.piece_body[k], 2] < cfg.low_m]
         parked = physics.parked
         now = physics.time_s
-        eligible, since = set(), {}
+        eligible, since, xy = set(), {}, {}
         for k, name in enumerate(physics.piece_names):
             if not parked[k]:
                 continue
-            x, y = d.xpos[physics.piece_body[k], :2].tolist()
+            x, y = xy[k] = d.xpos[physics.piece_body[k], :2].tolist()
             if math.hypot(x - gx, y - gy) > cfg.fuse_beyond_m:
                 since[name] = t = self._eligible_since.get(name, now)
                 if now - t >= cfg.settle_s:
                     eligible.add(k)
         self._eligible_since = since
-        fuse = []
+        cycles = []
         if eligible:
-            for cycle in physics._sleep_cycles([bool(physics._awake[b]) for b in physics._body_ids]):
-                if cycle[0] >= 0 and all(k in eligible for k in cycle):
-                    fuse.append(tuple(physics.piece_names[k] for k in cycle))
-        restore = []
+            cycles = [c for c in physics._sleep_cycles([bool(physics._awake[b]) for b in physics._body_ids])
+                      if c[0] >= 0 and all(k in eligible for k in c)]
+        fused_xy = {name: (float(pos[0]), float(pos[1])) for name, (pos, _) in physics.fused.items()}
         low = self._lowest_mover_z() < cfg.low_m
-        due = False
-        for group in self._groups:
-            for name in group:
-                pos = physics.fused[name][0]
-                x, y = float(pos[0]), float(pos[1])
-                if (low and math.hypot(x - gx, y - gy) < cfg.unfuse_within_m) or any(
-                        math.hypot(x - ax, y - ay) < cfg.near_awake_m for ax, ay in awake):
-                    due = True
-                    break
-            if due:
-                break
-        if due:
+        restore = []
+        if any((low and _within(fused_xy[n], [(gx, gy)], cfg.unfuse_within_m)) or _within(fused_xy[n], awake, cfg.near_awake_m)
+               for group in self._groups for n in group):
             # One recompile brings back the whole neighbourhood, not the one piece that
             # came within reach: a wrist moving low over fused pieces would otherwise pull
             # them back one recompile at a time (a 4 x 4 run: 8 in 2 s of simulated time).
             near = [(gx, gy)] + awake
-            for group in self._groups:
-                if any(math.hypot(float(physics.fused[n][0][0]) - ax, float(physics.fused[n][0][1]) - ay) < cfg.restore_with_m
-                       for n in group for ax, ay in near):
-                    restore.append(group)
+            restore = [g for g in self._groups if any(_within(fused_xy[n], near, cfg.restore_with_m) for n in g)]
             # Nor does the same recompile fuse what lies in that neighbourhood.
-            fuse = [g for g in fuse if all(math.hypot(*(d.xpos[physics.piece_body[physics.piece_names.index(n)], :2] - (ax, ay)))
-                                           >= cfg.restore_with_m for n in g for ax, ay in near)]
+            cycles = [c for c in cycles if not any(_within(xy[k], near, cfg.restore_with_m) for k in c)]
+        fuse = [tuple(physics.piece_names[k] for k in c) for c in cycles]
         # A recompile of its own fuses a batch, not the first piece to come due: a few
         # resting pieces more cost less than a recompile (0.1-0.9 s).
         batch = sum(len(g) for g in fuse) >= cfg.fuse_min_pieces
